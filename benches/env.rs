@@ -1,0 +1,2 @@
+//! Placeholder: replaced by the owning module's criterion suite.
+fn main() {}

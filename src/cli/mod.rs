@@ -1,0 +1,115 @@
+//! The command line of rl2: one file per subcommand, each with its clap `Args` and a
+//! `run` that calls the library. Errors come back typed from the library layers and are
+//! printed once, here, with a non-zero exit status.
+
+use std::fmt;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+pub mod baseline;
+pub mod penalty;
+pub mod pf;
+pub mod reproduce;
+pub mod run;
+pub mod simulate;
+pub mod test;
+pub mod train;
+
+/// rl2: safe reinforcement learning for active distribution networks, with penalty
+/// functions designed and refined by a language model (the RL2 mechanism).
+#[derive(Debug, Parser)]
+#[command(name = "rl2", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Solve the AC power flow of a MATPOWER case and print voltages, losses and P0/Q0.
+    Pf(pf::Args),
+    /// Run one day of the energy-management environment under a fixed policy.
+    Simulate(simulate::Args),
+    /// Check penalty designs: parse, compile and verify the formulas.
+    #[command(subcommand)]
+    Penalty(penalty::Command),
+    /// Train a SAC agent on a scenario with a given penalty design.
+    Train(train::Args),
+    /// Test a trained policy on a named day.
+    Test(test::Args),
+    /// The main job: the multi-round RL2 loop (design → train → test → refine).
+    Run(run::Args),
+    /// Export, solve and check the DistFlow MISOCP baseline of a day.
+    Baseline(baseline::Args),
+    /// Regenerate the paper's Table III and training-curve figures.
+    Reproduce(reproduce::Args),
+}
+
+/// An error that ends a command: the message a user reads, and the exit status.
+#[derive(Debug)]
+pub enum CliError {
+    /// An error from one of the library layers (grid, env, penalty, ...), with its own
+    /// message naming the file, line or field at fault.
+    Layer(Box<dyn std::error::Error + Send + Sync>),
+    /// The command ran but its verdict is negative (a penalty design failed
+    /// verification, a solver found no optimum): the report was already printed.
+    Verdict(String),
+    /// Arguments that clap could not reject on its own.
+    Usage(String),
+}
+
+impl<E: std::error::Error + Send + Sync + 'static> From<E> for CliError {
+    fn from(e: E) -> Self {
+        CliError::Layer(Box::new(e))
+    }
+}
+
+impl fmt::Display for CliError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CliError::Layer(e) => {
+                write!(f, "{e}")?;
+                let mut source = e.source();
+                while let Some(s) = source {
+                    write!(f, ": {s}")?;
+                    source = s.source();
+                }
+                Ok(())
+            }
+            CliError::Verdict(m) | CliError::Usage(m) => f.write_str(m),
+        }
+    }
+}
+
+impl CliError {
+    fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Layer(_) => 1,
+            CliError::Verdict(_) => 1,
+            CliError::Usage(_) => 2,
+        }
+    }
+}
+
+/// Runs the command line; `main.rs` calls only this.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Pf(a) => pf::run(a),
+        Command::Simulate(a) => simulate::run(a),
+        Command::Penalty(c) => penalty::run(c),
+        Command::Train(a) => train::run(a),
+        Command::Test(a) => test::run(a),
+        Command::Run(a) => run::run(a),
+        Command::Baseline(a) => baseline::run(a),
+        Command::Reproduce(a) => reproduce::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}

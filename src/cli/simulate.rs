@@ -1,0 +1,10 @@
+//! `rl2 simulate` (placeholder until its issue lands).
+
+use super::CliError;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: &Args) -> Result<(), CliError> {
+    Err(CliError::Usage("`rl2 simulate` is not built yet".into()))
+}
