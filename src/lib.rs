@@ -23,6 +23,7 @@ pub mod env;
 pub mod grid;
 pub mod llm;
 pub mod nn;
+pub mod paper;
 pub mod penalty;
 pub mod refine;
 pub mod report;

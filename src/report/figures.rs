@@ -4,11 +4,12 @@
 use super::stats::{band, moving_average};
 use super::svg::{Chart, Series, PALETTE};
 
-/// A training-curve panel: for each design, the per-episode values of every seed;
+/// A training-curve panel (x: episode or day number, from 1): for each design, the per-episode values of every seed;
 /// the line is the mean over seeds and the band spans min to max over seeds, after a
 /// centred moving average of `smooth` episodes on each seed's curve.
 pub fn training_chart(
     title: &str,
+    x_label: &str,
     y_label: &str,
     designs: &[(String, Vec<Vec<f64>>)],
     smooth: usize,
@@ -34,7 +35,7 @@ pub fn training_chart(
         .collect();
     Chart {
         title: title.to_string(),
-        x_label: "episode".into(),
+        x_label: x_label.to_string(),
         y_label: y_label.to_string(),
         series,
         ..Default::default()
@@ -92,6 +93,7 @@ mod tests {
     fn training_chart_mean_and_band_over_seeds() {
         let c = training_chart(
             "cost",
+            "episode",
             "cost (k)",
             &[("Fin.".into(), vec![vec![1.0, 2.0], vec![3.0, 4.0]])],
             1,

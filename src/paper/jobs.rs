@@ -1,0 +1,191 @@
+//! Training every (design, seed) pair on a pool of worker threads, with progress and an
+//! estimate of the time left.
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::env::{DayMetrics, SafetyPenalty, Scenario};
+use crate::penalty::{CompiledDesign, Limits, PenaltyDesign};
+use crate::refine::{RefineError, RoundRecord};
+use crate::report::TableRow;
+use crate::sac::{self, TrainConfig};
+
+use super::ReproduceConfig;
+
+/// One seed's training curve and test results.
+#[derive(Clone, Debug, Serialize)]
+pub struct SeedRun {
+    pub seed: u64,
+    pub episode_cost_k: Vec<f64>,
+    pub episode_vvr: Vec<f64>,
+    pub episode_reward: Vec<f64>,
+    pub test: DayMetrics,
+    pub validation_cost_k: Vec<f64>,
+    pub validation_vvr: Vec<f64>,
+    pub train_seconds: f64,
+}
+
+/// One design (Init., Mid., Fin.) over all its seeds.
+#[derive(Clone, Debug, Serialize)]
+pub struct DesignRuns {
+    pub name: String,
+    pub round: usize,
+    pub design: PenaltyDesign,
+    pub seeds: Vec<SeedRun>,
+}
+
+impl DesignRuns {
+    pub fn table_row(&self, system: &str) -> TableRow {
+        let col = |f: fn(&DayMetrics) -> f64| self.seeds.iter().map(|s| f(&s.test)).collect();
+        TableRow {
+            system: system.into(),
+            design: self.name.clone(),
+            cost_k: col(|m| m.cost_k),
+            vvr: col(|m| m.vvr_mean),
+            bvr: col(|m| m.bvr_mean),
+            voltage_violations: col(|m| f64::from(m.voltage_violations)),
+            branch_violations: col(|m| f64::from(m.branch_violations)),
+            note: format!("round {}", self.round),
+        }
+    }
+}
+
+struct Job {
+    design: usize,
+    seed: u64,
+}
+
+/// Trains and tests every design with every seed; seeds run in parallel.
+pub fn run_all(
+    scenario: &Arc<Scenario>,
+    limits: &Limits,
+    picked: &[(&'static str, &RoundRecord)],
+    seeds: &[u64],
+    cfg: &ReproduceConfig,
+) -> Result<Vec<DesignRuns>, RefineError> {
+    let penalties: Vec<Arc<dyn SafetyPenalty>> = picked
+        .iter()
+        .map(|(_, r)| {
+            CompiledDesign::compile(&r.design, limits).map(|c| Arc::new(c) as Arc<dyn SafetyPenalty>)
+        })
+        .collect::<Result<_, _>>()?;
+    let queue: VecDeque<Job> = (0..picked.len())
+        .flat_map(|design| seeds.iter().map(move |&seed| Job { design, seed }))
+        .collect();
+    let total = queue.len();
+    let queue = Mutex::new(queue);
+    let results: Mutex<Vec<(usize, SeedRun)>> = Mutex::new(Vec::new());
+    let first_error: Mutex<Option<RefineError>> = Mutex::new(None);
+    let started = Instant::now();
+    let threads = cfg.threads.clamp(1, total.max(1));
+
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| loop {
+                let job = match queue.lock() {
+                    Ok(mut q) => q.pop_front(),
+                    Err(_) => None,
+                };
+                let Some(job) = job else { break };
+                if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
+                    break;
+                }
+                let name = picked[job.design].0;
+                if cfg.progress {
+                    eprintln!("reproduce: training {name} with seed {} ({} episodes)", job.seed, cfg.episodes);
+                }
+                match run_one(scenario, penalties[job.design].clone(), job.seed, name, cfg) {
+                    Ok(run) => {
+                        let mut r = results.lock().expect("no worker panics while holding the lock");
+                        if cfg.progress {
+                            let done = r.len() + 1;
+                            let per_job = started.elapsed().as_secs_f64() / done as f64;
+                            let left = per_job * (total - done) as f64 / threads as f64;
+                            eprintln!(
+                                "reproduce: [{done}/{total}] {name} seed {} done: cost {:.3} k, VVR {:.2e}, violations {}+{}; about {:.0} min left",
+                                run.seed,
+                                run.test.cost_k,
+                                run.test.vvr_mean,
+                                run.test.voltage_violations,
+                                run.test.branch_violations,
+                                left / 60.0
+                            );
+                        }
+                        r.push((job.design, run));
+                    }
+                    Err(e) => {
+                        if let Ok(mut slot) = first_error.lock() {
+                            slot.get_or_insert(e);
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error.into_inner().ok().flatten() {
+        return Err(e);
+    }
+    let mut results = results.into_inner().unwrap_or_default();
+    results.sort_by_key(|(d, r)| (*d, r.seed));
+    let mut out: Vec<DesignRuns> = picked
+        .iter()
+        .map(|(name, r)| DesignRuns {
+            name: (*name).to_string(),
+            round: r.round,
+            design: r.design.clone(),
+            seeds: Vec::new(),
+        })
+        .collect();
+    for (d, run) in results {
+        out[d].seeds.push(run);
+    }
+    Ok(out)
+}
+
+fn run_one(
+    scenario: &Arc<Scenario>,
+    penalty: Arc<dyn SafetyPenalty>,
+    seed: u64,
+    name: &str,
+    cfg: &ReproduceConfig,
+) -> Result<SeedRun, RefineError> {
+    let started = Instant::now();
+    let tag = name.trim_end_matches('.').to_lowercase();
+    let train_cfg = TrainConfig {
+        episodes: cfg.episodes,
+        seed,
+        checkpoint_every: 0,
+        out_dir: Some(cfg.out_dir.join("train").join(format!("{tag}-seed{seed}"))),
+        progress: false,
+    };
+    let outcome = sac::adn::train(scenario.clone(), penalty.clone(), &crate::sac::SacConfig::default(), &train_cfg)?;
+    let train_seconds = started.elapsed().as_secs_f64();
+    let test = sac::adn::test_day(&outcome.agent, scenario.clone(), penalty.clone(), scenario.test_day())?;
+    let mut validation_cost_k = Vec::new();
+    let mut validation_vvr = Vec::new();
+    for d in scenario.validation_days() {
+        let m = sac::adn::test_day(&outcome.agent, scenario.clone(), penalty.clone(), *d)?;
+        validation_cost_k.push(m.cost_k);
+        validation_vvr.push(m.vvr_mean);
+    }
+    let column = |key: &str| -> Vec<f64> {
+        outcome
+            .log
+            .iter()
+            .map(|e| e.column(key).unwrap_or(f64::NAN))
+            .collect()
+    };
+    Ok(SeedRun {
+        seed,
+        episode_cost_k: column("cost_k"),
+        episode_vvr: column("vvr"),
+        episode_reward: outcome.log.iter().map(|e| e.reward).collect(),
+        test,
+        validation_cost_k,
+        validation_vvr,
+        train_seconds,
+    })
+}

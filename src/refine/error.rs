@@ -1,0 +1,58 @@
+use std::fmt;
+use std::path::PathBuf;
+
+/// What can stop an RL2 run. The lower layers' errors are kept as sources.
+#[derive(Debug)]
+pub enum RefineError {
+    Io { path: PathBuf, source: std::io::Error },
+    Json { path: PathBuf, message: String },
+    Env(crate::env::EnvError),
+    Penalty(crate::penalty::PenaltyError),
+    Llm(crate::llm::LlmError),
+    Sac(crate::sac::SacError),
+    /// `--resume` of a directory whose run.json does not match, or is missing.
+    Resume(String),
+    /// The run was asked to stop after a number of rounds (used to test resume).
+    Stopped { after_round: usize },
+}
+
+impl fmt::Display for RefineError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RefineError::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            RefineError::Json { path, message } => write!(f, "{}: {message}", path.display()),
+            RefineError::Env(e) => write!(f, "{e}"),
+            RefineError::Penalty(e) => write!(f, "{e}"),
+            RefineError::Llm(e) => write!(f, "{e}"),
+            RefineError::Sac(e) => write!(f, "{e}"),
+            RefineError::Resume(m) => write!(f, "cannot resume: {m}"),
+            RefineError::Stopped { after_round } => write!(
+                f,
+                "run stopped after round {after_round} as asked; continue it with --resume"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for RefineError {}
+
+impl From<crate::env::EnvError> for RefineError {
+    fn from(e: crate::env::EnvError) -> Self {
+        RefineError::Env(e)
+    }
+}
+impl From<crate::penalty::PenaltyError> for RefineError {
+    fn from(e: crate::penalty::PenaltyError) -> Self {
+        RefineError::Penalty(e)
+    }
+}
+impl From<crate::llm::LlmError> for RefineError {
+    fn from(e: crate::llm::LlmError) -> Self {
+        RefineError::Llm(e)
+    }
+}
+impl From<crate::sac::SacError> for RefineError {
+    fn from(e: crate::sac::SacError) -> Self {
+        RefineError::Sac(e)
+    }
+}

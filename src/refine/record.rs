@@ -1,0 +1,101 @@
+//! The records a run writes: `run.json` once, `round.json` and `test.json` per round.
+//! Each records the rl2 version, the scenario, the seed and (per round) the formulas.
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::DayMetrics;
+use crate::penalty::PenaltyDesign;
+
+/// `run.json`: what was asked, so that a resumed run continues the same experiment.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RunRecord {
+    pub rl2_version: String,
+    /// The command line as typed (the API key is never part of it: it comes from the
+    /// environment).
+    pub command: Vec<String>,
+    pub case_dir: String,
+    pub scenario: String,
+    pub seed: u64,
+    pub rounds: usize,
+    pub episodes: usize,
+    pub violation_threshold: u32,
+    pub max_design_attempts: usize,
+    pub designer: String,
+    pub model: Option<String>,
+    pub request: String,
+    pub prompts: String,
+    pub sac: serde_json::Value,
+}
+
+/// The policy's figures over the validation days.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct ValidationSummary {
+    pub days: usize,
+    pub cost_k_mean: f64,
+    pub vvr_mean: f64,
+    pub bvr_mean: f64,
+    pub voltage_violations: u32,
+    pub branch_violations: u32,
+    pub safe_days: usize,
+}
+
+impl ValidationSummary {
+    pub fn from_days(days: &[DayMetrics], threshold: u32) -> Self {
+        let n = days.len().max(1) as f64;
+        ValidationSummary {
+            days: days.len(),
+            cost_k_mean: days.iter().map(|d| d.cost_k).sum::<f64>() / n,
+            vvr_mean: days.iter().map(|d| d.vvr_mean).sum::<f64>() / n,
+            bvr_mean: days.iter().map(|d| d.bvr_mean).sum::<f64>() / n,
+            voltage_violations: days.iter().map(|d| d.voltage_violations).sum(),
+            branch_violations: days.iter().map(|d| d.branch_violations).sum(),
+            safe_days: days
+                .iter()
+                .filter(|d| d.voltage_violations + d.branch_violations <= threshold)
+                .count(),
+        }
+    }
+}
+
+/// `round.json`: the whole outcome of one round; written last, it marks the round done.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RoundRecord {
+    pub rl2_version: String,
+    pub scenario: String,
+    pub seed: u64,
+    pub round: usize,
+    pub designer: String,
+    /// How many answers the designer needed until one passed verification.
+    pub design_attempts: usize,
+    pub design: PenaltyDesign,
+    /// "good" or "bad" (RP-2).
+    pub label: String,
+    pub violation_threshold: u32,
+    pub episodes: usize,
+    /// Mean final reward r' of the last 10% of the training episodes (RP-3).
+    pub converged_reward: f64,
+    pub train_seconds: f64,
+    pub test: DayMetrics,
+    pub validation: ValidationSummary,
+}
+
+impl RoundRecord {
+    pub fn violations(&self) -> u32 {
+        self.test.voltage_violations + self.test.branch_violations
+    }
+    pub fn is_good(&self) -> bool {
+        self.label == "good"
+    }
+}
+
+/// `test.json`: the typical-day test and every validation day of one round.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct TestRecord {
+    pub rl2_version: String,
+    pub scenario: String,
+    pub seed: u64,
+    pub round: usize,
+    pub design: PenaltyDesign,
+    pub typical_day: DayMetrics,
+    pub validation_days: Vec<DayMetrics>,
+}

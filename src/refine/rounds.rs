@@ -1,0 +1,404 @@
+//! Algorithm 1, round by round, with persistence and resume.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use crate::env::{DayMetrics, SafetyPenalty, Scenario};
+use crate::llm::{self, Designer, DialogueLine, Label, Message, PromptSet, Role, RoundFeedback};
+use crate::penalty::CompiledDesign;
+use crate::sac::{self, SacConfig, TrainConfig};
+
+use super::persist::{read_json, write_atomic, write_json, RunDir};
+use super::record::{RoundRecord, RunRecord, TestRecord, ValidationSummary};
+use super::summary::{best_round, summary_markdown, summary_table};
+use super::RefineError;
+
+/// Everything a run needs; `run.json` records it.
+#[derive(Clone, Debug)]
+pub struct RunConfig {
+    pub case_dir: PathBuf,
+    pub out_dir: PathBuf,
+    pub rounds: usize,
+    pub episodes: usize,
+    pub seed: u64,
+    /// The operator's safety requirements in words.
+    pub request: String,
+    /// A round is "good" when voltage + branch violation times on the typical day are at
+    /// most this (RP-2).
+    pub violation_threshold: u32,
+    /// Answers per round until one passes self-verification.
+    pub max_design_attempts: usize,
+    pub prompts_dir: Option<PathBuf>,
+    pub sac: SacConfig,
+    /// Checkpoint the agent every this many episodes (0: only at the end).
+    pub checkpoint_every: usize,
+    pub command: Vec<String>,
+    pub progress: bool,
+    /// Continue the run in `out_dir` at its first unfinished round.
+    pub resume: bool,
+    /// Stop (with `RefineError::Stopped`) once this round is written; tests use it to
+    /// interrupt a run the way a kill would, between rounds.
+    pub stop_after_round: Option<usize>,
+    /// Also test each round's policy on the scenario's validation days.
+    pub validate: bool,
+}
+
+/// What a run produced.
+#[derive(Clone, Debug)]
+pub struct RunOutcome {
+    pub dir: PathBuf,
+    pub rounds: Vec<RoundRecord>,
+    pub best_round: Option<usize>,
+}
+
+fn say(cfg: &RunConfig, msg: &str) {
+    if cfg.progress {
+        eprintln!("{msg}");
+    }
+}
+
+/// The default operator request when none is given: the paper's safety requirements.
+pub const DEFAULT_REQUEST: &str = "Keep every bus voltage within the allowed band and every branch below its capacity at all times, at the lowest operating cost.";
+
+/// Runs (or resumes) the RL2 loop of `cfg` with `designer`.
+pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, RefineError> {
+    let dir = RunDir::new(&cfg.out_dir);
+    let scenario = Arc::new(Scenario::load(&cfg.case_dir)?);
+    let limits = scenario.limits();
+    let prompts = match &cfg.prompts_dir {
+        Some(d) => PromptSet::load(d)?,
+        None => PromptSet::builtin()?,
+    };
+    let record = run_record(cfg, &scenario, designer);
+    start_or_resume(cfg, &dir, &record)?;
+
+    // Finished rounds are read back, never recomputed.
+    let mut rounds: Vec<RoundRecord> = Vec::new();
+    while rounds.len() < cfg.rounds && dir.round_done(rounds.len() + 1) {
+        rounds.push(read_json(&dir.round_record(rounds.len() + 1))?);
+    }
+    let first = rounds.len() + 1;
+    let mut lines = read_dialogue(&dir, first)?;
+    if lines.is_empty() {
+        let facts = scenario_facts(&scenario);
+        lines.push(DialogueLine {
+            round: 1,
+            attempt: 0,
+            role: Role::System,
+            content: prompts.system(&facts, &cfg.request),
+        });
+    }
+    let mut dialogue: Vec<Message> = lines
+        .iter()
+        .map(|l| Message {
+            role: l.role,
+            content: l.content.clone(),
+        })
+        .collect();
+    let mut history: Vec<RoundFeedback> = rounds.iter().map(feedback_of).collect();
+    if first > 1 {
+        say(cfg, &format!("resuming at round {first} of {}", cfg.rounds));
+    }
+
+    for k in first..=cfg.rounds {
+        say(cfg, &format!("round {k}/{}: designing ({})", cfg.rounds, designer.label()));
+        let before = dialogue.len();
+        let design = llm::design_verified(
+            designer,
+            &mut dialogue,
+            &history,
+            &limits,
+            cfg.max_design_attempts,
+        )?;
+        let mut attempt = 0;
+        for m in &dialogue[before..] {
+            if m.role == Role::Assistant {
+                attempt += 1;
+            }
+            lines.push(DialogueLine {
+                round: k,
+                attempt,
+                role: m.role,
+                content: m.content.clone(),
+            });
+        }
+        write_json(
+            &dir.design(k),
+            &serde_json::json!({
+                "rl2_version": crate::VERSION,
+                "scenario": scenario.name,
+                "seed": cfg.seed,
+                "round": k,
+                "designer": designer.label(),
+                "design": design,
+            }),
+        )?;
+
+        let penalty: Arc<dyn SafetyPenalty> = Arc::new(CompiledDesign::compile(&design, &limits)?);
+        say(cfg, &format!("round {k}/{}: training SAC for {} episodes (seed {})", cfg.rounds, cfg.episodes, cfg.seed));
+        let started = Instant::now();
+        let train_cfg = TrainConfig {
+            episodes: cfg.episodes,
+            seed: cfg.seed,
+            checkpoint_every: cfg.checkpoint_every,
+            out_dir: Some(dir.train_dir(k)),
+            progress: cfg.progress,
+        };
+        let outcome = sac::adn::train(scenario.clone(), penalty.clone(), &cfg.sac, &train_cfg)?;
+        let train_seconds = started.elapsed().as_secs_f64();
+
+        let test = sac::adn::test_day(&outcome.agent, scenario.clone(), penalty.clone(), scenario.test_day())?;
+        let validation_days: Vec<DayMetrics> = if cfg.validate {
+            scenario
+                .validation_days()
+                .iter()
+                .map(|d| sac::adn::test_day(&outcome.agent, scenario.clone(), penalty.clone(), *d))
+                .collect::<Result<_, _>>()?
+        } else {
+            Vec::new()
+        };
+        let violations = test.voltage_violations + test.branch_violations;
+        let label = if violations <= cfg.violation_threshold { Label::Good } else { Label::Bad };
+        let rec = RoundRecord {
+            rl2_version: crate::VERSION.to_string(),
+            scenario: scenario.name.clone(),
+            seed: cfg.seed,
+            round: k,
+            designer: designer.label(),
+            design_attempts: attempt,
+            design: design.clone(),
+            label: label_text(label).to_string(),
+            violation_threshold: cfg.violation_threshold,
+            episodes: cfg.episodes,
+            converged_reward: outcome.converged_reward,
+            train_seconds,
+            validation: ValidationSummary::from_days(&validation_days, cfg.violation_threshold),
+            test: test.clone(),
+        };
+        say(
+            cfg,
+            &format!(
+                "round {k}/{}: cost {:.3} k, VVR {:.2e}, violations {} (V) + {} (branch) → {}",
+                cfg.rounds, test.cost_k, test.vvr_mean, test.voltage_violations, test.branch_violations, rec.label
+            ),
+        );
+        write_json(
+            &dir.test(k),
+            &TestRecord {
+                rl2_version: crate::VERSION.to_string(),
+                scenario: scenario.name.clone(),
+                seed: cfg.seed,
+                round: k,
+                design: design.clone(),
+                typical_day: test,
+                validation_days,
+            },
+        )?;
+
+        let feedback = feedback_of(&rec);
+        let reinforcement = prompts.reinforcement(&feedback);
+        dialogue.push(Message {
+            role: Role::User,
+            content: reinforcement.clone(),
+        });
+        lines.push(DialogueLine {
+            round: k,
+            attempt,
+            role: Role::User,
+            content: reinforcement,
+        });
+        write_dialogue(&dir, &lines)?;
+        write_json(&dir.round_record(k), &rec)?;
+        history.push(feedback);
+        rounds.push(rec);
+        write_summary(&dir, &scenario, designer.label().as_str(), &rounds, &limits)?;
+        if cfg.stop_after_round == Some(k) && k < cfg.rounds {
+            return Err(RefineError::Stopped { after_round: k });
+        }
+    }
+    write_summary(&dir, &scenario, designer.label().as_str(), &rounds, &limits)?;
+    if cfg.progress {
+        eprint!("{}", summary_table(&rounds));
+    }
+    Ok(RunOutcome {
+        dir: cfg.out_dir.clone(),
+        best_round: best_round(&rounds).map(|r| r.round),
+        rounds,
+    })
+}
+
+fn label_text(l: Label) -> &'static str {
+    match l {
+        Label::Good => "good",
+        Label::Bad => "bad",
+    }
+}
+
+fn run_record(cfg: &RunConfig, scenario: &Scenario, designer: &dyn Designer) -> RunRecord {
+    RunRecord {
+        rl2_version: crate::VERSION.to_string(),
+        command: cfg.command.clone(),
+        case_dir: cfg.case_dir.display().to_string(),
+        scenario: scenario.name.clone(),
+        seed: cfg.seed,
+        rounds: cfg.rounds,
+        episodes: cfg.episodes,
+        violation_threshold: cfg.violation_threshold,
+        max_design_attempts: cfg.max_design_attempts,
+        designer: designer.label(),
+        model: designer.model(),
+        request: cfg.request.clone(),
+        prompts: cfg
+            .prompts_dir
+            .as_ref()
+            .map_or("built-in".to_string(), |d| d.display().to_string()),
+        sac: serde_json::to_value(&cfg.sac).unwrap_or(serde_json::Value::Null),
+    }
+}
+
+/// A new run writes run.json; a resumed one checks that it continues the same experiment.
+fn start_or_resume(cfg: &RunConfig, dir: &RunDir, record: &RunRecord) -> Result<(), RefineError> {
+    let exists = dir.run_json().is_file();
+    match (exists, cfg.resume) {
+        (false, false) => write_json(&dir.run_json(), record),
+        (false, true) => Err(RefineError::Resume(format!(
+            "{} has no run.json",
+            dir.root.display()
+        ))),
+        (true, false) => Err(RefineError::Resume(format!(
+            "{} already holds a run; pass --resume to continue it or choose another --out",
+            dir.root.display()
+        ))),
+        (true, true) => {
+            let old: RunRecord = read_json(&dir.run_json())?;
+            let same = old.scenario == record.scenario
+                && old.seed == record.seed
+                && old.episodes == record.episodes
+                && old.designer == record.designer
+                && old.violation_threshold == record.violation_threshold;
+            if same {
+                Ok(())
+            } else {
+                Err(RefineError::Resume(format!(
+                    "{} was run with scenario {}, seed {}, {} episodes, designer {}, threshold {}; \
+                     this command asks for {}, {}, {}, {}, {}",
+                    dir.run_json().display(),
+                    old.scenario,
+                    old.seed,
+                    old.episodes,
+                    old.designer,
+                    old.violation_threshold,
+                    record.scenario,
+                    record.seed,
+                    record.episodes,
+                    record.designer,
+                    record.violation_threshold
+                )))
+            }
+        }
+    }
+}
+
+/// The dialogue lines of the rounds before `first` (lines of an unfinished round are
+/// dropped: that round is redone).
+fn read_dialogue(dir: &RunDir, first: usize) -> Result<Vec<DialogueLine>, RefineError> {
+    let path = dir.dialogue();
+    if !path.is_file() {
+        return Ok(Vec::new());
+    }
+    let text = std::fs::read_to_string(&path).map_err(|source| RefineError::Io {
+        path: path.clone(),
+        source,
+    })?;
+    let mut lines = Vec::new();
+    for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let l: DialogueLine = serde_json::from_str(line).map_err(|e| RefineError::Json {
+            path: path.clone(),
+            message: format!("line {}: {e}", n + 1),
+        })?;
+        if l.round < first {
+            lines.push(l);
+        }
+    }
+    Ok(lines)
+}
+
+fn write_dialogue(dir: &RunDir, lines: &[DialogueLine]) -> Result<(), RefineError> {
+    let mut text = String::new();
+    for l in lines {
+        let json = serde_json::to_string(l).map_err(|e| RefineError::Json {
+            path: dir.dialogue(),
+            message: e.to_string(),
+        })?;
+        text.push_str(&json);
+        text.push('\n');
+    }
+    write_atomic(&dir.dialogue(), text.as_bytes())
+}
+
+fn feedback_of(r: &RoundRecord) -> RoundFeedback {
+    RoundFeedback {
+        round: r.round,
+        design: r.design.clone(),
+        label: if r.is_good() { Label::Good } else { Label::Bad },
+        threshold: r.violation_threshold,
+        converged_reward: r.converged_reward,
+        test: llm::TestFigures {
+            cost_k: r.test.cost_k,
+            vvr_mean: r.test.vvr_mean,
+            bvr_mean: r.test.bvr_mean,
+            voltage_violations: r.test.voltage_violations,
+            branch_violations: r.test.branch_violations,
+        },
+    }
+}
+
+/// The facts of the scenario that the system prompt states (SP-2, SP-3).
+pub fn scenario_facts(s: &Scenario) -> llm::ScenarioFacts {
+    let mut devices = String::new();
+    for d in s.dgs() {
+        devices.push_str(&format!(
+            "- diesel generator at bus {}: P {}–{} MW, Q {}–{} MVAr, ramp ±{} MW per step, {} per kWh\n",
+            d.bus_id, d.p_min_mw, d.p_max_mw, d.q_min_mvar, d.q_max_mvar, d.ramp_mw_per_step, d.cost_per_kwh
+        ));
+    }
+    for p in s.pvs() {
+        devices.push_str(&format!(
+            "- PV inverter at bus {}: {} MVA, active power as available, reactive power controllable within the inverter circle\n",
+            p.bus_id, p.s_max_mva
+        ));
+    }
+    for b in s.batteries() {
+        devices.push_str(&format!(
+            "- battery at bus {}: P {}–{} MW (positive = discharge), {} MWh, SOC {}–{}, efficiency {}\n",
+            b.bus_id, b.p_min_mw, b.p_max_mw, b.energy_mwh, b.soc_min_frac, b.soc_max_frac, b.efficiency
+        ));
+    }
+    let limits = s.limits();
+    llm::ScenarioFacts {
+        feeder: s.name.clone(),
+        n_buses: s.network.n_buses(),
+        n_branches: s.network.branches.iter().filter(|b| b.in_service).count(),
+        devices: devices.trim_end().to_string(),
+        v_min_pu: limits.v_min_pu,
+        v_max_pu: limits.v_max_pu,
+        s_max_mva: limits.s_max_mva,
+        dt_h: s.dt_h,
+        steps: s.steps,
+        beta_r: s.beta_r,
+    }
+}
+
+fn write_summary(
+    dir: &RunDir,
+    scenario: &Scenario,
+    designer: &str,
+    rounds: &[RoundRecord],
+    limits: &crate::penalty::Limits,
+) -> Result<(), RefineError> {
+    let md = summary_markdown(&format!("RL2 run on {}", scenario.name), designer, rounds);
+    write_atomic(&dir.summary_md(), md.as_bytes())?;
+    let svg = super::figures::penalty_figure(rounds, limits)?;
+    write_atomic(&dir.penalties_svg(), svg.as_bytes())
+}

@@ -1,0 +1,129 @@
+//! SAC on the energy-management environment: the adapter from `env::AdnEnv` (f64,
+//! physical) to the learner's `Environment` (f32), the training entry point and the
+//! deterministic test on a named day.
+
+use std::sync::Arc;
+
+use rand::rngs::StdRng;
+
+use crate::env::{AdnEnv, Day, DayChoice, DayMetrics, SafetyPenalty, Scenario};
+
+use super::{Environment, SacAgent, SacConfig, SacError, StepOutcome, TrainConfig, TrainOutcome};
+
+/// `AdnEnv` seen by the learner: training episodes are random training days with the
+/// scenario's load noise; the reward is the final reward r' of eq. (24).
+pub struct AdnTask {
+    env: AdnEnv,
+    action: Vec<f64>,
+    voltage_penalty_sum: f64,
+    branch_penalty_sum: f64,
+    reward_sum: f64,
+}
+
+impl AdnTask {
+    pub fn new(env: AdnEnv) -> Self {
+        AdnTask {
+            env,
+            action: vec![0.0; AdnEnv::ACTION_DIM],
+            voltage_penalty_sum: 0.0,
+            branch_penalty_sum: 0.0,
+            reward_sum: 0.0,
+        }
+    }
+    pub fn env(&self) -> &AdnEnv {
+        &self.env
+    }
+}
+
+fn copy_obs(src: &[f64], dst: &mut [f32]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d = *s as f32;
+    }
+}
+
+impl Environment for AdnTask {
+    fn observation_dim(&self) -> usize {
+        self.env.observation_dim()
+    }
+    fn action_dim(&self) -> usize {
+        AdnEnv::ACTION_DIM
+    }
+    fn reset(&mut self, rng: &mut StdRng, obs: &mut [f32]) {
+        self.voltage_penalty_sum = 0.0;
+        self.branch_penalty_sum = 0.0;
+        self.reward_sum = 0.0;
+        let o = self.env.reset(DayChoice::Training, rng);
+        copy_obs(o, obs);
+    }
+    fn step(&mut self, action: &[f32], next_obs: &mut [f32]) -> StepOutcome {
+        for (a, x) in self.action.iter_mut().zip(action) {
+            *a = f64::from(*x);
+        }
+        let r = self.env.step(&self.action);
+        let outcome = StepOutcome {
+            reward: r.final_reward,
+            terminated: r.terminated,
+            truncated: r.truncated,
+        };
+        self.voltage_penalty_sum += r.voltage_penalty;
+        self.branch_penalty_sum += r.branch_penalty;
+        self.reward_sum += r.reward;
+        copy_obs(self.env.observation(), next_obs);
+        outcome
+    }
+    fn episode_summary(&self) -> Vec<(&'static str, f64)> {
+        let m = self.env.day_metrics();
+        vec![
+            ("cost_k", m.cost_k),
+            ("reward_r", self.reward_sum),
+            ("voltage_penalty", self.voltage_penalty_sum),
+            ("branch_penalty", self.branch_penalty_sum),
+            ("vvr", m.vvr_mean),
+            ("bvr", m.bvr_mean),
+            ("voltage_violations", f64::from(m.voltage_violations)),
+            ("branch_violations", f64::from(m.branch_violations)),
+            ("pf_failures", f64::from(m.pf_failures)),
+        ]
+    }
+}
+
+/// Trains SAC on `scenario` with `penalty` (eq. 24's penalty terms).
+pub fn train(
+    scenario: Arc<Scenario>,
+    penalty: Arc<dyn SafetyPenalty>,
+    sac: &SacConfig,
+    cfg: &TrainConfig,
+) -> Result<TrainOutcome, SacError> {
+    let env = AdnEnv::new(scenario, penalty).map_err(|e| SacError::Environment(e.to_string()))?;
+    let mut task = AdnTask::new(env);
+    super::train(&mut task, sac, cfg)
+}
+
+/// Runs the deterministic policy (tanh of the mean) through `day` and returns the day's
+/// metrics (an episode that ends early on a power-flow failure counts as such).
+pub fn test_day(
+    agent: &SacAgent,
+    scenario: Arc<Scenario>,
+    penalty: Arc<dyn SafetyPenalty>,
+    day: Day,
+) -> Result<DayMetrics, SacError> {
+    let mut env = AdnEnv::new(scenario, penalty).map_err(|e| SacError::Environment(e.to_string()))?;
+    let mut rng = <StdRng as rand::SeedableRng>::seed_from_u64(0);
+    let mut obs = vec![0f32; env.observation_dim()];
+    let mut act32 = vec![0f32; AdnEnv::ACTION_DIM];
+    let mut act = vec![0f64; AdnEnv::ACTION_DIM];
+    copy_obs(env.reset(DayChoice::Named(day), &mut rng), &mut obs);
+    loop {
+        agent.act_deterministic(&obs, &mut act32);
+        for (a, x) in act.iter_mut().zip(&act32) {
+            *a = f64::from(*x);
+        }
+        let r = env.step(&act);
+        let done = r.terminated || r.truncated;
+        copy_obs(env.observation(), &mut obs);
+        if done {
+            break;
+        }
+    }
+    Ok(env.day_metrics())
+}
