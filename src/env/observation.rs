@@ -1,0 +1,127 @@
+//! The state vector of eq. (21), plus the time of day and the current price (which make
+//! the tariff Markov), normalised by fixed factors to roughly unit scale.
+//!
+//! The observation before step t (what the policy sees when it chooses the step-t action):
+//!
+//! | block | entries | value / factor |
+//! | --- | --- | --- |
+//! | `p_load_bus{n}` | every bus, case order | P_L,i at step t / `max_i P_base,i` |
+//! | `q_load_bus{n}` | every bus | Q_L,i at step t / `max_i |Q_base,i|` |
+//! | `vm_bus{n}` | every bus | (V_i − V_mid) / V_half, V from the last power flow; the band [V_min, V_max] maps to [−1, 1] |
+//! | `dg{k}_p_bus{n}` | each DG | P applied at step t−1 / P_max |
+//! | `dg{k}_q_bus{n}` | each DG | Q applied at step t−1 / max(|Q_min|, |Q_max|) |
+//! | `pv{k}_p_bus{n}` | each PV | P_av at step t / S_max |
+//! | `pv{k}_q_bus{n}` | each PV | Q applied at step t−1 / S_max |
+//! | `bess{k}_p_bus{n}` | each BESS | P applied at step t−1 / max(|P_min|, |P_max|) |
+//! | `bess{k}_soc_bus{n}` | each BESS | SOC before step t (a fraction already) |
+//! | `time_of_day` | 1 | t / T (0 at 00:00; 1 after the last step) |
+//! | `price_buy` | 1 | ρ_buy at step t / max of the day's ρ_buy |
+//!
+//! Before the first step, "applied at t−1" means the initial state (DG at `p_initial_mw`,
+//! everything else at 0) and V comes from a power flow of the step-0 loads in that state.
+//! After the last step the loads and price of the last step are repeated.
+//! A zero factor (no loads, zero rating) is replaced by 1 so that nothing divides by 0.
+
+use super::scenario::Scenario;
+
+fn nonzero(x: f64) -> f64 {
+    if x > 0.0 && x.is_finite() {
+        x
+    } else {
+        1.0
+    }
+}
+
+/// Where each quantity sits in the observation, and its normalisation factor.
+#[derive(Clone, Debug)]
+pub(crate) struct ObservationLayout {
+    n_bus: usize,
+    p_scale_mw: f64,
+    q_scale_mvar: f64,
+    v_mid_pu: f64,
+    v_half_pu: f64,
+    dg_p_scale: Vec<f64>,
+    dg_q_scale: Vec<f64>,
+    pv_scale: Vec<f64>,
+    bess_scale: Vec<f64>,
+    price_scale: f64,
+}
+
+/// The physical quantities an observation is built from.
+pub(crate) struct ObsInputs<'a> {
+    pub pd_mw: &'a [f64],
+    pub qd_mvar: &'a [f64],
+    pub vm_pu: &'a [f64],
+    pub dg_p_mw: &'a [f64],
+    pub dg_q_mvar: &'a [f64],
+    pub pv_p_mw: &'a [f64],
+    pub pv_q_mvar: &'a [f64],
+    pub bess_p_mw: &'a [f64],
+    pub soc_frac: &'a [f64],
+    pub time_frac: f64,
+    pub buy_per_kwh: f64,
+}
+
+impl ObservationLayout {
+    pub fn new(s: &Scenario) -> ObservationLayout {
+        let buses = &s.network.buses;
+        let dev = &s.devices;
+        ObservationLayout {
+            n_bus: buses.len(),
+            p_scale_mw: nonzero(buses.iter().map(|b| b.pd_mw.abs()).fold(0.0, f64::max)),
+            q_scale_mvar: nonzero(buses.iter().map(|b| b.qd_mvar.abs()).fold(0.0, f64::max)),
+            v_mid_pu: 0.5 * (s.v_min_pu + s.v_max_pu),
+            v_half_pu: nonzero(0.5 * (s.v_max_pu - s.v_min_pu)),
+            dg_p_scale: dev.dgs.iter().map(|d| nonzero(d.p_max_mw)).collect(),
+            dg_q_scale: dev.dgs.iter().map(|d| nonzero(d.q_min_mvar.abs().max(d.q_max_mvar.abs()))).collect(),
+            pv_scale: dev.pvs.iter().map(|p| nonzero(p.s_max_mva)).collect(),
+            bess_scale: dev.batteries.iter().map(|b| nonzero(b.p_min_mw.abs().max(b.p_max_mw.abs()))).collect(),
+            price_scale: nonzero(s.buy_price_per_kwh.iter().copied().fold(0.0, f64::max)),
+        }
+    }
+
+    pub fn dim(&self) -> usize {
+        3 * self.n_bus + 2 * self.dg_p_scale.len() + 2 * self.pv_scale.len() + 2 * self.bess_scale.len() + 2
+    }
+
+    pub fn names(s: &Scenario) -> Vec<String> {
+        let mut names = Vec::new();
+        for prefix in ["p_load", "q_load", "vm"] {
+            names.extend(s.network.buses.iter().map(|b| format!("{prefix}_bus{}", b.id.0)));
+        }
+        let dev = &s.devices;
+        for q in ["p", "q"] {
+            names.extend(dev.dgs.iter().enumerate().map(|(k, d)| format!("dg{}_{q}_bus{}", k + 1, d.bus_id.0)));
+        }
+        for q in ["p", "q"] {
+            names.extend(dev.pvs.iter().enumerate().map(|(k, p)| format!("pv{}_{q}_bus{}", k + 1, p.bus_id.0)));
+        }
+        for q in ["p", "soc"] {
+            names.extend(dev.batteries.iter().enumerate().map(|(k, b)| format!("bess{}_{q}_bus{}", k + 1, b.bus_id.0)));
+        }
+        names.push("time_of_day".into());
+        names.push("price_buy".into());
+        names
+    }
+
+    /// Writes the observation into `out` (length [`dim`](Self::dim)). Non-finite inputs
+    /// are written as 0, so the observation is never NaN.
+    pub fn fill(&self, x: &ObsInputs<'_>, out: &mut [f64]) {
+        let mut k = 0;
+        let mut put = |v: f64| {
+            out[k] = if v.is_finite() { v } else { 0.0 };
+            k += 1;
+        };
+        x.pd_mw.iter().for_each(|p| put(p / self.p_scale_mw));
+        x.qd_mvar.iter().for_each(|q| put(q / self.q_scale_mvar));
+        x.vm_pu.iter().for_each(|v| put((v - self.v_mid_pu) / self.v_half_pu));
+        x.dg_p_mw.iter().zip(&self.dg_p_scale).for_each(|(p, s)| put(p / s));
+        x.dg_q_mvar.iter().zip(&self.dg_q_scale).for_each(|(q, s)| put(q / s));
+        x.pv_p_mw.iter().zip(&self.pv_scale).for_each(|(p, s)| put(p / s));
+        x.pv_q_mvar.iter().zip(&self.pv_scale).for_each(|(q, s)| put(q / s));
+        x.bess_p_mw.iter().zip(&self.bess_scale).for_each(|(p, s)| put(p / s));
+        x.soc_frac.iter().for_each(|&s| put(s));
+        put(x.time_frac);
+        put(x.buy_per_kwh / self.price_scale);
+    }
+}

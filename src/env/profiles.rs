@@ -1,0 +1,232 @@
+//! Reader of the SimBench profile file (`cases/profiles/simbench-mv-profiles-2016.csv`).
+//!
+//! Format: a header `time,<col>,<col>,...`, then one row per interval of one calendar
+//! year, `time` being the interval's start in ISO 8601 local time (`2016-01-01T00:15`).
+//! The reader checks what a silently shifted profile would hide:
+//! - every row has as many fields as the header;
+//! - the first row is January 1, 00:00, and each row is exactly one step after the
+//!   previous one (no gaps, no duplicated hour at a daylight-saving change);
+//! - the rows cover the whole year: 366 · 96 = 35,136 rows for 2016 at 15 min;
+//! - every value of a requested column is a finite number.
+//!
+//! Only the requested columns are kept. Errors give the line (header = line 1).
+
+use std::path::Path;
+
+use super::days::{days_in_year, Day};
+use super::error::EnvError;
+
+/// The requested columns of a profile file, one value per step of the year.
+#[derive(Clone, Debug)]
+pub struct ProfileTable {
+    /// The day of the first row (January 1 of the file's year).
+    pub first_day: Day,
+    /// Whole days covered (366 for 2016).
+    pub n_days: usize,
+    /// Rows per day (96 at 15 min).
+    pub steps_per_day: usize,
+    columns: Vec<(String, Vec<f64>)>,
+}
+
+impl ProfileTable {
+    /// The values of a column that was requested when reading, one per row.
+    pub fn column(&self, name: &str) -> Option<&[f64]> {
+        self.columns.iter().find(|(n, _)| n == name).map(|(_, v)| v.as_slice())
+    }
+}
+
+/// A column to read, with the scenario field that asked for it (named in the error when
+/// the column does not exist).
+pub struct ColumnRequest<'a> {
+    pub field: &'a str,
+    pub column: &'a str,
+}
+
+/// Reads a profile file at `steps_per_day` rows per day. `scenario_path` is the file whose
+/// field requested each column (for the missing-column error).
+pub fn read_profiles(
+    path: &Path,
+    scenario_path: &Path,
+    requests: &[ColumnRequest<'_>],
+    steps_per_day: usize,
+) -> Result<ProfileTable, EnvError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|source| EnvError::Io { path: path.to_path_buf(), source })?;
+    parse_profiles(&text, path, scenario_path, requests, steps_per_day)
+}
+
+/// As [`read_profiles`], on text already in memory (`path` is used in messages only).
+pub fn parse_profiles(
+    text: &str,
+    path: &Path,
+    scenario_path: &Path,
+    requests: &[ColumnRequest<'_>],
+    steps_per_day: usize,
+) -> Result<ProfileTable, EnvError> {
+    let err = |line: usize, message: String| EnvError::Profile { path: path.to_path_buf(), line, message };
+    if steps_per_day == 0 || 1440 % steps_per_day != 0 {
+        return Err(err(1, format!("{steps_per_day} steps per day do not divide a day into whole minutes")));
+    }
+    let step_min = (1440 / steps_per_day) as u32;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
+    if header.first() != Some(&"time") {
+        return Err(err(1, "the header must start with the column `time`".into()));
+    }
+    let mut wanted: Vec<(usize, Vec<f64>)> = Vec::with_capacity(requests.len());
+    for r in requests {
+        let Some(col) = header.iter().position(|h| *h == r.column) else {
+            return Err(EnvError::field(
+                scenario_path,
+                r.field,
+                format!("profile column `{}` is not in {} (columns: {})", r.column, path.display(), header[1..].join(", ")),
+            ));
+        };
+        wanted.push((col, Vec::with_capacity(366 * steps_per_day)));
+    }
+
+    let mut first_day: Option<Day> = None;
+    let mut n_rows = 0usize;
+    for (k, row) in lines.enumerate() {
+        let line = k + 2;
+        if row.trim().is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = row.split(',').collect();
+        if fields.len() != header.len() {
+            return Err(err(line, format!("{} fields, the header has {}", fields.len(), header.len())));
+        }
+        let (day, minute) = parse_time(fields[0].trim())
+            .ok_or_else(|| err(line, format!("time `{}` is not YYYY-MM-DDTHH:MM", fields[0])))?;
+        let start = *first_day.get_or_insert(day);
+        if n_rows == 0 && (minute != 0 || day.ymd().1 != 1 || day.ymd().2 != 1) {
+            return Err(err(line, format!("the first row must be January 1 at 00:00, found `{}`", fields[0])));
+        }
+        let expect_day = start.offset((n_rows / steps_per_day) as i32);
+        let expect_min = (n_rows % steps_per_day) as u32 * step_min;
+        if day != expect_day || minute != expect_min {
+            return Err(err(
+                line,
+                format!(
+                    "time `{}` out of sequence: expected {expect_day}T{:02}:{:02} ({step_min}-minute steps)",
+                    fields[0],
+                    expect_min / 60,
+                    expect_min % 60
+                ),
+            ));
+        }
+        for ((col, values), r) in wanted.iter_mut().zip(requests) {
+            let cell = fields[*col].trim();
+            match cell.parse::<f64>() {
+                Ok(v) if v.is_finite() => values.push(v),
+                _ => return Err(err(line, format!("column `{}`: `{cell}` is not a finite number", r.column))),
+            }
+        }
+        n_rows += 1;
+    }
+    let Some(first_day) = first_day else {
+        return Err(err(2, "the file has no data rows".into()));
+    };
+    let year = first_day.ymd().0;
+    let expected_rows = days_in_year(year) * steps_per_day;
+    if n_rows != expected_rows {
+        return Err(err(
+            n_rows + 1,
+            format!("{n_rows} data rows, expected {expected_rows} (the whole year {year} at {step_min} min)"),
+        ));
+    }
+    let columns = requests.iter().map(|r| r.column.to_string()).zip(wanted.into_iter().map(|(_, v)| v)).collect();
+    Ok(ProfileTable { first_day, n_days: days_in_year(year), steps_per_day, columns })
+}
+
+/// `YYYY-MM-DDTHH:MM` (optionally `:00` seconds) → (day, minute of day).
+fn parse_time(s: &str) -> Option<(Day, u32)> {
+    let (date, time) = s.split_once('T')?;
+    let day = Day::parse(date).ok()?;
+    let mut parts = time.split(':');
+    let h: u32 = parts.next()?.parse().ok()?;
+    let m: u32 = parts.next()?.parse().ok()?;
+    if let Some(sec) = parts.next() {
+        if sec != "00" || parts.next().is_some() {
+            return None;
+        }
+    }
+    (h < 24 && m < 60).then_some((day, h * 60 + m))
+}
+
+/// Divides every value by the column's maximum (the spec's "x(t) / max over 2016").
+pub(crate) fn normalise_by_max(values: &[f64]) -> Option<Vec<f64>> {
+    let max = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    (max > 0.0).then(|| values.iter().map(|v| v / max).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A tiny "year" file at 4 steps per day (6-hour steps) for a given year.
+    fn year_file(year: i32, steps: usize) -> String {
+        let mut s = String::from("time,load,PV1\n");
+        let jan1 = Day::from_ymd(year, 1, 1).unwrap();
+        for d in 0..days_in_year(year) {
+            for k in 0..steps {
+                let min = k * 1440 / steps;
+                s += &format!("{}T{:02}:{:02},{},{}\n", jan1.offset(d as i32), min / 60, min % 60, d + 1, k);
+            }
+        }
+        s
+    }
+
+    fn req<'a>(cols: &'a [&'a str]) -> Vec<ColumnRequest<'a>> {
+        cols.iter().map(|c| ColumnRequest { field: "profiles.load_column", column: c }).collect()
+    }
+
+    fn parse(text: &str, cols: &[&str]) -> Result<ProfileTable, EnvError> {
+        parse_profiles(text, Path::new("p.csv"), Path::new("s.json"), &req(cols), 4)
+    }
+
+    #[test]
+    fn reads_a_whole_year() {
+        let t = parse(&year_file(2016, 4), &["PV1", "load"]).unwrap();
+        assert_eq!(t.n_days, 366);
+        assert_eq!(t.column("load").unwrap().len(), 366 * 4);
+        assert_eq!(t.column("load").unwrap()[4 * 34], 35.0); // Feb 4 = day 35
+        assert_eq!(t.column("PV1").unwrap()[3], 3.0);
+        assert!(t.column("nope").is_none());
+    }
+
+    #[test]
+    fn names_the_malformed_line() {
+        let good = year_file(2016, 4);
+        let mut lines: Vec<String> = good.lines().map(String::from).collect();
+        lines[10] = "2016-01-03T12:00,1.0".into(); // too few fields
+        let e = parse(&lines.join("\n"), &["load"]).unwrap_err().to_string();
+        assert!(e.contains("line 11") && e.contains("2 fields"), "{e}");
+
+        let mut lines: Vec<String> = good.lines().map(String::from).collect();
+        lines[10] = lines[10].replace(",3,", ",x,");
+        let e = parse(&lines.join("\n"), &["load"]).unwrap_err().to_string();
+        assert!(e.contains("line 11") && e.contains("`x` is not a finite number"), "{e}");
+
+        let mut lines: Vec<String> = good.lines().map(String::from).collect();
+        lines.remove(20); // a gap in the time stamps
+        let e = parse(&lines.join("\n"), &["load"]).unwrap_err().to_string();
+        assert!(e.contains("line 21") && e.contains("out of sequence"), "{e}");
+
+        let short: String = good.lines().take(100).collect::<Vec<_>>().join("\n");
+        let e = parse(&short, &["load"]).unwrap_err().to_string();
+        assert!(e.contains("99 data rows, expected 1464"), "{e}");
+    }
+
+    #[test]
+    fn missing_column_names_the_scenario_field() {
+        let e = parse(&year_file(2016, 4), &["PV9"]).unwrap_err().to_string();
+        assert!(e.contains("s.json") && e.contains("profiles.load_column") && e.contains("PV9"), "{e}");
+    }
+
+    #[test]
+    fn normalises_by_the_maximum() {
+        assert_eq!(normalise_by_max(&[1.0, 4.0, 2.0]).unwrap(), vec![0.25, 1.0, 0.5]);
+        assert!(normalise_by_max(&[0.0, 0.0]).is_none());
+    }
+}
