@@ -1,10 +1,110 @@
-//! `rl2 simulate` (placeholder until its issue lands).
+//! `rl2 simulate`: one day of the energy-management environment under a fixed policy.
+//!
+//! Prints the day's summary (cost, VVR, BVR, violation times, min/max V), or with
+//! `--json` the summary as one JSON object; `--csv FILE` writes the per-step trace.
+//! Penalties do not enter here (the final reward is β_r·r): the figures are physical.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use super::CliError;
+use crate::env::{
+    run_day, write_trace_csv, AdnEnv, ConstantPolicy, DayMetrics, IdlePolicy, NoPenalty, Policy, RulePolicy,
+    Scenario,
+};
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Scenario directory (holding scenario.json), e.g. cases/ieee33.
+    #[arg(long)]
+    pub case: PathBuf,
+    /// Day to run, YYYY-MM-DD (default: the scenario's test day).
+    #[arg(long)]
+    pub day: Option<String>,
+    /// `idle`, `rule`, or `constant:X` (every action component X in [-1, 1]).
+    #[arg(long, default_value = "idle")]
+    pub policy: String,
+    /// Write the per-step trace (set-points, P0, cost, VVR, BVR, min/max V, SOC) here.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
 
-pub fn run(_args: &Args) -> Result<(), CliError> {
-    Err(CliError::Usage("`rl2 simulate` is not built yet".into()))
+/// A policy from its command-line name.
+pub fn parse_policy(spec: &str) -> Result<Box<dyn Policy>, CliError> {
+    match spec {
+        "idle" => Ok(Box::new(IdlePolicy)),
+        "rule" => Ok(Box::new(RulePolicy::new())),
+        _ => match spec.strip_prefix("constant:").map(str::parse::<f64>) {
+            Some(Ok(x)) if (-1.0..=1.0).contains(&x) => Ok(Box::new(ConstantPolicy(x))),
+            _ => Err(CliError::Usage(format!(
+                "unknown policy `{spec}`: use idle, rule or constant:X with X in [-1, 1]"
+            ))),
+        },
+    }
+}
+
+pub fn run(args: &Args) -> Result<(), CliError> {
+    let mut policy = parse_policy(&args.policy)?;
+    let scenario = Arc::new(Scenario::load(&args.case)?);
+    let day = match &args.day {
+        Some(d) => scenario.day(d)?,
+        None => scenario.test_day(),
+    };
+    let mut env = AdnEnv::new(Arc::clone(&scenario), Arc::new(NoPenalty))?;
+    let (m, rows) = run_day(&mut env, policy.as_mut(), day)?;
+    if let Some(path) = &args.csv {
+        write_atomically(path, |w| write_trace_csv(w, &scenario, &rows))?;
+    }
+    if args.json {
+        let mut v = serde_json::to_value(&m)?;
+        if let Some(obj) = v.as_object_mut() {
+            obj.insert("policy".into(), args.policy.clone().into());
+            obj.insert("scenario".into(), scenario.name.clone().into());
+        }
+        println!("{v}");
+    } else {
+        print_summary(&scenario, &args.policy, &m);
+    }
+    Ok(())
+}
+
+fn hhmm(scenario: &Scenario, step: usize) -> String {
+    let minute = (step as f64 * scenario.dt_h * 60.0).round() as usize;
+    format!("{:02}:{:02}", minute / 60, minute % 60)
+}
+
+fn print_summary(s: &Scenario, policy: &str, m: &DayMetrics) {
+    println!("{} {} policy {policy}: {} steps", s.name, m.day, m.steps);
+    println!("  cost                {:.4} k", m.cost_k);
+    println!("  VVR mean            {:.5}  ({} bus-steps outside [{}, {}] pu)", m.vvr_mean, m.voltage_violations, s.v_min_pu, s.v_max_pu);
+    println!("  BVR mean            {:.5}  ({} branch-steps above {} MVA)", m.bvr_mean, m.branch_violations, s.s_max_mva);
+    println!("  min V               {:.5} pu at bus {}, step {} ({})", m.min_vm_pu, m.min_vm_bus, m.min_vm_step, hhmm(s, m.min_vm_step));
+    println!("  max V               {:.5} pu at bus {}, step {} ({})", m.max_vm_pu, m.max_vm_bus, m.max_vm_step, hhmm(s, m.max_vm_step));
+    if m.pf_failures > 0 {
+        println!("  power flow FAILED at step {}: the day ended early", m.steps.saturating_sub(1));
+    }
+}
+
+/// Writes `path.tmp`, then renames it over `path`.
+fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&mut dyn std::io::Write) -> std::io::Result<()>,
+) -> Result<(), CliError> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    let io = |e: std::io::Error| {
+        CliError::from(std::io::Error::new(e.kind(), format!("cannot write {}: {e}", path.display())))
+    };
+    {
+        let file = std::fs::File::create(&tmp).map_err(io)?;
+        let mut w = std::io::BufWriter::new(file);
+        write(&mut w).map_err(io)?;
+        std::io::Write::flush(&mut w).map_err(io)?;
+    }
+    std::fs::rename(&tmp, path).map_err(io)?;
+    Ok(())
 }

@@ -15,6 +15,9 @@ pub struct Day {
 }
 
 impl Day {
+    /// 1970-01-01.
+    pub const EPOCH: Day = Day { days_since_epoch: 0 };
+
     /// The day of a civil date, or `None` if the month or day is out of range.
     pub fn from_ymd(year: i32, month: u32, day: u32) -> Option<Day> {
         if !(1..=12).contains(&month) || day == 0 || day > days_in_month(year, month) {

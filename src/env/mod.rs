@@ -49,5 +49,6 @@ pub use metrics::DayMetrics;
 pub use policy::{run_day, ConstantPolicy, IdlePolicy, Policy, RulePolicy};
 pub use safety::{FnPenalty, NoPenalty, SafetyPenalty};
 pub use scenario::{DayProfile, LoadNoise, Scenario};
+pub use profiles::Clock;
 pub use scenario_file::Scaling;
 pub use trace::{write_trace_csv, TraceRow};

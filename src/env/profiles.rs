@@ -5,11 +5,23 @@
 //! The reader checks what a silently shifted profile would hide:
 //! - every row has as many fields as the header;
 //! - the first row is January 1, 00:00, and each row is exactly one step after the
-//!   previous one (no gaps, no duplicated hour at a daylight-saving change);
+//!   previous one;
 //! - the rows cover the whole year: 366 · 96 = 35,136 rows for 2016 at 15 min;
 //! - every value of a requested column is a finite number.
 //!
 //! Only the requested columns are kept. Errors give the line (header = line 1).
+//!
+//! ## Clock
+//!
+//! The SimBench file's stamps are German local time: on 2016-03-27 the labels jump from
+//! 01:45 to 03:00 and on 2016-10-30 the hour 02:00–02:45 appears twice, yet the rows are
+//! 35,136 consecutive 15-minute intervals. With [`Clock::EuSummerTime`] row k is the
+//! interval starting k·15 min after January 1, 00:00 *standard* time (CET, UTC+1), and its
+//! expected label is that time plus one hour while EU summer time is in force (from the
+//! last Sunday of March, 02:00 CET, to the last Sunday of October, 02:00 CET). A "day" of
+//! the environment is therefore 96 consecutive rows from 00:00 CET; in summer its rows are
+//! labelled 01:00 … 00:45 (next day) in the file. The tariff windows are read on the same
+//! standard-time clock. [`Clock::Fixed`] expects labels without any shift.
 
 use std::path::Path;
 
@@ -35,6 +47,40 @@ impl ProfileTable {
     }
 }
 
+/// How the time stamps of the file relate to the row index (see the module doc).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Clock {
+    /// Labels are the row's time with no daylight-saving shift.
+    Fixed,
+    /// Labels are CET/CEST local time (EU rule), rows are consecutive in CET.
+    EuSummerTime,
+}
+
+/// The last Sunday of a 31-day month (March, October).
+fn last_sunday(year: i32, month: u32) -> Day {
+    let first = Day::from_ymd(year, month, 1).unwrap_or(Day::EPOCH);
+    let last = first.offset(30);
+    // 1970-01-04 was a Sunday.
+    let weekday = last.days_since(Day::EPOCH.offset(3)).rem_euclid(7) as i32;
+    last.offset(-weekday)
+}
+
+/// The expected label (day, minute of day) of the interval starting `minute_cet` minutes
+/// after January 1, 00:00 CET of `jan1`'s year.
+fn expected_label(jan1: Day, minute_cet: i64, clock: Clock) -> (Day, u32) {
+    let mut m = minute_cet;
+    if clock == Clock::EuSummerTime {
+        let year = jan1.ymd().0;
+        let start = last_sunday(year, 3).days_since(jan1) * 1440 + 120;
+        let end = last_sunday(year, 10).days_since(jan1) * 1440 + 120;
+        if (start..end).contains(&m) {
+            m += 60;
+        }
+    }
+    (jan1.offset(m.div_euclid(1440) as i32), m.rem_euclid(1440) as u32)
+}
+
 /// A column to read, with the scenario field that asked for it (named in the error when
 /// the column does not exist).
 pub struct ColumnRequest<'a> {
@@ -49,10 +95,11 @@ pub fn read_profiles(
     scenario_path: &Path,
     requests: &[ColumnRequest<'_>],
     steps_per_day: usize,
+    clock: Clock,
 ) -> Result<ProfileTable, EnvError> {
     let text = std::fs::read_to_string(path)
         .map_err(|source| EnvError::Io { path: path.to_path_buf(), source })?;
-    parse_profiles(&text, path, scenario_path, requests, steps_per_day)
+    parse_profiles(&text, path, scenario_path, requests, steps_per_day, clock)
 }
 
 /// As [`read_profiles`], on text already in memory (`path` is used in messages only).
@@ -62,6 +109,7 @@ pub fn parse_profiles(
     scenario_path: &Path,
     requests: &[ColumnRequest<'_>],
     steps_per_day: usize,
+    clock: Clock,
 ) -> Result<ProfileTable, EnvError> {
     let err = |line: usize, message: String| EnvError::Profile { path: path.to_path_buf(), line, message };
     if steps_per_day == 0 || 1440 % steps_per_day != 0 {
@@ -102,13 +150,13 @@ pub fn parse_profiles(
         if n_rows == 0 && (minute != 0 || day.ymd().1 != 1 || day.ymd().2 != 1) {
             return Err(err(line, format!("the first row must be January 1 at 00:00, found `{}`", fields[0])));
         }
-        let expect_day = start.offset((n_rows / steps_per_day) as i32);
-        let expect_min = (n_rows % steps_per_day) as u32 * step_min;
+        let (expect_day, expect_min) = expected_label(start, n_rows as i64 * i64::from(step_min), clock);
         if day != expect_day || minute != expect_min {
+            let clock_name = if clock == Clock::EuSummerTime { ", CET/CEST labels" } else { "" };
             return Err(err(
                 line,
                 format!(
-                    "time `{}` out of sequence: expected {expect_day}T{:02}:{:02} ({step_min}-minute steps)",
+                    "time `{}` out of sequence: expected {expect_day}T{:02}:{:02} ({step_min}-minute steps{clock_name})",
                     fields[0],
                     expect_min / 60,
                     expect_min % 60
@@ -182,7 +230,7 @@ mod tests {
     }
 
     fn parse(text: &str, cols: &[&str]) -> Result<ProfileTable, EnvError> {
-        parse_profiles(text, Path::new("p.csv"), Path::new("s.json"), &req(cols), 4)
+        parse_profiles(text, Path::new("p.csv"), Path::new("s.json"), &req(cols), 4, Clock::Fixed)
     }
 
     #[test]
@@ -216,6 +264,27 @@ mod tests {
         let short: String = good.lines().take(100).collect::<Vec<_>>().join("\n");
         let e = parse(&short, &["load"]).unwrap_err().to_string();
         assert!(e.contains("99 data rows, expected 1464"), "{e}");
+    }
+
+    #[test]
+    fn eu_summer_time_labels() {
+        let jan1 = Day::from_ymd(2016, 1, 1).unwrap();
+        let at = |m: i64| {
+            let (d, min) = expected_label(jan1, m, Clock::EuSummerTime);
+            format!("{d}T{:02}:{:02}", min / 60, min % 60)
+        };
+        let mar27 = 86 * 1440;
+        assert_eq!(at(mar27 + 105), "2016-03-27T01:45");
+        assert_eq!(at(mar27 + 120), "2016-03-27T03:00"); // clocks jump forward
+        let oct30 = 303 * 1440;
+        assert_eq!(at(oct30 + 60), "2016-10-30T02:00"); // summer time, first 02:00
+        assert_eq!(at(oct30 + 105), "2016-10-30T02:45");
+        assert_eq!(at(oct30 + 120), "2016-10-30T02:00"); // back to CET: 02:00 again
+        assert_eq!(at(200 * 1440 + 23 * 60 + 30), "2016-07-20T00:30"); // summer day labels
+        assert_eq!(at(365 * 1440 + 23 * 60 + 45), "2016-12-31T23:45");
+        assert_eq!(last_sunday(2016, 3).to_string(), "2016-03-27");
+        assert_eq!(last_sunday(2016, 10).to_string(), "2016-10-30");
+        assert_eq!(last_sunday(2017, 3).to_string(), "2017-03-26");
     }
 
     #[test]

@@ -115,7 +115,7 @@ impl Scenario {
         for (k, pv) in f.pvs.iter().enumerate() {
             requests.push(ColumnRequest { field: &pv_fields[k], column: &pv.profile_column });
         }
-        let table = read_profiles(&base.join(&f.profiles.file), &path, &requests, f.steps)?;
+        let table = read_profiles(&base.join(&f.profiles.file), &path, &requests, f.steps, f.profiles.clock)?;
         let scale = |field: &str, col: &str| -> Result<Vec<f64>, EnvError> {
             let raw = table.column(col).unwrap_or(&[]);
             match f.profiles.scaling {

@@ -9,6 +9,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use super::error::EnvError;
+use super::profiles::Clock;
 
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
@@ -52,6 +53,13 @@ pub(crate) struct ProfilesFile {
     pub file: String,
     pub load_column: String,
     pub scaling: Scaling,
+    /// How the time stamps are written (default `fixed`).
+    #[serde(default = "default_clock")]
+    pub clock: Clock,
+}
+
+fn default_clock() -> Clock {
+    Clock::Fixed
 }
 
 /// How profile columns become per-unit factors.
