@@ -1,0 +1,378 @@
+//! The OpenAI-compatible chat exchange: `POST {base_url}/chat/completions` over ureq.
+//!
+//! One call of [`ChatDesigner::complete`]:
+//! - 2xx: the answer is `choices[0].message.content` (a leading `<think>…</think>` block
+//!   of a reasoning model is dropped); a body that is not that protocol, or an empty
+//!   content, is a final error.
+//! - 400/422/500 whose body names an optional field still being sent (`response_format`,
+//!   `seed`): the field is dropped for the rest of the run and the request is sent again
+//!   at once (this does not use up a retry).
+//! - 429, 5xx, a timeout or a failed connection: retried after
+//!   `retry_base_delay · 2^(n−1)` (or the server's `Retry-After` seconds), both capped at
+//!   `retry_max_delay`, at most `max_retries` times.
+//! - 401/403/404 and any other 4xx: a final error saying what to check.
+
+use std::fmt;
+use std::time::Duration;
+
+use serde_json::{json, Value};
+
+use super::chat::ChatConfig;
+use super::designer::{DesignRequest, Designer};
+use super::error::{redact, LlmError};
+use super::Message;
+
+/// A designer backed by an OpenAI-compatible chat-completions server.
+pub struct ChatDesigner {
+    config: ChatConfig,
+    agent: ureq::Agent,
+    /// `response_format` is still sent (off once a server rejected it).
+    json_mode: bool,
+    /// `seed` is still sent.
+    seed_field: bool,
+}
+
+impl fmt::Debug for ChatDesigner {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        // `ChatConfig`'s Debug redacts the key (ApiKey's Debug).
+        f.debug_struct("ChatDesigner")
+            .field("config", &self.config)
+            .field("json_mode", &self.json_mode)
+            .field("seed_field", &self.seed_field)
+            .finish_non_exhaustive()
+    }
+}
+
+/// What one attempt that may be retried ended with.
+enum Transient {
+    Status {
+        status: u16,
+        body: String,
+        retry_after: Option<Duration>,
+    },
+    Timeout,
+    Transport(String),
+}
+
+impl ChatDesigner {
+    pub fn new(config: ChatConfig) -> Self {
+        let agent: ureq::Agent = ureq::Agent::config_builder()
+            // Status codes are the protocol here: read 4xx/5xx bodies instead of erroring.
+            .http_status_as_error(false)
+            .timeout_global(Some(config.timeout))
+            .user_agent(format!("rl2/{}", crate::VERSION))
+            .build()
+            .into();
+        ChatDesigner {
+            json_mode: config.json_mode,
+            seed_field: config.seed.is_some(),
+            config,
+            agent,
+        }
+    }
+
+    pub fn config(&self) -> &ChatConfig {
+        &self.config
+    }
+
+    /// Whether `response_format` is still being sent (false after a server rejected it).
+    pub fn json_mode_active(&self) -> bool {
+        self.json_mode
+    }
+
+    fn secret(&self) -> Option<&str> {
+        self.config.api_key.as_ref().map(|k| k.secret())
+    }
+
+    fn request_body(&self, messages: &[Message]) -> String {
+        let mut body = json!({
+            "model": self.config.model,
+            "messages": messages,
+            "temperature": self.config.temperature,
+            "top_p": self.config.top_p,
+            "stream": false,
+        });
+        if let Some(n) = self.config.max_tokens {
+            body["max_tokens"] = json!(n);
+        }
+        if self.json_mode {
+            body["response_format"] = json!({"type": "json_object"});
+        }
+        if let (true, Some(seed)) = (self.seed_field, self.config.seed) {
+            body["seed"] = json!(seed);
+        }
+        body.to_string()
+    }
+
+    /// Drops the optional field a rejection body names; false if it names none still sent.
+    fn drop_rejected_field(&mut self, status: u16, body: &str) -> bool {
+        if !matches!(status, 400 | 422 | 500) {
+            return false;
+        }
+        let lower = body.to_ascii_lowercase();
+        if self.json_mode && names_field(&lower, "response_format") {
+            self.json_mode = false;
+            return true;
+        }
+        if self.seed_field && names_field(&lower, "seed") {
+            self.seed_field = false;
+            return true;
+        }
+        false
+    }
+
+    /// Sends the messages and returns the answer text.
+    pub fn complete(&mut self, messages: &[Message]) -> Result<String, LlmError> {
+        let url = self.config.endpoint();
+        let max_attempts = self.config.max_retries + 1;
+        let mut attempt = 0;
+        loop {
+            attempt += 1;
+            let outcome = match self.exchange(&url, messages)? {
+                Ok(answer) => return Ok(answer),
+                Err(None) => {
+                    // A rejected optional field was dropped: send again, no retry spent.
+                    attempt -= 1;
+                    continue;
+                }
+                Err(Some(t)) => t,
+            };
+            if attempt >= max_attempts {
+                return Err(match outcome {
+                    Transient::Status { status, body, .. } => LlmError::RetriesExhausted {
+                        url,
+                        attempts: attempt,
+                        status,
+                        body: redact(&body, self.secret()),
+                    },
+                    Transient::Timeout => LlmError::Timeout {
+                        url,
+                        attempts: attempt,
+                        timeout_s: self.config.timeout.as_secs_f64(),
+                    },
+                    Transient::Transport(detail) => LlmError::Transport {
+                        url,
+                        attempts: attempt,
+                        detail: redact(&detail, self.secret()),
+                    },
+                });
+            }
+            let retry_after = match outcome {
+                Transient::Status { retry_after, .. } => retry_after,
+                _ => None,
+            };
+            std::thread::sleep(backoff_delay(&self.config, attempt, retry_after));
+        }
+    }
+
+    /// One HTTP exchange: the answer, a final error, or (inner `Err`) something to send
+    /// again — `None` after a dropped field, `Some` for a retry with backoff.
+    #[allow(clippy::type_complexity)]
+    fn exchange(
+        &mut self,
+        url: &str,
+        messages: &[Message],
+    ) -> Result<Result<String, Option<Transient>>, LlmError> {
+        let mut req = self
+            .agent
+            .post(url)
+            .header("Content-Type", "application/json")
+            .header("Accept", "application/json");
+        if let Some(key) = self.secret() {
+            req = req.header("Authorization", format!("Bearer {key}"));
+        }
+        let mut resp = match req.send(self.request_body(messages)) {
+            Ok(r) => r,
+            Err(e) if is_timeout(&e) => return Ok(Err(Some(Transient::Timeout))),
+            Err(e) => return Ok(Err(Some(Transient::Transport(e.to_string())))),
+        };
+        let status = resp.status().as_u16();
+        let retry_after = resp
+            .headers()
+            .get("retry-after")
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.trim().parse::<f64>().ok())
+            .filter(|s| s.is_finite() && *s >= 0.0)
+            .map(Duration::from_secs_f64);
+        let body = match resp.body_mut().read_to_string() {
+            Ok(b) => b,
+            Err(e) if is_timeout(&e) => return Ok(Err(Some(Transient::Timeout))),
+            Err(e) => return Ok(Err(Some(Transient::Transport(e.to_string())))),
+        };
+        if (200..300).contains(&status) {
+            return parse_answer(url, &body, self.secret()).map(Ok);
+        }
+        if self.drop_rejected_field(status, &body) {
+            return Ok(Err(None));
+        }
+        if status == 429 || (500..600).contains(&status) {
+            return Ok(Err(Some(Transient::Status {
+                status,
+                body,
+                retry_after,
+            })));
+        }
+        let hint = match status {
+            401 => "the server refused the credentials: set RL2_LLM_API_KEY (or OPENAI_API_KEY / \
+                    DASHSCOPE_API_KEY) to a valid key for this server",
+            403 => "the key is not allowed to use this model or endpoint: check the key's \
+                    permissions, the model name and the account",
+            404 => "no such endpoint or model: the base URL must end where /chat/completions \
+                    follows (usually .../v1) and the model must exist on the server",
+            _ => "the server rejected the request",
+        };
+        Err(LlmError::Status {
+            url: url.to_string(),
+            status,
+            hint: hint.to_string(),
+            body: redact(&body, self.secret()),
+        })
+    }
+}
+
+impl Designer for ChatDesigner {
+    fn label(&self) -> String {
+        format!(
+            "openai-compatible chat: model {} at {}",
+            self.config.model, self.config.base_url
+        )
+    }
+
+    /// The verification report of a retry is already the dialogue's last user message.
+    fn answer(&mut self, req: &DesignRequest) -> Result<String, LlmError> {
+        self.complete(req.dialogue)
+    }
+}
+
+fn is_timeout(e: &ureq::Error) -> bool {
+    match e {
+        ureq::Error::Timeout(_) => true,
+        ureq::Error::Io(io) => matches!(
+            io.kind(),
+            std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock
+        ),
+        _ => false,
+    }
+}
+
+/// Whether `field` occurs in `text` as a whole word (`_` counts as a word character).
+fn names_field(text: &str, field: &str) -> bool {
+    let word = |c: Option<char>| c.is_some_and(|c| c.is_ascii_alphanumeric() || c == '_');
+    text.match_indices(field).any(|(i, _)| {
+        !word(text[..i].chars().next_back()) && !word(text[i + field.len()..].chars().next())
+    })
+}
+
+/// The wait before retry number `attempt` (1-based).
+pub(crate) fn backoff_delay(c: &ChatConfig, attempt: u32, retry_after: Option<Duration>) -> Duration {
+    let exp = c
+        .retry_base_delay
+        .saturating_mul(2u32.saturating_pow(attempt.saturating_sub(1)));
+    retry_after.unwrap_or(exp).min(c.retry_max_delay)
+}
+
+/// `choices[0].message.content` of a chat-completions body.
+fn parse_answer(url: &str, body: &str, secret: Option<&str>) -> Result<String, LlmError> {
+    let protocol = |detail: &str| LlmError::Protocol {
+        url: url.to_string(),
+        detail: detail.to_string(),
+        body: redact(body, secret),
+    };
+    let v: Value = serde_json::from_str(body).map_err(|e| protocol(&format!("not JSON ({e})")))?;
+    if let Some(err) = v.get("error").filter(|e| !e.is_null()) {
+        let msg = err.get("message").and_then(Value::as_str).unwrap_or("");
+        return Err(protocol(&format!("the server reported an error: {msg}")));
+    }
+    let choice = v
+        .get("choices")
+        .and_then(Value::as_array)
+        .and_then(|c| c.first())
+        .ok_or_else(|| protocol("no `choices` array with an entry"))?;
+    let finish_reason = choice
+        .get("finish_reason")
+        .and_then(Value::as_str)
+        .unwrap_or("none given")
+        .to_string();
+    let message = choice
+        .get("message")
+        .ok_or_else(|| protocol("`choices[0]` has no `message`"))?;
+    let content = match message.get("content") {
+        Some(Value::String(s)) => s.clone(),
+        // Some servers send content as a list of parts: [{"type":"text","text":"..."}].
+        Some(Value::Array(parts)) => parts
+            .iter()
+            .filter_map(|p| p.get("text").and_then(Value::as_str))
+            .collect::<Vec<_>>()
+            .join(""),
+        Some(Value::Null) | None => String::new(),
+        Some(_) => return Err(protocol("`choices[0].message.content` is not text")),
+    };
+    let content = strip_think(&content);
+    if content.trim().is_empty() {
+        return Err(LlmError::EmptyAnswer {
+            url: url.to_string(),
+            finish_reason,
+        });
+    }
+    Ok(content.to_string())
+}
+
+/// Drops a leading `<think>…</think>` block (reasoning models served by Ollama or vLLM).
+fn strip_think(content: &str) -> &str {
+    let t = content.trim_start();
+    match (t.strip_prefix("<think>"), t.find("</think>")) {
+        (Some(_), Some(end)) => t[end + "</think>".len()..].trim_start(),
+        _ => content,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backoff_doubles_honours_retry_after_and_is_capped() {
+        let mut c = ChatConfig::new("http://x/v1", "m");
+        c.retry_base_delay = Duration::from_secs(1);
+        c.retry_max_delay = Duration::from_secs(10);
+        let d = |a, ra| backoff_delay(&c, a, ra).as_secs_f64();
+        assert_eq!([d(1, None), d(2, None), d(3, None), d(5, None)], [1.0, 2.0, 4.0, 10.0]);
+        assert_eq!(d(1, Some(Duration::from_secs(7))), 7.0);
+        assert_eq!(d(1, Some(Duration::from_secs(70))), 10.0);
+    }
+
+    #[test]
+    fn field_names_match_whole_words_only() {
+        assert!(names_field("unknown field 'seed'", "seed"));
+        assert!(!names_field("random_seeded value", "seed"));
+        assert!(names_field("\"response_format\" is not supported", "response_format"));
+    }
+
+    #[test]
+    fn answers_are_read_from_the_protocol() {
+        let ok = r#"{"choices":[{"message":{"role":"assistant","content":"<think>hm</think> {\"a\":1}"},"finish_reason":"stop"}]}"#;
+        assert_eq!(parse_answer("u", ok, None).unwrap(), "{\"a\":1}");
+        let parts = r#"{"choices":[{"message":{"content":[{"type":"text","text":"ab"},{"type":"text","text":"c"}]}}]}"#;
+        assert_eq!(parse_answer("u", parts, None).unwrap(), "abc");
+        let empty = r#"{"choices":[{"message":{"content":null},"finish_reason":"length"}]}"#;
+        let e = parse_answer("u", empty, None).unwrap_err().to_string();
+        assert!(e.contains("finish_reason: length"), "{e}");
+        let e = parse_answer("u", r#"{"object":"list"}"#, None).unwrap_err().to_string();
+        assert!(e.contains("no `choices`"), "{e}");
+    }
+
+    #[test]
+    fn request_body_has_table_i_settings_and_json_mode() {
+        let mut c = ChatConfig::new("http://x/v1", "qwen-max");
+        c.seed = Some(7);
+        let d = ChatDesigner::new(c);
+        let v: Value = serde_json::from_str(&d.request_body(&[Message::user("hi")])).unwrap();
+        assert_eq!(v["model"], "qwen-max");
+        assert_eq!(v["temperature"], 0.8);
+        assert_eq!(v["top_p"], 0.8);
+        assert_eq!(v["response_format"]["type"], "json_object");
+        assert_eq!(v["seed"], 7);
+        assert_eq!(v["messages"][0]["role"], "user");
+        assert!(v.get("max_tokens").is_none());
+    }
+}
