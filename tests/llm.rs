@@ -2,6 +2,10 @@
 //! 127.0.0.1 (tests/llm/server.rs), the self-verification loop, prompt rendering and
 //! loading, the offline and replay designers.
 
+#[path = "llm/designers.rs"]
+mod designers;
+#[path = "llm/prompts.rs"]
+mod prompts;
 #[path = "llm/server.rs"]
 mod server;
 
@@ -23,7 +27,10 @@ fn config(server: &TestServer) -> ChatConfig {
 }
 
 fn hello() -> Vec<Message> {
-    vec![Message::system("You design penalties. Answer in JSON."), Message::user("Design them.")]
+    vec![
+        Message::system("You design penalties. Answer in JSON."),
+        Message::user("Design them."),
+    ]
 }
 
 #[test]
@@ -35,7 +42,11 @@ fn chat_round_trip_sends_the_protocol_and_reads_the_answer() {
     let seen = server.seen();
     assert_eq!(seen.len(), 1);
     assert_eq!(seen[0].request_line, "POST /v1/chat/completions HTTP/1.1");
-    assert_eq!(seen[0].header("authorization"), None, "no key configured, none sent");
+    assert_eq!(
+        seen[0].header("authorization"),
+        None,
+        "no key configured, none sent"
+    );
     let body = seen[0].json();
     assert_eq!(body["model"], "test-model");
     assert_eq!(body["temperature"], 0.8);
@@ -48,7 +59,11 @@ fn chat_round_trip_sends_the_protocol_and_reads_the_answer() {
 #[test]
 fn a_429_is_retried_and_then_succeeds() {
     let server = TestServer::start(vec![
-        Reply::Http(429, vec![("Retry-After", "0".into())], "{\"error\":\"slow down\"}".into()),
+        Reply::Http(
+            429,
+            vec![("Retry-After", "0".into())],
+            "{\"error\":\"slow down\"}".into(),
+        ),
         Reply::answer("second time lucky"),
     ]);
     let mut d = ChatDesigner::new(config(&server));
@@ -67,11 +82,21 @@ fn server_errors_until_the_retries_are_spent() {
     let mut d = ChatDesigner::new(config(&server));
     let e = d.complete(&hello()).unwrap_err();
     assert!(
-        matches!(e, LlmError::RetriesExhausted { attempts: 3, status: 500, .. }),
+        matches!(
+            e,
+            LlmError::RetriesExhausted {
+                attempts: 3,
+                status: 500,
+                ..
+            }
+        ),
         "{e:?}"
     );
     let text = e.to_string();
-    assert!(text.contains("HTTP 500") && text.contains("internal trouble"), "{text}");
+    assert!(
+        text.contains("HTTP 500") && text.contains("internal trouble"),
+        "{text}"
+    );
     assert_eq!(server.seen().len(), 3, "1 attempt + max_retries 2");
 }
 
@@ -92,17 +117,25 @@ fn a_hung_server_times_out() {
 #[test]
 fn a_body_that_is_not_json_is_a_protocol_error() {
     let server = TestServer::start(vec![Reply::status(200, "<html>gateway page</html>")]);
-    let e = ChatDesigner::new(config(&server)).complete(&hello()).unwrap_err();
+    let e = ChatDesigner::new(config(&server))
+        .complete(&hello())
+        .unwrap_err();
     assert!(matches!(e, LlmError::Protocol { .. }), "{e:?}");
     let text = e.to_string();
-    assert!(text.contains("not JSON") && text.contains("<html>gateway page</html>"), "{text}");
+    assert!(
+        text.contains("not JSON") && text.contains("<html>gateway page</html>"),
+        "{text}"
+    );
 }
 
 #[test]
 fn an_answer_with_no_content_is_an_error() {
-    let body = r#"{"choices":[{"message":{"role":"assistant","content":""},"finish_reason":"length"}]}"#;
+    let body =
+        r#"{"choices":[{"message":{"role":"assistant","content":""},"finish_reason":"length"}]}"#;
     let server = TestServer::start(vec![Reply::status(200, body)]);
-    let e = ChatDesigner::new(config(&server)).complete(&hello()).unwrap_err();
+    let e = ChatDesigner::new(config(&server))
+        .complete(&hello())
+        .unwrap_err();
     assert!(matches!(e, LlmError::EmptyAnswer { .. }), "{e:?}");
 }
 
@@ -124,23 +157,39 @@ fn a_rejected_json_mode_is_dropped_once_and_for_the_run() {
     assert_eq!(seen.len(), 3);
     assert_eq!(seen[0].json()["response_format"]["type"], "json_object");
     assert!(seen[1].json().get("response_format").is_none());
-    assert!(seen[2].json().get("response_format").is_none(), "remembered");
+    assert!(
+        seen[2].json().get("response_format").is_none(),
+        "remembered"
+    );
 }
 
 #[test]
 fn a_400_naming_no_optional_field_is_final() {
-    let server = TestServer::start(vec![Reply::status(400, "{\"error\":{\"message\":\"messages too long\"}}")]);
-    let e = ChatDesigner::new(config(&server)).complete(&hello()).unwrap_err();
+    let server = TestServer::start(vec![Reply::status(
+        400,
+        "{\"error\":{\"message\":\"messages too long\"}}",
+    )]);
+    let e = ChatDesigner::new(config(&server))
+        .complete(&hello())
+        .unwrap_err();
     assert!(matches!(e, LlmError::Status { status: 400, .. }), "{e:?}");
     assert_eq!(server.seen().len(), 1);
 }
 
 #[test]
 fn not_found_says_what_to_check() {
-    let server = TestServer::start(vec![Reply::status(404, "{\"error\":\"model 'qwen-maxx' not found\"}")]);
-    let e = ChatDesigner::new(config(&server)).complete(&hello()).unwrap_err();
+    let server = TestServer::start(vec![Reply::status(
+        404,
+        "{\"error\":\"model 'qwen-maxx' not found\"}",
+    )]);
+    let e = ChatDesigner::new(config(&server))
+        .complete(&hello())
+        .unwrap_err();
     let text = e.to_string();
-    assert!(text.contains("HTTP 404") && text.contains("base URL") && text.contains("qwen-maxx"), "{text}");
+    assert!(
+        text.contains("HTTP 404") && text.contains("base URL") && text.contains("qwen-maxx"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -153,7 +202,10 @@ fn a_refused_connection_is_a_transport_error() {
     c.max_retries = 1;
     c.retry_base_delay = Duration::from_millis(1);
     let e = ChatDesigner::new(c).complete(&hello()).unwrap_err();
-    assert!(matches!(e, LlmError::Transport { attempts: 2, .. }), "{e:?}");
+    assert!(
+        matches!(e, LlmError::Transport { attempts: 2, .. }),
+        "{e:?}"
+    );
 }
 
 #[test]
@@ -168,8 +220,14 @@ fn the_key_goes_in_the_header_and_nowhere_else() {
     dialogue.push(Message::assistant(d.complete(&dialogue).unwrap()));
     let e = d.complete(&dialogue).unwrap_err();
     let seen = server.seen();
-    assert_eq!(seen[0].header("authorization"), Some(format!("Bearer {KEY}").as_str()));
-    assert!(!seen[0].body.contains(KEY), "the key is not in the request body");
+    assert_eq!(
+        seen[0].header("authorization"),
+        Some(format!("Bearer {KEY}").as_str())
+    );
+    assert!(
+        !seen[0].body.contains(KEY),
+        "the key is not in the request body"
+    );
     let texts = [
         e.to_string(),
         format!("{e:?}"),

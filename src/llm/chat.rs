@@ -247,7 +247,11 @@ mod tests {
         assert!(e.to_string().contains(ENV_BASE_URL), "{e}");
         let e = ChatConfig::resolve(
             &ChatSettings::default(),
-            env(&[(ENV_BASE_URL, "http://x/v1"), (ENV_MODEL, "m"), (ENV_TIMEOUT_S, "soon")]),
+            env(&[
+                (ENV_BASE_URL, "http://x/v1"),
+                (ENV_MODEL, "m"),
+                (ENV_TIMEOUT_S, "soon"),
+            ]),
         )
         .unwrap_err();
         assert!(e.to_string().contains(ENV_TIMEOUT_S), "{e}");

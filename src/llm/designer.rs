@@ -78,7 +78,11 @@ pub fn design_verified(
                 report.feedback_text()
             }
         };
-        dialogue.push(Message::user(retry_message(attempt, max_attempts, &failure)));
+        dialogue.push(Message::user(retry_message(
+            attempt,
+            max_attempts,
+            &failure,
+        )));
         feedback = Some(failure);
     }
     Err(LlmError::NoVerifiedDesign {

@@ -23,23 +23,56 @@ pub enum LlmError {
     /// A setting (flag or environment variable) is missing or malformed.
     Config { setting: String, detail: String },
     /// The server could not be reached (connection refused, DNS, TLS, ...).
-    Transport { url: String, attempts: u32, detail: String },
+    Transport {
+        url: String,
+        attempts: u32,
+        detail: String,
+    },
     /// The server did not answer within the configured timeout, on every attempt.
-    Timeout { url: String, attempts: u32, timeout_s: f64 },
+    Timeout {
+        url: String,
+        attempts: u32,
+        timeout_s: f64,
+    },
     /// The server refused the request for good (401, 403, 404, other 4xx).
-    Status { url: String, status: u16, hint: String, body: String },
+    Status {
+        url: String,
+        status: u16,
+        hint: String,
+        body: String,
+    },
     /// 429 or 5xx on every attempt.
-    RetriesExhausted { url: String, attempts: u32, status: u16, body: String },
+    RetriesExhausted {
+        url: String,
+        attempts: u32,
+        status: u16,
+        body: String,
+    },
     /// The body is not the chat-completions protocol (not JSON, no `choices`, ...).
-    Protocol { url: String, detail: String, body: String },
+    Protocol {
+        url: String,
+        detail: String,
+        body: String,
+    },
     /// The answer has no text content.
     EmptyAnswer { url: String, finish_reason: String },
     /// No answer passed verification within the allowed attempts.
-    NoVerifiedDesign { attempts: usize, last_feedback: String },
+    NoVerifiedDesign {
+        attempts: usize,
+        last_feedback: String,
+    },
     /// A recorded dialogue file cannot be read.
-    DialogueRead { path: PathBuf, line: usize, detail: String },
+    DialogueRead {
+        path: PathBuf,
+        line: usize,
+        detail: String,
+    },
     /// A replayed dialogue has no more recorded answers for the round asked.
-    ReplayExhausted { path: PathBuf, detail: String, served: usize },
+    ReplayExhausted {
+        path: PathBuf,
+        detail: String,
+        served: usize,
+    },
 }
 
 impl fmt::Display for LlmError {
@@ -90,7 +123,10 @@ impl fmt::Display for LlmError {
                 status,
                 hint,
                 body,
-            } => write!(f, "{url} answered HTTP {status}: {hint}; server said: {body}"),
+            } => write!(
+                f,
+                "{url} answered HTTP {status}: {hint}; server said: {body}"
+            ),
             LlmError::RetriesExhausted {
                 url,
                 attempts,
@@ -181,7 +217,10 @@ mod tests {
             allowed: vec!["v_min_pu", "v_max_pu"],
         };
         let s = e.to_string();
-        assert!(s.starts_with("sp3-task.md:4:9: unknown placeholder {vmin}"), "{s}");
+        assert!(
+            s.starts_with("sp3-task.md:4:9: unknown placeholder {vmin}"),
+            "{s}"
+        );
         assert!(s.contains("{v_min_pu}, {v_max_pu}"), "{s}");
     }
 }

@@ -213,12 +213,18 @@ impl ChatDesigner {
             })));
         }
         let hint = match status {
-            401 => "the server refused the credentials: set RL2_LLM_API_KEY (or OPENAI_API_KEY / \
-                    DASHSCOPE_API_KEY) to a valid key for this server",
-            403 => "the key is not allowed to use this model or endpoint: check the key's \
-                    permissions, the model name and the account",
-            404 => "no such endpoint or model: the base URL must end where /chat/completions \
-                    follows (usually .../v1) and the model must exist on the server",
+            401 => {
+                "the server refused the credentials: set RL2_LLM_API_KEY (or OPENAI_API_KEY / \
+                    DASHSCOPE_API_KEY) to a valid key for this server"
+            }
+            403 => {
+                "the key is not allowed to use this model or endpoint: check the key's \
+                    permissions, the model name and the account"
+            }
+            404 => {
+                "no such endpoint or model: the base URL must end where /chat/completions \
+                    follows (usually .../v1) and the model must exist on the server"
+            }
             _ => "the server rejected the request",
         };
         Err(LlmError::Status {
@@ -264,7 +270,11 @@ fn names_field(text: &str, field: &str) -> bool {
 }
 
 /// The wait before retry number `attempt` (1-based).
-pub(crate) fn backoff_delay(c: &ChatConfig, attempt: u32, retry_after: Option<Duration>) -> Duration {
+pub(crate) fn backoff_delay(
+    c: &ChatConfig,
+    attempt: u32,
+    retry_after: Option<Duration>,
+) -> Duration {
     let exp = c
         .retry_base_delay
         .saturating_mul(2u32.saturating_pow(attempt.saturating_sub(1)));
@@ -336,7 +346,10 @@ mod tests {
         c.retry_base_delay = Duration::from_secs(1);
         c.retry_max_delay = Duration::from_secs(10);
         let d = |a, ra| backoff_delay(&c, a, ra).as_secs_f64();
-        assert_eq!([d(1, None), d(2, None), d(3, None), d(5, None)], [1.0, 2.0, 4.0, 10.0]);
+        assert_eq!(
+            [d(1, None), d(2, None), d(3, None), d(5, None)],
+            [1.0, 2.0, 4.0, 10.0]
+        );
         assert_eq!(d(1, Some(Duration::from_secs(7))), 7.0);
         assert_eq!(d(1, Some(Duration::from_secs(70))), 10.0);
     }
@@ -345,7 +358,10 @@ mod tests {
     fn field_names_match_whole_words_only() {
         assert!(names_field("unknown field 'seed'", "seed"));
         assert!(!names_field("random_seeded value", "seed"));
-        assert!(names_field("\"response_format\" is not supported", "response_format"));
+        assert!(names_field(
+            "\"response_format\" is not supported",
+            "response_format"
+        ));
     }
 
     #[test]
@@ -357,7 +373,9 @@ mod tests {
         let empty = r#"{"choices":[{"message":{"content":null},"finish_reason":"length"}]}"#;
         let e = parse_answer("u", empty, None).unwrap_err().to_string();
         assert!(e.contains("finish_reason: length"), "{e}");
-        let e = parse_answer("u", r#"{"object":"list"}"#, None).unwrap_err().to_string();
+        let e = parse_answer("u", r#"{"object":"list"}"#, None)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("no `choices`"), "{e}");
     }
 

@@ -47,6 +47,7 @@
 //! (honouring `Retry-After`). See docs/llm-backends.md for the whole table.
 
 mod chat;
+mod choice;
 mod designer;
 mod dialogue;
 mod error;
@@ -61,6 +62,7 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 pub use chat::{ApiKey, ChatConfig, ChatSettings, ENV_API_KEYS, ENV_BASE_URL, ENV_MODEL};
+pub use choice::DesignerChoice;
 pub use designer::{design_verified, DesignRequest, Designer, DEFAULT_MAX_ATTEMPTS};
 pub use dialogue::{attempt_lines, read_dialogue, DialogueLine};
 pub use error::LlmError;
@@ -73,8 +75,8 @@ pub use prompt::{
 pub use replay::ReplayDesigner;
 
 // TEMPORARY until branch `penalty` lands: then `use crate::penalty;`.
-use penalty_shim as penalty;
 use penalty::PenaltyDesign;
+use penalty_shim as penalty;
 
 /// Who speaks a message (serialized in lower case, as the chat protocol wants).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

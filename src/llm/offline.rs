@@ -66,7 +66,9 @@ impl Shape {
     fn describe(self) -> &'static str {
         match self {
             Shape::Linear => "linear (L1) in the violation depth",
-            Shape::PiecewisePoly => "piecewise polynomial (linear plus quadratic) in the violation depth",
+            Shape::PiecewisePoly => {
+                "piecewise polynomial (linear plus quadratic) in the violation depth"
+            }
             Shape::Quadratic => "quadratic (L2) in the violation depth",
             Shape::Exponential => "exponential in the violation depth",
             Shape::CountLinear => "a violation count plus a linear term",
@@ -246,8 +248,12 @@ impl Designer for OfflineDesigner {
         let lo = shifted("v_min", "+", plan.margin_v_pu);
         let hi = shifted("v_max", "-", plan.margin_v_pu);
         let v_ref = num(V_REF_PU);
-        let below = plan.shape.formula(&format!("max({lo} - v, 0)"), &v_ref, &format!("v < {lo}"));
-        let above = plan.shape.formula(&format!("max(v - {hi}, 0)"), &v_ref, &format!("v > {hi}"));
+        let below = plan
+            .shape
+            .formula(&format!("max({lo} - v, 0)"), &v_ref, &format!("v < {lo}"));
+        let above = plan
+            .shape
+            .formula(&format!("max(v - {hi}, 0)"), &v_ref, &format!("v > {hi}"));
         let voltage = format!("{w_v} * ({below} + {above})");
         let s_lim = if plan.margin_s_frac > 0.0 {
             format!("({} * s_max)", num(1.0 - plan.margin_s_frac))
@@ -255,7 +261,11 @@ impl Designer for OfflineDesigner {
             "s_max".to_string()
         };
         let s_ref = format!("({} * s_max)", num(S_REF_FRAC));
-        let branch_x = plan.shape.formula(&format!("max(s - {s_lim}, 0)"), &s_ref, &format!("s > {s_lim}"));
+        let branch_x = plan.shape.formula(
+            &format!("max(s - {s_lim}, 0)"),
+            &s_ref,
+            &format!("s > {s_lim}"),
+        );
         let branch = format!("{w_s} * ({branch_x})");
         let rationale = |what: &str, w: &str, margin: String| {
             format!(
@@ -270,7 +280,10 @@ impl Designer for OfflineDesigner {
             String::new()
         };
         let s_margin = if plan.margin_s_frac > 0.0 {
-            format!(", starting at {} % of S_max", num(100.0 * (1.0 - plan.margin_s_frac)))
+            format!(
+                ", starting at {} % of S_max",
+                num(100.0 * (1.0 - plan.margin_s_frac))
+            )
         } else {
             String::new()
         };
@@ -293,7 +306,11 @@ impl Designer for OfflineDesigner {
         );
         let _ = writeln!(text, "```json");
         // A json! value of strings always serializes.
-        let _ = writeln!(text, "{}", serde_json::to_string_pretty(&design).unwrap_or_default());
+        let _ = writeln!(
+            text,
+            "{}",
+            serde_json::to_string_pretty(&design).unwrap_or_default()
+        );
         let _ = write!(text, "```");
         Ok(text)
     }

@@ -249,17 +249,44 @@ impl PromptSet {
     pub fn builtin() -> Self {
         let texts: [(&str, &str); 12] = [
             ("sp1-role.md", include_str!("../../prompts/sp1-role.md")),
-            ("sp2-environment.md", include_str!("../../prompts/sp2-environment.md")),
+            (
+                "sp2-environment.md",
+                include_str!("../../prompts/sp2-environment.md"),
+            ),
             ("sp3-task.md", include_str!("../../prompts/sp3-task.md")),
-            ("sp4-output-format.md", include_str!("../../prompts/sp4-output-format.md")),
-            ("sp5-requirements.md", include_str!("../../prompts/sp5-requirements.md")),
+            (
+                "sp4-output-format.md",
+                include_str!("../../prompts/sp4-output-format.md"),
+            ),
+            (
+                "sp5-requirements.md",
+                include_str!("../../prompts/sp5-requirements.md"),
+            ),
             ("sp6-rules.md", include_str!("../../prompts/sp6-rules.md")),
-            ("rp1-current-functions.md", include_str!("../../prompts/rp1-current-functions.md")),
-            ("rp2-evaluation-good.md", include_str!("../../prompts/rp2-evaluation-good.md")),
-            ("rp2-evaluation-bad.md", include_str!("../../prompts/rp2-evaluation-bad.md")),
-            ("rp3-training-results.md", include_str!("../../prompts/rp3-training-results.md")),
-            ("rp4-test-results.md", include_str!("../../prompts/rp4-test-results.md")),
-            ("rp5-suggestions.md", include_str!("../../prompts/rp5-suggestions.md")),
+            (
+                "rp1-current-functions.md",
+                include_str!("../../prompts/rp1-current-functions.md"),
+            ),
+            (
+                "rp2-evaluation-good.md",
+                include_str!("../../prompts/rp2-evaluation-good.md"),
+            ),
+            (
+                "rp2-evaluation-bad.md",
+                include_str!("../../prompts/rp2-evaluation-bad.md"),
+            ),
+            (
+                "rp3-training-results.md",
+                include_str!("../../prompts/rp3-training-results.md"),
+            ),
+            (
+                "rp4-test-results.md",
+                include_str!("../../prompts/rp4-test-results.md"),
+            ),
+            (
+                "rp5-suggestions.md",
+                include_str!("../../prompts/rp5-suggestions.md"),
+            ),
         ];
         let doc = include_str!("../../prompts/penalty-design.md").to_string();
         // The shipped templates are parsed by the unit test `builtin_prompts_parse`.
@@ -268,7 +295,11 @@ impl PromptSet {
 
     /// `texts` holds the system files then the reinforcement files, in the order of
     /// [`SYSTEM_FILES`] and [`REINFORCEMENT_FILES`], as (name for errors, text).
-    fn from_texts(source: &str, texts: &[(&str, &str)], penalty_doc: String) -> Result<Self, LlmError> {
+    fn from_texts(
+        source: &str,
+        texts: &[(&str, &str)],
+        penalty_doc: String,
+    ) -> Result<Self, LlmError> {
         let (sys, rp) = texts.split_at(SYSTEM_FILES.len());
         let system = sys
             .iter()
@@ -363,7 +394,13 @@ fn device_list(devices: &str) -> String {
         .lines()
         .map(str::trim)
         .filter(|l| !l.is_empty())
-        .map(|l| if l.starts_with("- ") { l.to_string() } else { format!("- {l}") })
+        .map(|l| {
+            if l.starts_with("- ") {
+                l.to_string()
+            } else {
+                format!("- {l}")
+            }
+        })
         .collect::<Vec<_>>()
         .join("\n")
 }
@@ -409,14 +446,23 @@ mod tests {
 
     #[test]
     fn devices_become_a_list() {
-        assert_eq!(device_list("DG at bus 18\n\n- PV at bus 22\n"), "- DG at bus 18\n- PV at bus 22");
+        assert_eq!(
+            device_list("DG at bus 18\n\n- PV at bus 22\n"),
+            "- DG at bus 18\n- PV at bus 22"
+        );
     }
 
     #[test]
     fn readme_documents_every_placeholder() {
         let readme = include_str!("../../prompts/README.md");
-        for name in system_placeholders().into_iter().chain(reinforcement_placeholders()) {
-            assert!(readme.contains(&format!("`{{{name}}}`")), "prompts/README.md lacks {{{name}}}");
+        for name in system_placeholders()
+            .into_iter()
+            .chain(reinforcement_placeholders())
+        {
+            assert!(
+                readme.contains(&format!("`{{{name}}}`")),
+                "prompts/README.md lacks {{{name}}}"
+            );
         }
     }
 }
