@@ -75,11 +75,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         None => {
             // The run is kept beside the tables; an interrupted reproduce resumes it.
             let run_dir = out.join("rl2-run");
-            let choice = args
-                .designer
-                .clone()
-                .unwrap_or_else(|| super::run::default_designer().to_string());
-            let mut designer = super::run::make_designer(&choice, &args.llm)?;
+            let mut designer = super::run::make_designer(args.designer.as_deref(), &args.llm)?;
             let run_cfg = RunConfig {
                 case_dir: args.case.clone(),
                 out_dir: run_dir.clone(),

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use super::CliError;
-use crate::llm::{self, ChatConfig, ChatDesigner, Designer, OfflineDesigner, ReplayDesigner};
+use crate::llm::{ChatSettings, Designer, DesignerChoice};
 use crate::refine::{self, persist::read_json, RunConfig, RunRecord};
 use crate::sac::SacConfig;
 
@@ -103,7 +103,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     };
     cfg.progress = !args.quiet;
     cfg.stop_after_round = args.stop_after_round;
-    let mut designer = make_designer(&designer_choice, &args.llm)?;
+    let mut designer = make_designer(designer_choice.as_deref(), &args.llm)?;
     if cfg.progress {
         eprintln!(
             "rl2 run: {} rounds × {} episodes on {} with {} → {}",
@@ -120,7 +120,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     Ok(())
 }
 
-fn config_from_args(args: &Args) -> Result<(RunConfig, String), CliError> {
+fn config_from_args(args: &Args) -> Result<(RunConfig, Option<String>), CliError> {
     let request = match (&args.request, &args.request_file) {
         (Some(r), _) => r.clone(),
         (None, Some(f)) => std::fs::read_to_string(f)
@@ -132,9 +132,7 @@ fn config_from_args(args: &Args) -> Result<(RunConfig, String), CliError> {
         Some(o) => o.clone(),
         None => default_out_dir(&args.case, args.seed),
     };
-    let designer = args.designer.clone().unwrap_or_else(|| {
-        default_designer().to_string()
-    });
+    let designer = args.designer.clone();
     Ok((
         RunConfig {
             case_dir: args.case.clone(),
@@ -159,14 +157,14 @@ fn config_from_args(args: &Args) -> Result<(RunConfig, String), CliError> {
 }
 
 /// A resumed run takes its settings from its own run.json, not from today's flags.
-fn config_from_run(args: &Args, dir: &Path) -> Result<(RunConfig, String), CliError> {
+fn config_from_run(args: &Args, dir: &Path) -> Result<(RunConfig, Option<String>), CliError> {
     let rec: RunRecord = read_json(&dir.join("run.json"))?;
     let sac: SacConfig = serde_json::from_value(rec.sac.clone())
         .map_err(|e| CliError::Usage(format!("{}/run.json: field `sac`: {e}", dir.display())))?;
-    let designer = match &args.designer {
+    let designer = Some(match &args.designer {
         Some(d) => d.clone(),
         None => designer_choice_of(&rec.designer),
-    };
+    });
     Ok((
         RunConfig {
             case_dir: PathBuf::from(&rec.case_dir),
@@ -193,55 +191,38 @@ fn config_from_run(args: &Args, dir: &Path) -> Result<(RunConfig, String), CliEr
 fn designer_choice_of(label: &str) -> String {
     if label.starts_with("offline") {
         "offline".into()
-    } else if let Some(rest) = label.strip_prefix("replay:") {
+    } else if let Some(rest) = label.strip_prefix("replay of ") {
         format!("replay:{rest}")
     } else {
         "openai".into()
     }
 }
 
-/// The designer named on the command line: offline, openai or replay:FILE.
-pub(crate) fn make_designer(choice: &str, args: &LlmArgs) -> Result<Box<dyn Designer>, CliError> {
-    match choice {
-        "offline" => Ok(Box::new(OfflineDesigner::new())),
-        "openai" => {
-            let mut c = ChatConfig::from_env()?;
-            if let Some(u) = &args.base_url {
-                c.base_url = u.clone();
-            }
-            if let Some(m) = &args.model {
-                c.model = m.clone();
-            }
-            if let Some(t) = args.temperature {
-                c.temperature = t;
-            }
-            if let Some(p) = args.top_p {
-                c.top_p = p;
-            }
-            if let Some(n) = args.max_tokens {
-                c.max_tokens = Some(n);
-            }
-            if let Some(t) = args.timeout {
-                c.timeout = std::time::Duration::from_secs_f64(t);
-            }
-            Ok(Box::new(ChatDesigner::new(c)?))
+impl LlmArgs {
+    pub(crate) fn settings(&self) -> ChatSettings {
+        ChatSettings {
+            base_url: self.base_url.clone(),
+            model: self.model.clone(),
+            temperature: self.temperature,
+            top_p: self.top_p,
+            max_tokens: self.max_tokens,
+            timeout_s: self.timeout,
         }
-        other => match other.strip_prefix("replay:") {
-            Some(path) => Ok(Box::new(ReplayDesigner::from_file(Path::new(path))?)),
-            None => Err(CliError::Usage(format!(
-                "--designer {other}: expected offline, openai or replay:FILE"
-            ))),
-        },
     }
 }
 
-/// openai when an endpoint or key is configured in the environment, else offline.
-pub(crate) fn default_designer() -> &'static str {
-    if ChatConfig::endpoint_configured() {
-        "openai"
-    } else {
-        "offline"
-    }
+/// The designer named on the command line (offline, openai or replay:FILE), or the
+/// default: openai when an endpoint is configured, else offline.
+pub(crate) fn make_designer(
+    choice: Option<&str>,
+    llm: &LlmArgs,
+) -> Result<Box<dyn Designer>, CliError> {
+    let settings = llm.settings();
+    let choice = match choice {
+        Some(c) => c.parse::<DesignerChoice>()?,
+        None => DesignerChoice::default_for(&settings),
+    };
+    Ok(choice.open(&settings)?)
 }
 
 /// `results/<feeder>-seed<S>-<UTC time>`.

@@ -20,8 +20,8 @@ pub struct RunRecord {
     pub episodes: usize,
     pub violation_threshold: u32,
     pub max_design_attempts: usize,
+    /// The designer's label, with the model and endpoint for a chat backend.
     pub designer: String,
-    pub model: Option<String>,
     pub request: String,
     pub prompts: String,
     pub sac: serde_json::Value,

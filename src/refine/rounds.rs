@@ -68,7 +68,7 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
     let limits = scenario.limits();
     let prompts = match &cfg.prompts_dir {
         Some(d) => PromptSet::load(d)?,
-        None => PromptSet::builtin()?,
+        None => PromptSet::builtin(),
     };
     let record = run_record(cfg, &scenario, designer);
     start_or_resume(cfg, &dir, &record)?;
@@ -111,18 +111,9 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
             &limits,
             cfg.max_design_attempts,
         )?;
-        let mut attempt = 0;
-        for m in &dialogue[before..] {
-            if m.role == Role::Assistant {
-                attempt += 1;
-            }
-            lines.push(DialogueLine {
-                round: k,
-                attempt,
-                role: m.role,
-                content: m.content.clone(),
-            });
-        }
+        let new_lines = llm::attempt_lines(k, &dialogue[before..]);
+        let attempt = new_lines.iter().map(|l| l.attempt).max().unwrap_or(1);
+        lines.extend(new_lines);
         write_json(
             &dir.design(k),
             &serde_json::json!({
@@ -159,7 +150,7 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
             Vec::new()
         };
         let violations = test.voltage_violations + test.branch_violations;
-        let label = if violations <= cfg.violation_threshold { Label::Good } else { Label::Bad };
+        let label = Label::from_violations(violations, cfg.violation_threshold);
         let rec = RoundRecord {
             rl2_version: crate::VERSION.to_string(),
             scenario: scenario.name.clone(),
@@ -247,7 +238,6 @@ fn run_record(cfg: &RunConfig, scenario: &Scenario, designer: &dyn Designer) -> 
         violation_threshold: cfg.violation_threshold,
         max_design_attempts: cfg.max_design_attempts,
         designer: designer.label(),
-        model: designer.model(),
         request: cfg.request.clone(),
         prompts: cfg
             .prompts_dir
@@ -307,31 +297,15 @@ fn read_dialogue(dir: &RunDir, first: usize) -> Result<Vec<DialogueLine>, Refine
     if !path.is_file() {
         return Ok(Vec::new());
     }
-    let text = std::fs::read_to_string(&path).map_err(|source| RefineError::Io {
-        path: path.clone(),
-        source,
-    })?;
-    let mut lines = Vec::new();
-    for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let l: DialogueLine = serde_json::from_str(line).map_err(|e| RefineError::Json {
-            path: path.clone(),
-            message: format!("line {}: {e}", n + 1),
-        })?;
-        if l.round < first {
-            lines.push(l);
-        }
-    }
+    let mut lines = llm::read_dialogue(&path)?;
+    lines.retain(|l| l.round < first);
     Ok(lines)
 }
 
 fn write_dialogue(dir: &RunDir, lines: &[DialogueLine]) -> Result<(), RefineError> {
     let mut text = String::new();
     for l in lines {
-        let json = serde_json::to_string(l).map_err(|e| RefineError::Json {
-            path: dir.dialogue(),
-            message: e.to_string(),
-        })?;
-        text.push_str(&json);
+        text.push_str(&l.to_json());
         text.push('\n');
     }
     write_atomic(&dir.dialogue(), text.as_bytes())

@@ -1,0 +1,117 @@
+//! The RL2 loop end to end with the offline designer: files in place, resume after an
+//! interruption leaves finished rounds byte-identical, and the run is reproducible.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use rl2::llm::OfflineDesigner;
+use rl2::refine::{self, RefineError, RunConfig};
+use rl2::sac::SacConfig;
+
+fn case_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33")
+}
+
+fn config(out: &Path, rounds: usize) -> RunConfig {
+    RunConfig {
+        case_dir: case_dir(),
+        out_dir: out.to_path_buf(),
+        rounds,
+        episodes: 2,
+        seed: 7,
+        request: refine::DEFAULT_REQUEST.to_string(),
+        violation_threshold: 10,
+        max_design_attempts: 3,
+        prompts_dir: None,
+        sac: SacConfig {
+            warmup_steps: 96,
+            ..SacConfig::default()
+        },
+        checkpoint_every: 0,
+        command: vec!["test".into()],
+        progress: false,
+        resume: false,
+        stop_after_round: None,
+        validate: false,
+    }
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn two_rounds_write_every_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let outcome = refine::run(&config(&out, 2), &mut OfflineDesigner::new()).unwrap();
+    assert_eq!(outcome.rounds.len(), 2);
+    for f in ["run.json", "dialogue.jsonl", "summary.md", "penalties.svg"] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    for k in ["round-01", "round-02"] {
+        for f in ["design.json", "test.json", "round.json"] {
+            assert!(out.join(k).join(f).is_file(), "missing {k}/{f}");
+        }
+        assert!(out.join(k).join("train").is_dir(), "missing {k}/train");
+    }
+    let run: serde_json::Value = serde_json::from_slice(&read(&out.join("run.json"))).unwrap();
+    assert_eq!(run["seed"], 7);
+    assert_eq!(run["rl2_version"], rl2::VERSION);
+    assert!(run["designer"].as_str().unwrap().contains("offline designer (no language model)"));
+    let round: serde_json::Value =
+        serde_json::from_slice(&read(&out.join("round-02/round.json"))).unwrap();
+    for key in ["seed", "scenario", "rl2_version", "design", "test", "label"] {
+        assert!(round.get(key).is_some(), "round.json lacks {key}");
+    }
+    // The dialogue: system prompt first, then per round the answer and the
+    // reinforcement prompt, in order.
+    let dialogue = String::from_utf8(read(&out.join("dialogue.jsonl"))).unwrap();
+    let roles: Vec<String> = dialogue
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["role"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(roles.first().map(String::as_str), Some("system"));
+    assert_eq!(roles.iter().filter(|r| *r == "assistant").count(), 2);
+    let summary = fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(summary.contains("| 1 |") && summary.contains("| 2 |"), "{summary}");
+    assert!(summary.contains("penalties.svg"));
+}
+
+#[test]
+fn resume_after_an_interruption_keeps_finished_rounds_byte_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut cfg = config(&out, 2);
+    cfg.stop_after_round = Some(1);
+    match refine::run(&cfg, &mut OfflineDesigner::new()) {
+        Err(RefineError::Stopped { after_round: 1 }) => {}
+        other => panic!("expected a stop after round 1, got {other:?}"),
+    }
+    assert!(!out.join("round-02").exists());
+    let files = ["round-01/design.json", "round-01/test.json", "round-01/round.json", "run.json"];
+    let before: Vec<Vec<u8>> = files.iter().map(|f| read(&out.join(f))).collect();
+    let dialogue_before = read(&out.join("dialogue.jsonl"));
+
+    // Starting again without --resume refuses to overwrite the run.
+    cfg.stop_after_round = None;
+    assert!(matches!(refine::run(&cfg, &mut OfflineDesigner::new()), Err(RefineError::Resume(_))));
+
+    cfg.resume = true;
+    let outcome = refine::run(&cfg, &mut OfflineDesigner::new()).unwrap();
+    assert_eq!(outcome.rounds.len(), 2);
+    for (f, b) in files.iter().zip(&before) {
+        assert_eq!(&read(&out.join(f)), b, "{f} changed on resume");
+    }
+    let dialogue_after = read(&out.join("dialogue.jsonl"));
+    assert!(dialogue_after.starts_with(&dialogue_before), "round-1 dialogue rewritten");
+    assert!(out.join("round-02/round.json").is_file());
+
+    // The resumed round 2 is the round 2 of an uninterrupted run.
+    let straight = dir.path().join("straight");
+    refine::run(&config(&straight, 2), &mut OfflineDesigner::new()).unwrap();
+    let a: serde_json::Value = serde_json::from_slice(&read(&out.join("round-02/round.json"))).unwrap();
+    let b: serde_json::Value = serde_json::from_slice(&read(&straight.join("round-02/round.json"))).unwrap();
+    assert_eq!(a["design"], b["design"]);
+    assert_eq!(a["test"], b["test"]);
+}
