@@ -43,3 +43,14 @@ impl SafetyPenalty for NoPenalty {
         0.0
     }
 }
+
+/// A penalty design from the formula language: `sum` evaluates the compiled program on
+/// every value without allocating.
+impl SafetyPenalty for crate::penalty::CompiledDesign {
+    fn voltage_sum(&self, vm_pu: &[f64]) -> f64 {
+        self.voltage.sum(vm_pu)
+    }
+    fn branch_sum(&self, s_mva: &[f64]) -> f64 {
+        self.branch.sum(s_mva)
+    }
+}
