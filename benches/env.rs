@@ -1,2 +1,74 @@
-//! Placeholder: replaced by the owning module's criterion suite.
-fn main() {}
+//! Criterion suite of the environment: one `step` (mapping, power flow, penalties,
+//! metrics, observation) on ieee33 and ieee69, and a whole 96-step day (reset included).
+//! Targets: ≤ 15 µs per step on ieee33, ≤ 30 µs on ieee69.
+//!
+//! Run: `cargo bench --bench env`.
+
+use std::hint::black_box;
+use std::path::Path;
+use std::sync::Arc;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rl2::env::{AdnEnv, DayChoice, Policy, RulePolicy, Scenario};
+use rl2::penalty::{CompiledDesign, PenaltyDesign, PenaltySpec};
+
+fn env_for(dir: &str) -> AdnEnv {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let s = Arc::new(Scenario::load(&root.join(dir)).expect("shipped scenario loads"));
+    let spec = |f: &str| PenaltySpec {
+        formula: f.into(),
+        rationale: String::new(),
+    };
+    let design = PenaltyDesign {
+        voltage_penalty: spec("1000 * max(0, v_min - v, v - v_max) ** 2"),
+        branch_penalty: spec("10 * max(0, s - s_max) / s_max"),
+    };
+    let pen = CompiledDesign::compile(&design, &s.limits()).expect("formulas compile");
+    AdnEnv::new(s, Arc::new(pen)).expect("environment builds")
+}
+
+fn bench_env(c: &mut Criterion) {
+    for (name, dir) in [("ieee33", "cases/ieee33"), ("ieee69", "cases/ieee69")] {
+        let mut env = env_for(dir);
+        let mut rng = StdRng::seed_from_u64(1);
+        let mut policy = RulePolicy::new();
+        let mut action = vec![0.0; env.action_dim()];
+        // Actions of a whole rule-policy day, replayed so that only `step` is timed.
+        env.reset(DayChoice::Training, &mut rng);
+        let mut day_actions = Vec::new();
+        while !env.is_done() {
+            policy.act(&env, &mut action);
+            day_actions.push(action.clone());
+            env.step(&action);
+        }
+        env.reset(DayChoice::Training, &mut rng);
+        let mut k = 0;
+        c.bench_function(&format!("env/step/{name}"), |b| {
+            b.iter(|| {
+                if env.is_done() {
+                    env.reset(DayChoice::Training, &mut rng);
+                    k = 0;
+                }
+                let r = env.step(black_box(&day_actions[k]));
+                k += 1;
+                black_box(r.final_reward)
+            })
+        });
+        c.bench_function(&format!("env/day/{name}"), |b| {
+            b.iter(|| {
+                env.reset(DayChoice::Training, &mut rng);
+                let mut total = 0.0;
+                while !env.is_done() {
+                    policy.act(&env, &mut action);
+                    total += env.step(&action).final_reward;
+                }
+                black_box(total)
+            })
+        });
+    }
+}
+
+criterion_group!(benches, bench_env);
+criterion_main!(benches);
