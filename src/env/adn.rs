@@ -29,15 +29,18 @@ use rand_distr::{Distribution, Normal};
 
 use crate::grid::{PfOptions, PowerFlow, Start};
 
-use super::cost::{step_cost, StepCost};
 use super::days::Day;
 use super::devices::clamp;
 use super::error::EnvError;
-use super::mapping::{DeviceState, Setpoints};
+use super::mapping::Setpoints;
 use super::metrics::{DayMetrics, MetricsAcc};
 use super::observation::{ObsInputs, ObservationLayout};
 use super::safety::SafetyPenalty;
 use super::scenario::{DayProfile, Scenario};
+
+mod step;
+
+pub use step::StepResult;
 
 /// Which day an episode runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -46,43 +49,6 @@ pub enum DayChoice {
     Named(Day),
     /// A training day drawn uniformly, with the scenario's load noise.
     Training,
-}
-
-/// What a step did. Vectors are sized once; a step overwrites them.
-#[derive(Clone, Debug, Default)]
-pub struct StepResult {
-    /// 0-based index of the step this result describes.
-    pub step: usize,
-    /// C_DG + C_BESS + C_0, k.
-    pub cost_k: f64,
-    /// The parts of `cost_k`.
-    pub cost: StepCost,
-    /// r = −cost_k (eq. 23).
-    pub reward: f64,
-    /// Σ_i β_V C_V(V_i) / |N|, as subtracted in eq. (24).
-    pub voltage_penalty: f64,
-    /// Σ_ij β_brch C_brch(S_ij) / |E| over in-service branches.
-    pub branch_penalty: f64,
-    /// r' (eq. 24), or the failure value documented in the module.
-    pub final_reward: f64,
-    pub vvr: f64,
-    pub bvr: f64,
-    pub voltage_violations: u32,
-    pub branch_violations: u32,
-    /// P_0, Q_0 drawn from the upper grid (losses included).
-    pub p0_mw: f64,
-    pub q0_mvar: f64,
-    pub loss_mw: f64,
-    pub min_vm_pu: f64,
-    pub max_vm_pu: f64,
-    pub terminated: bool,
-    pub truncated: bool,
-    pub pf_failed: bool,
-    pub pf_iterations: usize,
-    /// The applied (clipped) set-points.
-    pub setpoints: Setpoints,
-    /// SOC after the step.
-    pub soc_frac: Vec<f64>,
 }
 
 /// The environment. `Send`; clone a scenario `Arc` to run several in parallel.
@@ -293,159 +259,6 @@ impl AdnEnv {
         self.layout.fill(&inputs, &mut self.obs);
     }
 
-    /// One step with an action in [−1, 1]^n (see [`mapping`](super::mapping)).
-    pub fn step(&mut self, action: &[f64]) -> &StepResult {
-        if !self.done {
-            let mut req = std::mem::take(&mut self.request);
-            self.scenario.devices.action_to_setpoints(action, &mut req);
-            self.apply(&req);
-            self.request = req;
-        }
-        &self.result
-    }
-
-    /// One step with physical set-points (`pv_p_mw` is ignored: PV runs at its available
-    /// power). They are still clipped to the equipment constraints.
-    pub fn step_setpoints(&mut self, sp: &Setpoints) -> &StepResult {
-        if !self.done {
-            let mut req = std::mem::take(&mut self.request);
-            copy_sized(&mut req, sp);
-            self.apply(&req);
-            self.request = req;
-        }
-        &self.result
-    }
-
-    fn apply(&mut self, req: &Setpoints) {
-        let scn = Arc::clone(&self.scenario);
-        let t = self.t;
-        let dt_h = scn.dt_h;
-        // 1. Equipment constraints, against the state before the step.
-        let sp = &mut self.result.setpoints;
-        sp.copy_from(req);
-        let state = DeviceState {
-            dg_p_prev_mw: &self.last.dg_p_mw,
-            soc_frac: &self.soc,
-            pv_available_mw: &self.pv_avail_mw,
-        };
-        scn.devices.clip(&state, dt_h, sp);
-        // 2. Power flow (the step-t loads are already in place).
-        self.last.copy_from(&self.result.setpoints);
-        self.set_injections_from_last();
-        let buy = self
-            .profile
-            .buy_price_per_kwh
-            .get(t)
-            .copied()
-            .unwrap_or(0.0);
-        let sell = self
-            .profile
-            .sell_price_per_kwh
-            .get(t)
-            .copied()
-            .unwrap_or(0.0);
-        let solved = self.pf.solve(Start::Warm);
-        let r = &mut self.result;
-        r.step = t;
-        match solved {
-            Ok(conv) => {
-                r.pf_failed = false;
-                r.pf_iterations = conv.iterations;
-                self.vm_pu.copy_from_slice(self.pf.vm_pu());
-                let flows = self.pf.branch_flows();
-                for (s, &k) in self.s_mva.iter_mut().zip(&self.in_service) {
-                    *s = flows[k].s_max_mva();
-                }
-                let (p0, q0) = self.pf.slack_power();
-                r.p0_mw = p0;
-                r.q0_mvar = q0;
-                r.loss_mw = self.pf.losses().0;
-                // 3. Cost, reward, penalties, metrics.
-                r.cost = step_cost(
-                    &scn.devices.dgs,
-                    &scn.devices.batteries,
-                    &r.setpoints,
-                    p0,
-                    buy,
-                    sell,
-                    dt_h,
-                );
-                r.cost_k = r.cost.total_k();
-                r.reward = -r.cost_k;
-                let n_bus = self.vm_pu.len().max(1) as f64;
-                let n_br = self.s_mva.len().max(1) as f64;
-                r.voltage_penalty = self.penalty.voltage_sum(&self.vm_pu) / n_bus;
-                r.branch_penalty = self.penalty.branch_sum(&self.s_mva) / n_br;
-                r.final_reward = scn.beta_r * r.reward - r.voltage_penalty - r.branch_penalty;
-                let (vvr, bvr) = self.metrics.record(
-                    t,
-                    r.cost_k,
-                    &self.vm_pu,
-                    &self.s_mva,
-                    scn.v_min_pu,
-                    scn.v_max_pu,
-                    scn.s_max_mva,
-                );
-                r.vvr = vvr;
-                r.bvr = bvr;
-                r.voltage_violations =
-                    super::metrics::voltage_violations(&self.vm_pu, scn.v_min_pu, scn.v_max_pu);
-                r.branch_violations = super::metrics::branch_violations(&self.s_mva, scn.s_max_mva);
-                r.min_vm_pu = self.vm_pu.iter().copied().fold(f64::INFINITY, f64::min);
-                r.max_vm_pu = self.vm_pu.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                // SOC (eq. 15).
-                for (k, b) in scn.devices.batteries.iter().enumerate() {
-                    self.soc[k] = b.next_soc_frac(self.soc[k], r.setpoints.bess_p_mw[k], dt_h);
-                }
-                r.soc_frac.copy_from_slice(&self.soc);
-                self.t += 1;
-                r.terminated = false;
-                r.truncated = self.t >= scn.steps;
-                self.done = r.truncated;
-                if !self.done {
-                    self.set_loads_and_pv(self.t);
-                }
-            }
-            Err(e) => {
-                r.pf_failed = true;
-                r.pf_iterations = match e {
-                    crate::grid::GridError::NotConverged { iterations, .. } => iterations,
-                    _ => 0,
-                };
-                let (pg, _) = self.pf.generation_mut();
-                let p0 = self.pd_mw.iter().sum::<f64>() - pg.iter().sum::<f64>();
-                r.p0_mw = p0;
-                r.q0_mvar = 0.0;
-                r.loss_mw = 0.0;
-                r.cost = step_cost(
-                    &scn.devices.dgs,
-                    &scn.devices.batteries,
-                    &r.setpoints,
-                    p0,
-                    buy,
-                    sell,
-                    dt_h,
-                );
-                r.cost_k = r.cost.total_k();
-                r.reward = -r.cost_k;
-                r.voltage_penalty = 0.0;
-                r.branch_penalty = 0.0;
-                r.final_reward = scn.beta_r * r.reward
-                    - scn.pf_failure_penalty_per_step * (scn.steps - t) as f64;
-                r.vvr = 0.0;
-                r.bvr = 0.0;
-                r.voltage_violations = 0;
-                r.branch_violations = 0;
-                self.metrics.record_failure(r.cost_k);
-                r.soc_frac.copy_from_slice(&self.soc);
-                r.terminated = true;
-                r.truncated = false;
-                self.done = true;
-            }
-        }
-        self.fill_observation();
-    }
-
     /// The observation before the next step.
     pub fn observation(&self) -> &[f64] {
         &self.obs
@@ -521,19 +334,4 @@ impl AdnEnv {
     pub fn branch_s_mva(&self) -> &[f64] {
         &self.s_mva
     }
-}
-
-/// Copies `src` into `dst` entry by entry, leaving missing entries at 0 and ignoring
-/// extra ones, so a wrongly sized input never changes the buffers' sizes.
-fn copy_sized(dst: &mut Setpoints, src: &Setpoints) {
-    fn copy(d: &mut [f64], s: &[f64]) {
-        for (k, x) in d.iter_mut().enumerate() {
-            *x = s.get(k).copied().unwrap_or(0.0);
-        }
-    }
-    copy(&mut dst.dg_p_mw, &src.dg_p_mw);
-    copy(&mut dst.dg_q_mvar, &src.dg_q_mvar);
-    copy(&mut dst.bess_p_mw, &src.bess_p_mw);
-    copy(&mut dst.pv_p_mw, &src.pv_p_mw);
-    copy(&mut dst.pv_q_mvar, &src.pv_q_mvar);
 }

@@ -13,7 +13,13 @@
 //!   `P_ch,max = (SOC_max − SOC_{t−1})·E/(η·Δt)`, so
 //!   `P_t ∈ [max(P_min, −P_ch,max), min(P_max, P_dis,max)]`.
 
-use crate::grid::{BusId, BusIdx};
+use serde::Deserialize;
+
+use crate::grid::{BusId, BusIdx, Network};
+
+use super::error::EnvError;
+use super::mapping::Devices;
+use super::scenario_file::{Checker, ScenarioFile};
 
 /// A diesel generator (eqs. 6, 9–11).
 #[derive(Clone, Debug, PartialEq)]
@@ -139,6 +145,155 @@ impl BessSpec {
         };
         clamp(soc, self.soc_min_frac, self.soc_max_frac)
     }
+}
+
+// ---- the scenario file's device entries and their checks ----
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct DgFile {
+    pub bus: u32,
+    pub p_min_mw: f64,
+    pub p_max_mw: f64,
+    pub q_min_mvar: f64,
+    pub q_max_mvar: f64,
+    pub ramp_mw_per_step: f64,
+    pub p_initial_mw: f64,
+    pub cost_per_kwh: f64,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct PvFile {
+    pub bus: u32,
+    pub s_max_mva: f64,
+    pub profile_column: String,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct BessFile {
+    pub bus: u32,
+    pub p_min_mw: f64,
+    pub p_max_mw: f64,
+    pub energy_mwh: f64,
+    pub soc_min_frac: f64,
+    pub soc_max_frac: f64,
+    pub soc_initial_frac: f64,
+    pub efficiency: f64,
+    pub cost_charge_per_kwh: f64,
+    pub cost_discharge_per_kwh: f64,
+}
+
+fn bus(
+    net: &Network,
+    number: u32,
+    field: &str,
+    chk: &Checker<'_>,
+) -> Result<(BusIdx, BusId), EnvError> {
+    let id = BusId(number);
+    let idx = net.bus_idx(id).ok_or_else(|| {
+        let lo = net.buses.iter().map(|b| b.id.0).min().unwrap_or(0);
+        let hi = net.buses.iter().map(|b| b.id.0).max().unwrap_or(0);
+        EnvError::field(
+            chk.path,
+            field,
+            format!(
+                "bus {number} is not a bus of `{}` (buses {lo}–{hi})",
+                net.name
+            ),
+        )
+    })?;
+    if idx == net.slack {
+        return Err(EnvError::field(
+            chk.path,
+            field,
+            format!("bus {number} is the slack bus; a device there has no effect"),
+        ));
+    }
+    Ok((idx, id))
+}
+
+pub(crate) fn build_devices(
+    f: &ScenarioFile,
+    net: &Network,
+    chk: &Checker<'_>,
+) -> Result<Devices, EnvError> {
+    let mut dev = Devices::default();
+    for (k, d) in f.dgs.iter().enumerate() {
+        let n = |s: &str| format!("dgs[{k}].{s}");
+        let (bus, bus_id) = bus(net, d.bus, &n("bus"), chk)?;
+        chk.non_negative(&n("p_min_mw"), d.p_min_mw)?;
+        chk.ordered(&n("p_min_mw"), d.p_min_mw, &n("p_max_mw"), d.p_max_mw)?;
+        chk.ordered(
+            &n("q_min_mvar"),
+            d.q_min_mvar,
+            &n("q_max_mvar"),
+            d.q_max_mvar,
+        )?;
+        chk.non_negative(&n("ramp_mw_per_step"), d.ramp_mw_per_step)?;
+        chk.within(&n("p_initial_mw"), d.p_initial_mw, 0.0, d.p_max_mw)?;
+        chk.non_negative(&n("cost_per_kwh"), d.cost_per_kwh)?;
+        dev.dgs.push(DgSpec {
+            bus,
+            bus_id,
+            p_min_mw: d.p_min_mw,
+            p_max_mw: d.p_max_mw,
+            q_min_mvar: d.q_min_mvar,
+            q_max_mvar: d.q_max_mvar,
+            ramp_mw_per_step: d.ramp_mw_per_step,
+            p_initial_mw: d.p_initial_mw,
+            cost_per_kwh: d.cost_per_kwh,
+        });
+    }
+    for (k, p) in f.pvs.iter().enumerate() {
+        let (bus, bus_id) = bus(net, p.bus, &format!("pvs[{k}].bus"), chk)?;
+        chk.positive(&format!("pvs[{k}].s_max_mva"), p.s_max_mva)?;
+        dev.pvs.push(PvSpec {
+            bus,
+            bus_id,
+            s_max_mva: p.s_max_mva,
+            profile_column: p.profile_column.clone(),
+        });
+    }
+    for (k, b) in f.batteries.iter().enumerate() {
+        let n = |s: &str| format!("batteries[{k}].{s}");
+        let (bus, bus_id) = bus(net, b.bus, &n("bus"), chk)?;
+        chk.non_positive(&n("p_min_mw"), b.p_min_mw)?;
+        chk.non_negative(&n("p_max_mw"), b.p_max_mw)?;
+        chk.positive(&n("energy_mwh"), b.energy_mwh)?;
+        chk.within(&n("soc_min_frac"), b.soc_min_frac, 0.0, 1.0)?;
+        chk.ordered(
+            &n("soc_min_frac"),
+            b.soc_min_frac,
+            &n("soc_max_frac"),
+            b.soc_max_frac,
+        )?;
+        chk.within(&n("soc_max_frac"), b.soc_max_frac, 0.0, 1.0)?;
+        chk.within(
+            &n("soc_initial_frac"),
+            b.soc_initial_frac,
+            b.soc_min_frac,
+            b.soc_max_frac,
+        )?;
+        chk.within(&n("efficiency"), b.efficiency, f64::MIN_POSITIVE, 1.0)?;
+        chk.non_negative(&n("cost_charge_per_kwh"), b.cost_charge_per_kwh)?;
+        chk.non_negative(&n("cost_discharge_per_kwh"), b.cost_discharge_per_kwh)?;
+        dev.batteries.push(BessSpec {
+            bus,
+            bus_id,
+            p_min_mw: b.p_min_mw,
+            p_max_mw: b.p_max_mw,
+            energy_mwh: b.energy_mwh,
+            soc_min_frac: b.soc_min_frac,
+            soc_max_frac: b.soc_max_frac,
+            soc_initial_frac: b.soc_initial_frac,
+            efficiency: b.efficiency,
+            cost_charge_per_kwh: b.cost_charge_per_kwh,
+            cost_discharge_per_kwh: b.cost_discharge_per_kwh,
+        });
+    }
+    Ok(dev)
 }
 
 #[cfg(test)]

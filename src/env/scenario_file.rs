@@ -33,9 +33,9 @@ pub(crate) struct ScenarioFile {
     pub test_day: String,
     pub validation_days: ValidationFile,
     pub training_noise: NoiseFile,
-    pub dgs: Vec<DgFile>,
-    pub pvs: Vec<PvFile>,
-    pub batteries: Vec<BessFile>,
+    pub dgs: Vec<super::devices::DgFile>,
+    pub pvs: Vec<super::devices::PvFile>,
+    pub batteries: Vec<super::devices::BessFile>,
 }
 
 fn default_beta_r() -> f64 {
@@ -108,42 +108,6 @@ pub(crate) struct NoiseFile {
     pub sigma: f64,
     pub clip_min: f64,
     pub clip_max: f64,
-}
-
-#[derive(Deserialize, Debug)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct DgFile {
-    pub bus: u32,
-    pub p_min_mw: f64,
-    pub p_max_mw: f64,
-    pub q_min_mvar: f64,
-    pub q_max_mvar: f64,
-    pub ramp_mw_per_step: f64,
-    pub p_initial_mw: f64,
-    pub cost_per_kwh: f64,
-}
-
-#[derive(Deserialize, Debug)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct PvFile {
-    pub bus: u32,
-    pub s_max_mva: f64,
-    pub profile_column: String,
-}
-
-#[derive(Deserialize, Debug)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct BessFile {
-    pub bus: u32,
-    pub p_min_mw: f64,
-    pub p_max_mw: f64,
-    pub energy_mwh: f64,
-    pub soc_min_frac: f64,
-    pub soc_max_frac: f64,
-    pub soc_initial_frac: f64,
-    pub efficiency: f64,
-    pub cost_charge_per_kwh: f64,
-    pub cost_discharge_per_kwh: f64,
 }
 
 /// Checks of single values and of their order, each naming its field.
