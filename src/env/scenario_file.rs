@@ -1,6 +1,7 @@
 //! The on-disk shape of `scenario.json` and the checks that need no network or profile
-//! data. See `cases/README.md` for a field-by-field description; every field is required
-//! except `description`, `beta_r` (1.0) and `pf_failure_penalty_per_step` (10.0).
+//! data. See `cases/scenario-format.md` for a field-by-field description; every field is required
+//! except `description`, `beta_r` (1.0), `pf_failure_penalty_per_step` (10.0) and
+//! `profiles.clock` (`fixed`).
 //! Unknown fields are rejected, so that a misspelt key is an error and not a silent
 //! default.
 
