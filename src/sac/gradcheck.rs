@@ -1,0 +1,241 @@
+//! Finite-difference checks of the three SAC losses (critic, actor, α) and of the TD
+//! target's handling of terminal transitions.
+//!
+//! Small networks (2 × 8 ReLU), batch 5, f32, central differences with `h = 1e-3`.
+//! ReLU and min kinks make single elements unreliable, so each parameter tensor is
+//! compared as a whole: `‖g_fd − g_ad‖ ≤ 2e-2 · (‖g_fd‖ + ‖g_ad‖) + 1e-4`. A missing
+//! term (say ∂Q/∂a in the actor loss, or a wrong sign) gives a relative error near 1.
+
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+
+use super::*;
+use crate::sac::{ReplayBuffer, SacConfig};
+
+const H: f32 = 1e-3;
+
+fn small_agent(auto_alpha: bool) -> (SacAgent, Batch, StdRng) {
+    let cfg = SacConfig {
+        hidden_layers: 2,
+        hidden_units: 8,
+        batch_size: 5,
+        replay_capacity: 16,
+        auto_alpha,
+        ..SacConfig::default()
+    };
+    let mut rng = StdRng::seed_from_u64(11);
+    let agent = SacAgent::new(3, 2, &cfg, &mut rng).unwrap();
+    let mut buf = ReplayBuffer::new(16, 3, 2);
+    for k in 0..16 {
+        let o: Vec<f32> = (0..3).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let a: Vec<f32> = (0..2).map(|_| rng.random_range(-0.9..0.9)).collect();
+        let n: Vec<f32> = (0..3).map(|_| rng.random_range(-1.0..1.0)).collect();
+        buf.push(&o, &a, rng.random_range(-1.0..1.0), &n, k % 5 == 0);
+    }
+    let mut batch = Batch::default();
+    buf.sample(&mut rng, 5, &mut batch);
+    (agent, batch, rng)
+}
+
+fn normal(rows: usize, cols: usize, rng: &mut StdRng) -> Matrix {
+    Matrix::from_fn(rows, cols, |_, _| rng.sample(StandardNormal))
+}
+
+/// Compare the tape's gradients of `ids` with central differences of `loss(store)`.
+fn check(
+    name: &str,
+    store: &ParamStore,
+    ids: &[ParamId],
+    analytic: &Tape,
+    mut loss: impl FnMut(&ParamStore) -> f32,
+) {
+    let mut probe = store.clone();
+    for &p in ids {
+        let ad = analytic
+            .param_grad(p)
+            .unwrap_or_else(|| panic!("{name}: no gradient for {}", store.name(p)));
+        let (mut diff2, mut fd2, mut ad2) = (0.0f64, 0.0f64, 0.0f64);
+        for e in 0..store.value(p).len() {
+            let w0 = store.value(p).as_slice()[e];
+            probe.value_mut(p).as_mut_slice()[e] = w0 + H;
+            let up = loss(&probe) as f64;
+            probe.value_mut(p).as_mut_slice()[e] = w0 - H;
+            let down = loss(&probe) as f64;
+            probe.value_mut(p).as_mut_slice()[e] = w0;
+            let fd = (up - down) / (2.0 * H as f64);
+            let a = ad.as_slice()[e] as f64;
+            diff2 += (fd - a).powi(2);
+            fd2 += fd * fd;
+            ad2 += a * a;
+        }
+        let (diff, scale) = (diff2.sqrt(), fd2.sqrt() + ad2.sqrt());
+        assert!(
+            diff <= 2e-2 * scale + 1e-4,
+            "{name}, {}: ‖fd − ad‖ = {diff:.3e}, ‖fd‖ + ‖ad‖ = {scale:.3e}",
+            store.name(p)
+        );
+    }
+}
+
+#[test]
+fn critic_loss_gradient_matches_finite_differences() {
+    let (agent, batch, mut rng) = small_agent(false);
+    let y = normal(5, 1, &mut rng);
+    let mut tape = Tape::new();
+    for critic in &agent.critics {
+        critic_loss(&mut tape, &agent.store, critic, &batch, &y);
+        let mut fd_tape = Tape::new();
+        check("critic loss", &agent.store, critic.params(), &tape, |s| {
+            critic_loss(&mut fd_tape, s, critic, &batch, &y)
+        });
+    }
+}
+
+#[test]
+fn actor_loss_gradient_matches_finite_differences_and_freezes_the_critics() {
+    let (agent, batch, mut rng) = small_agent(false);
+    let noise = normal(5, 2, &mut rng);
+    let (a, c) = (&agent.actor, &agent.critics);
+    // α = 0: the loss is −min Q(s, ã) alone, so only ∂Q/∂a through the frozen critics
+    // carries gradient to θ; α = 0.5: both terms of eq. (28).
+    for alpha in [0.0, 0.5] {
+        let mut tape = Tape::new();
+        let mut lp = Matrix::default();
+        actor_loss(
+            &mut tape,
+            &agent.store,
+            a,
+            c,
+            &batch.obs,
+            &noise,
+            alpha,
+            &mut lp,
+        );
+        for critic in c {
+            for &p in critic.params() {
+                assert!(
+                    tape.param_grad(p).is_none(),
+                    "frozen critic parameter {} got a gradient",
+                    agent.store.name(p)
+                );
+            }
+        }
+        let mut fd_tape = Tape::new();
+        let mut scratch = Matrix::default();
+        check(
+            &format!("actor loss, α = {alpha}"),
+            &agent.store,
+            a.params(),
+            &tape,
+            |s| {
+                actor_loss(
+                    &mut fd_tape,
+                    s,
+                    a,
+                    c,
+                    &batch.obs,
+                    &noise,
+                    alpha,
+                    &mut scratch,
+                )
+            },
+        );
+    }
+}
+
+#[test]
+fn alpha_loss_gradient_matches_finite_differences() {
+    let (agent, _, mut rng) = small_agent(true);
+    let lp = normal(5, 1, &mut rng);
+    let mut tape = Tape::new();
+    alpha_loss(&mut tape, &agent.store, agent.log_alpha, &lp, -2.0);
+    let mut fd_tape = Tape::new();
+    check("alpha loss", &agent.store, &[agent.log_alpha], &tape, |s| {
+        alpha_loss(&mut fd_tape, s, agent.log_alpha, &lp, -2.0)
+    });
+    // Closed form: ∂L/∂log α = −α mean(log π + H̄).
+    let alpha = agent.store.value(agent.log_alpha).as_slice()[0].exp();
+    let want = -alpha * (lp.as_slice().iter().sum::<f32>() / 5.0 - 2.0);
+    let got = tape.param_grad(agent.log_alpha).unwrap().as_slice()[0];
+    assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+}
+
+#[test]
+fn td_targets_bootstrap_unless_terminated() {
+    let (mut agent, mut batch, mut rng) = small_agent(false);
+    let rows = batch.obs.rows();
+    for i in 0..rows {
+        batch.done.as_mut_slice()[i] = (i % 2) as f32;
+    }
+    let w = &mut *agent.work;
+    w.next_noise = normal(rows, 2, &mut rng);
+    td_targets(
+        w,
+        &agent.store,
+        &agent.actor,
+        &agent.targets,
+        &batch,
+        0.99,
+        0.04,
+        false,
+    );
+    let y = w.y.clone();
+    // Independent evaluation of min_i Q'(s', a') − α log π(a'|s').
+    let (mut a, mut lp, mut work) = (Matrix::default(), Matrix::default(), MlpWork::default());
+    agent.actor.sample_batch(
+        &agent.store,
+        &batch.next_obs,
+        &w.next_noise,
+        &mut work,
+        &mut a,
+        &mut lp,
+    );
+    for i in 0..rows {
+        let r = batch.reward.as_slice()[i];
+        if i % 2 == 1 {
+            assert_eq!(
+                y.as_slice()[i],
+                r,
+                "terminated transition {i} must not bootstrap"
+            );
+        } else {
+            let sa = Matrix::from_fn(1, 5, |_, j| {
+                if j < 3 {
+                    batch.next_obs.get(i, j)
+                } else {
+                    a.get(i, j - 3)
+                }
+            });
+            let q: Vec<f32> = agent
+                .targets
+                .iter()
+                .map(|t| t.q_batch(&agent.store, &sa, &mut work).as_slice()[0])
+                .collect();
+            let want = r + 0.99 * (q[0].min(q[1]) - 0.04 * lp.as_slice()[i]);
+            assert!(
+                (y.as_slice()[i] - want).abs() < 1e-5,
+                "row {i}: {} vs {want}",
+                y.as_slice()[i]
+            );
+        }
+    }
+}
+
+#[test]
+fn parallel_and_sequential_updates_are_bit_identical() {
+    let run = |parallel: bool| {
+        let (mut agent, batch, _) = small_agent(true);
+        agent.config.parallel = parallel;
+        let mut rng = StdRng::seed_from_u64(5);
+        let stats: Vec<UpdateStats> = (0..4)
+            .map(|_| agent.update(&batch, &mut rng, 1e-3))
+            .collect();
+        (stats, agent.store)
+    };
+    let (s1, p1) = run(true);
+    let (s2, p2) = run(false);
+    assert_eq!(s1, s2);
+    assert_eq!(p1, p2);
+    assert!(s1[0].actor_loss.is_some() && s1[1].actor_loss.is_none() && s1[2].alpha_loss.is_some());
+}
