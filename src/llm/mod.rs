@@ -53,7 +53,6 @@ mod dialogue;
 mod error;
 mod http;
 mod offline;
-mod penalty_shim;
 mod prompt;
 mod replay;
 
