@@ -1,1 +1,23 @@
-//! placeholder
+//! The DistFlow MISOCP baseline (issue 7): the day-ahead optimum the paper compares its
+//! agents with, written to standard solver files, solved by an external solver, read
+//! back and checked against rl2's own AC power flow.
+//!
+//! Files: `model` (solver-neutral problem), `lp` and `mps` (writers), `solution`
+//! (readers of solver solution files), `scip` (running SCIP).
+
+mod error;
+pub mod lp;
+pub mod model;
+pub mod mps;
+pub mod scip;
+pub mod solution;
+
+pub use error::BaselineError;
+pub use model::{
+    check_name, LinearRow, Problem, QuadRow, Sense, VarId, VarInfo, VarType, Variable,
+};
+pub use scip::{
+    pyscipopt_available, solve, solve_with_scip, SolveStatus, SolverChoice, SolverOptions,
+    SolverRun,
+};
+pub use solution::{read_solution, SolValue, Solution, SolutionFormat};

@@ -9,5 +9,7 @@ pub enum Command {
 }
 
 pub fn run(_c: &Command) -> Result<(), CliError> {
-    Err(CliError::Usage("`rl2 penalty check` is not built yet".into()))
+    Err(CliError::Usage(
+        "`rl2 penalty check` is not built yet".into(),
+    ))
 }
