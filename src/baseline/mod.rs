@@ -5,14 +5,21 @@
 //! Files: `model` (solver-neutral problem), `lp` and `mps` (writers), `solution`
 //! (readers of solver solution files), `scip` (running SCIP).
 
+pub mod cbf;
+pub mod distflow;
 mod error;
+pub mod export;
+pub mod input;
 pub mod lp;
 pub mod model;
 pub mod mps;
 pub mod scip;
 pub mod solution;
 
+pub use distflow::{build_from_data, MisocpModel, StepVars, TreeBranch};
 pub use error::BaselineError;
+pub use export::{write_atomic, ExportedFiles};
+pub use input::{BessData, BranchData, BusData, DayData, DgData, PvData};
 pub use model::{
     check_name, LinearRow, Problem, QuadRow, Sense, VarId, VarInfo, VarType, Variable,
 };
