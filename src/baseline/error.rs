@@ -53,10 +53,14 @@ pub enum BaselineError {
         stated: f64,
         recomputed: f64,
     },
+    /// The values break a row of the model: variables are missing or from another model.
+    ViolatesModel { source_name: String, row: String, amount: f64, zeros_omitted: bool },
     /// No solver could be started.
     SolverNotInstalled { tried: String },
     /// The solver started but failed (could not read the file, crashed, ...).
     SolverFailed { solver: String, message: String },
+    /// The env layer failed (scenario, day).
+    Env(crate::env::EnvError),
     /// The AC re-evaluation could not run a step.
     Evaluation { step: usize, message: String },
 }
@@ -122,6 +126,13 @@ impl fmt::Display for BaselineError {
                 "{source_name}: the file states objective {stated}, but its values give \
                  {recomputed}: the file is truncated or belongs to another model"
             ),
+            ViolatesModel { source_name, row, amount, zeros_omitted } => {
+                write!(f, "{source_name}: the values violate `{row}` of the model by {amount:.3e}")?;
+                if *zeros_omitted {
+                    write!(f, "; SCIP's .sol format leaves out zeros, so a variable missing from a truncated file reads as 0")?;
+                }
+                write!(f, ": the file is partial or belongs to another model")
+            }
             SolverNotInstalled { tried } => write!(
                 f,
                 "no MISOCP solver found (tried {tried}). Install SCIP's Python package with \
@@ -130,6 +141,7 @@ impl fmt::Display for BaselineError {
                  interpreter"
             ),
             SolverFailed { solver, message } => write!(f, "{solver} failed: {message}"),
+            Env(e) => write!(f, "{e}"),
             Evaluation { step, message } => {
                 write!(f, "AC re-evaluation failed at step {step}: {message}")
             }
@@ -141,6 +153,7 @@ impl std::error::Error for BaselineError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             BaselineError::Io { source, .. } => Some(source),
+            BaselineError::Env(e) => Some(e),
             _ => None,
         }
     }
@@ -152,5 +165,11 @@ impl BaselineError {
             path: path.into(),
             source,
         }
+    }
+}
+
+impl From<crate::env::EnvError> for BaselineError {
+    fn from(e: crate::env::EnvError) -> Self {
+        BaselineError::Env(e)
     }
 }

@@ -91,3 +91,9 @@ impl DayData {
         })
     }
 }
+
+/// The DistFlow MISOCP of `day` of `scenario` (see [`super::distflow`]).
+pub fn build(scenario: &Scenario, day: Day) -> Result<super::MisocpModel, BaselineError> {
+    scenario.check_day(day)?;
+    super::build_from_data(DayData::from_scenario(scenario, day)?)
+}

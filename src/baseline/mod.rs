@@ -8,14 +8,18 @@
 pub mod cbf;
 pub mod distflow;
 mod error;
+pub mod evaluate;
 pub mod export;
+mod from_env;
 pub mod input;
 pub mod lp;
 pub mod model;
 pub mod mps;
+pub mod schedule;
 pub mod scip;
 pub mod solution;
 
+pub use from_env::build;
 pub use distflow::{build_from_data, MisocpModel, StepVars, TreeBranch};
 pub use error::BaselineError;
 pub use export::{write_atomic, ExportedFiles};
@@ -28,3 +32,5 @@ pub use scip::{
     SolverRun,
 };
 pub use solution::{read_solution, SolValue, Solution, SolutionFormat};
+pub use evaluate::{evaluate, Evaluation};
+pub use schedule::{schedule, ConeGap, Schedule, ROW_TOLERANCE};
