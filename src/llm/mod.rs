@@ -75,7 +75,7 @@ pub use replay::ReplayDesigner;
 
 // TEMPORARY until branch `penalty` lands: then `use crate::penalty;`.
 use penalty::PenaltyDesign;
-use penalty_shim as penalty;
+use crate::penalty;
 
 /// Who speaks a message (serialized in lower case, as the chat protocol wants).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

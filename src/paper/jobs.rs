@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::env::{DayMetrics, SafetyPenalty, Scenario};
+use crate::env::{AdnEnv, DayMetrics, SafetyPenalty, Scenario};
 use crate::penalty::{CompiledDesign, Limits, PenaltyDesign};
 use crate::refine::{RefineError, RoundRecord};
 use crate::report::TableRow;
@@ -160,14 +160,16 @@ fn run_one(
         checkpoint_every: 0,
         out_dir: Some(cfg.out_dir.join("train").join(format!("{tag}-seed{seed}"))),
         progress: false,
+        ..TrainConfig::default()
     };
-    let outcome = sac::adn::train(scenario.clone(), penalty.clone(), &crate::sac::SacConfig::default(), &train_cfg)?;
+    let mut env = AdnEnv::new(scenario.clone(), penalty)?;
+    let outcome = sac::adn::train(&mut env, &crate::sac::SacConfig::default(), &train_cfg)?;
     let train_seconds = started.elapsed().as_secs_f64();
-    let test = sac::adn::test_day(&outcome.agent, scenario.clone(), penalty.clone(), scenario.test_day())?;
+    let test = sac::adn::test_day(&outcome.agent, &mut env, scenario.test_day());
     let mut validation_cost_k = Vec::new();
     let mut validation_vvr = Vec::new();
     for d in scenario.validation_days() {
-        let m = sac::adn::test_day(&outcome.agent, scenario.clone(), penalty.clone(), *d)?;
+        let m = sac::adn::test_day(&outcome.agent, &mut env, *d);
         validation_cost_k.push(m.cost_k);
         validation_vvr.push(m.vvr_mean);
     }
@@ -175,7 +177,12 @@ fn run_one(
         outcome
             .log
             .iter()
-            .map(|e| e.column(key).unwrap_or(f64::NAN))
+            .map(|e| {
+                e.summary
+                    .iter()
+                    .find(|(k, _)| k == key)
+                    .map_or(f64::NAN, |(_, v)| *v)
+            })
             .collect()
     };
     Ok(SeedRun {

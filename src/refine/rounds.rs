@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
-use crate::env::{DayMetrics, SafetyPenalty, Scenario};
+use crate::env::{AdnEnv, DayMetrics, SafetyPenalty, Scenario};
 use crate::llm::{self, Designer, DialogueLine, Label, Message, PromptSet, Role, RoundFeedback};
 use crate::penalty::CompiledDesign;
 use crate::sac::{self, SacConfig, TrainConfig};
@@ -135,17 +135,19 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
             checkpoint_every: cfg.checkpoint_every,
             out_dir: Some(dir.train_dir(k)),
             progress: cfg.progress,
+            ..TrainConfig::default()
         };
-        let outcome = sac::adn::train(scenario.clone(), penalty.clone(), &cfg.sac, &train_cfg)?;
+        let mut env = AdnEnv::new(scenario.clone(), penalty)?;
+        let outcome = sac::adn::train(&mut env, &cfg.sac, &train_cfg)?;
         let train_seconds = started.elapsed().as_secs_f64();
 
-        let test = sac::adn::test_day(&outcome.agent, scenario.clone(), penalty.clone(), scenario.test_day())?;
+        let test = sac::adn::test_day(&outcome.agent, &mut env, scenario.test_day());
         let validation_days: Vec<DayMetrics> = if cfg.validate {
             scenario
                 .validation_days()
                 .iter()
-                .map(|d| sac::adn::test_day(&outcome.agent, scenario.clone(), penalty.clone(), *d))
-                .collect::<Result<_, _>>()?
+                .map(|d| sac::adn::test_day(&outcome.agent, &mut env, *d))
+                .collect()
         } else {
             Vec::new()
         };

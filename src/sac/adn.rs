@@ -2,26 +2,24 @@
 //! physical) to the learner's `Environment` (f32), the training entry point and the
 //! deterministic test on a named day.
 
-use std::sync::Arc;
-
 use rand::rngs::StdRng;
 
-use crate::env::{AdnEnv, Day, DayChoice, DayMetrics, SafetyPenalty, Scenario};
+use crate::env::{AdnEnv, Day, DayChoice, DayMetrics};
 
 use super::{Environment, SacAgent, SacConfig, SacError, StepOutcome, TrainConfig, TrainOutcome};
 
 /// `AdnEnv` seen by the learner: training episodes are random training days with the
 /// scenario's load noise; the reward is the final reward r' of eq. (24).
-pub struct AdnTask {
-    env: AdnEnv,
+pub struct AdnTask<'a> {
+    env: &'a mut AdnEnv,
     action: Vec<f64>,
     voltage_penalty_sum: f64,
     branch_penalty_sum: f64,
     reward_sum: f64,
 }
 
-impl AdnTask {
-    pub fn new(env: AdnEnv) -> Self {
+impl<'a> AdnTask<'a> {
+    pub fn new(env: &'a mut AdnEnv) -> Self {
         AdnTask {
             env,
             action: vec![0.0; AdnEnv::ACTION_DIM],
@@ -31,7 +29,7 @@ impl AdnTask {
         }
     }
     pub fn env(&self) -> &AdnEnv {
-        &self.env
+        self.env
     }
 }
 
@@ -41,7 +39,7 @@ fn copy_obs(src: &[f64], dst: &mut [f32]) {
     }
 }
 
-impl Environment for AdnTask {
+impl Environment for AdnTask<'_> {
     fn observation_dim(&self) -> usize {
         self.env.observation_dim()
     }
@@ -87,27 +85,16 @@ impl Environment for AdnTask {
     }
 }
 
-/// Trains SAC on `scenario` with `penalty` (eq. 24's penalty terms).
-pub fn train(
-    scenario: Arc<Scenario>,
-    penalty: Arc<dyn SafetyPenalty>,
-    sac: &SacConfig,
-    cfg: &TrainConfig,
-) -> Result<TrainOutcome, SacError> {
-    let env = AdnEnv::new(scenario, penalty).map_err(|e| SacError::Environment(e.to_string()))?;
+/// Trains SAC on `env` (its scenario and penalty design, eq. 24).
+pub fn train(env: &mut AdnEnv, sac: &SacConfig, cfg: &TrainConfig) -> Result<TrainOutcome, SacError> {
     let mut task = AdnTask::new(env);
     super::train(&mut task, sac, cfg)
 }
 
 /// Runs the deterministic policy (tanh of the mean) through `day` and returns the day's
 /// metrics (an episode that ends early on a power-flow failure counts as such).
-pub fn test_day(
-    agent: &SacAgent,
-    scenario: Arc<Scenario>,
-    penalty: Arc<dyn SafetyPenalty>,
-    day: Day,
-) -> Result<DayMetrics, SacError> {
-    let mut env = AdnEnv::new(scenario, penalty).map_err(|e| SacError::Environment(e.to_string()))?;
+pub fn test_day(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> DayMetrics {
+    // A named day draws no noise: the generator is only there to satisfy `reset`.
     let mut rng = <StdRng as rand::SeedableRng>::seed_from_u64(0);
     let mut obs = vec![0f32; env.observation_dim()];
     let mut act32 = vec![0f32; AdnEnv::ACTION_DIM];
@@ -125,5 +112,5 @@ pub fn test_day(
             break;
         }
     }
-    Ok(env.day_metrics())
+    env.day_metrics()
 }

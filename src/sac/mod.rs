@@ -36,6 +36,7 @@
 //! One update, in paper order ([`SacAgent::update`]): targets `y` → both critic steps →
 //! (every second update) actor step and α step → soft target update.
 
+pub mod adn;
 mod actor;
 mod agent;
 mod checkpoint;

@@ -1,0 +1,145 @@
+//! `reproduce` in miniature: an RL2 run of two rounds, each design trained with two
+//! seeds for a few episodes; every table and figure is written, the SVGs are well-formed
+//! XML with one series per design, and the table has the expected rows.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use rl2::llm::OfflineDesigner;
+use rl2::paper::{self, ReproduceConfig};
+use rl2::refine::{self, RunConfig};
+use rl2::sac::SacConfig;
+
+fn case_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33")
+}
+
+/// A small well-formedness check: every tag closes in order, attributes are quoted,
+/// and text holds no raw `<` or unescaped `&`.
+fn assert_well_formed_xml(text: &str) {
+    let mut stack: Vec<String> = Vec::new();
+    let mut rest = text;
+    while let Some(start) = rest.find('<') {
+        let between = &rest[..start];
+        for (i, _) in between.match_indices('&') {
+            let tail = &between[i..];
+            assert!(
+                ["&amp;", "&lt;", "&gt;", "&quot;", "&apos;"].iter().any(|e| tail.starts_with(e)),
+                "unescaped & in text: {tail:.40}"
+            );
+        }
+        let end = rest[start..].find('>').expect("unclosed tag") + start;
+        let tag = &rest[start + 1..end];
+        rest = &rest[end + 1..];
+        if tag.starts_with('?') || tag.starts_with('!') {
+            continue;
+        }
+        if let Some(name) = tag.strip_prefix('/') {
+            let open = stack.pop().expect("closing tag without opening");
+            assert_eq!(open, name.trim(), "mismatched closing tag");
+            continue;
+        }
+        let self_closing = tag.ends_with('/');
+        let body = tag.trim_end_matches('/');
+        let name = body.split_whitespace().next().expect("empty tag").to_string();
+        assert_eq!(body.matches('"').count() % 2, 0, "unbalanced quotes in <{body}>");
+        if !self_closing {
+            stack.push(name);
+        }
+    }
+    assert!(stack.is_empty(), "unclosed tags: {stack:?}");
+}
+
+fn series_names(svg: &str) -> Vec<String> {
+    svg.match_indices(r#"class="series" data-name=""#)
+        .map(|(i, m)| {
+            let s = &svg[i + m.len()..];
+            s[..s.find('"').unwrap()].to_string()
+        })
+        .collect()
+}
+
+#[test]
+fn tiny_reproduce_writes_every_table_and_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_dir = dir.path().join("run");
+    let sac = SacConfig {
+        warmup_steps: 96,
+        ..SacConfig::default()
+    };
+    let run_cfg = RunConfig {
+        case_dir: case_dir(),
+        out_dir: run_dir.clone(),
+        rounds: 3,
+        episodes: 2,
+        seed: 3,
+        request: refine::DEFAULT_REQUEST.to_string(),
+        violation_threshold: 10,
+        max_design_attempts: 3,
+        prompts_dir: None,
+        sac,
+        checkpoint_every: 0,
+        command: vec!["test".into()],
+        progress: false,
+        resume: false,
+        stop_after_round: None,
+        validate: false,
+    };
+    refine::run(&run_cfg, &mut OfflineDesigner::new()).unwrap();
+
+    let out = dir.path().join("paper");
+    let solve = rl2::baseline::scip::pyscipopt_available("python3").is_ok();
+    if !solve {
+        eprintln!("note: pyscipopt is not installed; the MISOCP row is skipped in this run");
+    }
+    let cfg = ReproduceConfig {
+        case_dir: case_dir(),
+        run_dir,
+        out_dir: out.clone(),
+        seeds: 2,
+        episodes: 2,
+        threads: 2,
+        solve_misocp: solve,
+        misocp_time_limit_s: 600.0,
+        command: "rl2 reproduce --seeds 2 --episodes 2".into(),
+        progress: false,
+    };
+    let outcome = paper::reproduce(&cfg).unwrap();
+    assert_eq!(outcome.designs.len(), 3);
+    assert!(outcome.designs.iter().all(|d| d.seeds.len() == 2));
+
+    let table = fs::read_to_string(out.join("table3.md")).unwrap();
+    for row in ["| Init. |", "| Mid. |", "| Fin. |", "| idle policy |", "| rule policy |"] {
+        assert!(table.contains(row), "table lacks {row}:\n{table}");
+    }
+    if solve {
+        assert!(table.contains("| MISOCP |"), "{table}");
+    }
+    assert!(table.contains("rl2 reproduce --seeds 2 --episodes 2"));
+    let csv = fs::read_to_string(out.join("table3.csv")).unwrap();
+    assert!(csv.lines().count() >= 7, "{csv}");
+
+    let training = fs::read_to_string(out.join("training.svg")).unwrap();
+    assert_well_formed_xml(&training);
+    let names = series_names(&training);
+    // Two panels (cost, VVR), one series per design in each.
+    assert_eq!(names.len(), 6, "{names:?}");
+    assert!(names.iter().any(|n| n.starts_with("Init.")) && names.iter().any(|n| n.starts_with("Fin.")));
+    assert!(training.contains("episode") && training.contains("(k)"));
+
+    let validation = fs::read_to_string(out.join("validation.svg")).unwrap();
+    assert_well_formed_xml(&validation);
+    assert_eq!(series_names(&validation).len(), 6);
+
+    let penalties = fs::read_to_string(out.join("penalties.svg")).unwrap();
+    assert_well_formed_xml(&penalties);
+    let rounds = series_names(&penalties);
+    assert_eq!(rounds.len(), 6, "{rounds:?}");
+    assert!(rounds[0].starts_with("round 1 ("));
+    assert!(penalties.contains(r#"class="shade""#), "allowed band not shaded");
+
+    let results: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(results["rl2_version"], rl2::VERSION);
+    assert_eq!(results["seeds"], serde_json::json!([1, 2]));
+}
