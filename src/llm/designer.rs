@@ -5,7 +5,7 @@
 //! report = verify(design, limits) → passed: return design; failed:
 //! dialogue += user(report.feedback_text) and try again.
 
-use super::penalty::{extract_design, verify, Limits, PenaltyDesign};
+use super::penalty::{extract_design, verify_with, Limits, PenaltyDesign, VerifyOptions};
 
 use super::error::LlmError;
 use super::{Message, RoundFeedback};
@@ -54,6 +54,20 @@ pub fn design_verified(
     limits: &Limits,
     max_attempts: usize,
 ) -> Result<PenaltyDesign, LlmError> {
+    let options = VerifyOptions::default();
+    design_verified_with(designer, dialogue, history, limits, max_attempts, &options)
+}
+
+/// [`design_verified`] with explicit verification options (e.g. an operator who allows
+/// a shaped penalty inside the band raises `max_inside_ratio`).
+pub fn design_verified_with(
+    designer: &mut dyn Designer,
+    dialogue: &mut Vec<Message>,
+    history: &[RoundFeedback],
+    limits: &Limits,
+    max_attempts: usize,
+    options: &VerifyOptions,
+) -> Result<PenaltyDesign, LlmError> {
     let max_attempts = max_attempts.max(1);
     let mut feedback: Option<String> = None;
     for attempt in 1..=max_attempts {
@@ -71,7 +85,7 @@ pub fn design_verified(
                  formula and a rationale."
             ),
             Ok(design) => {
-                let report = verify(&design, limits);
+                let report = verify_with(&design, limits, options);
                 if report.passed {
                     return Ok(design);
                 }

@@ -55,6 +55,7 @@ mod http;
 mod offline;
 mod prompt;
 mod replay;
+mod template;
 
 use std::fmt;
 
@@ -62,7 +63,9 @@ use serde::{Deserialize, Serialize};
 
 pub use chat::{ApiKey, ChatConfig, ChatSettings, ENV_API_KEYS, ENV_BASE_URL, ENV_MODEL};
 pub use choice::DesignerChoice;
-pub use designer::{design_verified, DesignRequest, Designer, DEFAULT_MAX_ATTEMPTS};
+pub use designer::{
+    design_verified, design_verified_with, DesignRequest, Designer, DEFAULT_MAX_ATTEMPTS,
+};
 pub use dialogue::{attempt_lines, read_dialogue, DialogueLine};
 pub use error::LlmError;
 pub use http::ChatDesigner;
@@ -73,9 +76,8 @@ pub use prompt::{
 };
 pub use replay::ReplayDesigner;
 
-// TEMPORARY until branch `penalty` lands: then `use crate::penalty;`.
+use crate::penalty;
 use penalty::PenaltyDesign;
-use penalty_shim as penalty;
 
 /// Who speaks a message (serialized in lower case, as the chat protocol wants).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -4,8 +4,8 @@
 //! 1. **Initialization**: a simple L1 penalty, `w · (depth / r)`, on each side of the
 //!    voltage band and above the branch capacity;
 //! 2. **Exploration**: after a "bad" round while no shape has given "good", the next
-//!    shape of {piecewise polynomial `x + x²`, quadratic `x²`, exponential `eˣ − 1`,
-//!    count-plus-linear `1[x > 0] + x`}, with the violated penalty's weight raised;
+//!    shape of {piecewise polynomial `x + x²`, count-plus-linear `1[x > 0] + x`,
+//!    exponential `eˣ − 1`, quadratic `x²`}, with the violated penalty's weight raised;
 //! 3. **Pattern determination**: the first "good" round fixes the shape for the rest of
 //!    the run;
 //! 4. **Parameter adjustment**: after "bad", tighten the violated penalty (weight × 1.5…3
@@ -20,10 +20,9 @@
 
 use std::fmt::Write as _;
 
-use serde_json::json;
-
 use super::designer::{DesignRequest, Designer};
 use super::error::LlmError;
+use super::penalty::{PenaltyDesign, PenaltySpec};
 use super::{Label, RoundFeedback};
 
 /// How the offline designer names itself in every answer, log line and result file.
@@ -38,10 +37,12 @@ const S_REF_FRAC: f64 = 0.1;
 const W0_VOLTAGE: f64 = 2.0;
 const W0_BRANCH: f64 = 2.0;
 /// Margin added per tightening and its cap: pu for voltage, fraction of S_max for branches.
-const V_MARGIN_STEP_PU: f64 = 0.0025;
-const V_MARGIN_MAX_PU: f64 = 0.005;
-const S_MARGIN_STEP_FRAC: f64 = 0.02;
-const S_MARGIN_MAX_FRAC: f64 = 0.04;
+/// The caps keep the in-band value below a tenth of the value at a moderate violation
+/// (verification check 4: 0.05 pu beyond the band, 1.2·S_max) for the linear shape.
+const V_MARGIN_STEP_PU: f64 = 0.002;
+const V_MARGIN_MAX_PU: f64 = 0.004;
+const S_MARGIN_STEP_FRAC: f64 = 0.01;
+const S_MARGIN_MAX_FRAC: f64 = 0.02;
 const RELAX_FACTOR: f64 = 0.85;
 const W_MAX: f64 = 1.0e4;
 
@@ -55,11 +56,13 @@ enum Shape {
 }
 
 /// The shapes tried in the exploration stage, in order (then again from the start).
+/// Stronger shapes first: each grows at least as fast as the linear one for a small
+/// violation, except the quadratic, tried last.
 const EXPLORATION: [Shape; 4] = [
     Shape::PiecewisePoly,
-    Shape::Quadratic,
-    Shape::Exponential,
     Shape::CountLinear,
+    Shape::Exponential,
+    Shape::Quadratic,
 ];
 
 impl Shape {
@@ -76,7 +79,8 @@ impl Shape {
     }
 
     /// g(x) for x = `depth` / `r`, where `depth` is a formula ≥ 0 and `outside` the
-    /// condition "the input is past the (margin-shifted) limit".
+    /// condition "the input is past the limit" (the limit itself, not the margin: a
+    /// count inside the band would break verification check 4).
     fn formula(self, depth: &str, r: &str, outside: &str) -> String {
         let x = format!("{depth} / {r}");
         match self {
@@ -250,10 +254,10 @@ impl Designer for OfflineDesigner {
         let v_ref = num(V_REF_PU);
         let below = plan
             .shape
-            .formula(&format!("max({lo} - v, 0)"), &v_ref, &format!("v < {lo}"));
+            .formula(&format!("max({lo} - v, 0)"), &v_ref, "v < v_min");
         let above = plan
             .shape
-            .formula(&format!("max(v - {hi}, 0)"), &v_ref, &format!("v > {hi}"));
+            .formula(&format!("max(v - {hi}, 0)"), &v_ref, "v > v_max");
         let voltage = format!("{w_v} * ({below} + {above})");
         let s_lim = if plan.margin_s_frac > 0.0 {
             format!("({} * s_max)", num(1.0 - plan.margin_s_frac))
@@ -261,11 +265,9 @@ impl Designer for OfflineDesigner {
             "s_max".to_string()
         };
         let s_ref = format!("({} * s_max)", num(S_REF_FRAC));
-        let branch_x = plan.shape.formula(
-            &format!("max(s - {s_lim}, 0)"),
-            &s_ref,
-            &format!("s > {s_lim}"),
-        );
+        let branch_x = plan
+            .shape
+            .formula(&format!("max(s - {s_lim}, 0)"), &s_ref, "s > s_max");
         let branch = format!("{w_s} * ({branch_x})");
         let rationale = |what: &str, w: &str, margin: String| {
             format!(
@@ -287,16 +289,24 @@ impl Designer for OfflineDesigner {
         } else {
             String::new()
         };
-        let design = json!({
-            "voltage_penalty": {
-                "formula": voltage,
-                "rationale": rationale("zero inside the voltage band, growing below v_min and above v_max", &w_v, v_margin),
+        let design = PenaltyDesign {
+            voltage_penalty: PenaltySpec {
+                formula: voltage,
+                rationale: rationale(
+                    "zero inside the voltage band, growing below v_min and above v_max",
+                    &w_v,
+                    v_margin,
+                ),
             },
-            "branch_penalty": {
-                "formula": branch,
-                "rationale": rationale("zero below the branch capacity, growing above it", &w_s, s_margin),
+            branch_penalty: PenaltySpec {
+                formula: branch,
+                rationale: rationale(
+                    "zero below the branch capacity, growing above it",
+                    &w_s,
+                    s_margin,
+                ),
             },
-        });
+        };
         let mut text = String::new();
         let _ = writeln!(
             text,

@@ -9,13 +9,15 @@
 //! column, never a blank in a prompt.
 //!
 //! The system prompt is SP-1..SP-6 in order; SP-4 embeds `prompts/penalty-design.md`
-//! (the schema document owned by the penalty module) verbatim through `{penalty_design}`.
+//! (the schema document owned by the penalty module) verbatim through `{penalty_design}`,
+//! from its first `## ` section on (the title block above it is for maintainers).
 //! The reinforcement prompt is RP-1, RP-2 (the "good" or the "bad" text, by the round's
 //! label), RP-3, RP-4, RP-5.
 
 use std::path::{Path, PathBuf};
 
 use super::error::LlmError;
+use super::template::Template;
 use super::{Label, RoundFeedback, ScenarioFacts};
 
 /// The system-prompt files, in prompt order.
@@ -124,89 +126,6 @@ pub fn reinforcement_placeholders() -> Vec<&'static str> {
     RP_VARS.iter().map(|(n, _)| *n).collect()
 }
 
-#[derive(Clone, Debug)]
-enum Segment<V> {
-    Text(String),
-    Var(V),
-}
-
-/// A parsed template: literal text and typed placeholders.
-#[derive(Clone, Debug)]
-struct Template<V> {
-    segments: Vec<Segment<V>>,
-}
-
-impl<V: Copy> Template<V> {
-    fn parse(file: &str, text: &str, vars: &[(&'static str, V)]) -> Result<Self, LlmError> {
-        let chars: Vec<char> = text.chars().collect();
-        let mut segments = Vec::new();
-        let mut literal = String::new();
-        let (mut line, mut column) = (1usize, 1usize);
-        let mut i = 0;
-        while i < chars.len() {
-            let c = chars[i];
-            if c == '{' && chars.get(i + 1) == Some(&'{') {
-                literal.push('{');
-                i += 2;
-                column += 2;
-                continue;
-            }
-            if c == '{' {
-                let name_len = chars[i + 1..]
-                    .iter()
-                    .take_while(|ch| ch.is_ascii_lowercase() || ch.is_ascii_digit() || **ch == '_')
-                    .count();
-                let close = i + 1 + name_len;
-                if name_len > 0 && chars.get(close) == Some(&'}') {
-                    let name: String = chars[i + 1..close].iter().collect();
-                    let var = vars.iter().find(|(n, _)| *n == name).map(|(_, v)| *v);
-                    let Some(var) = var else {
-                        return Err(LlmError::UnknownPlaceholder {
-                            file: file.to_string(),
-                            line,
-                            column,
-                            name,
-                            allowed: vars.iter().map(|(n, _)| *n).collect(),
-                        });
-                    };
-                    if !literal.is_empty() {
-                        segments.push(Segment::Text(std::mem::take(&mut literal)));
-                    }
-                    segments.push(Segment::Var(var));
-                    column += close + 1 - i;
-                    i = close + 1;
-                    continue;
-                }
-            }
-            literal.push(c);
-            if c == '\n' {
-                line += 1;
-                column = 1;
-            } else {
-                column += 1;
-            }
-            i += 1;
-        }
-        if !literal.is_empty() {
-            segments.push(Segment::Text(literal));
-        }
-        Ok(Template { segments })
-    }
-
-    fn render(&self, value: impl Fn(V) -> String) -> String {
-        let mut out = String::new();
-        for s in &self.segments {
-            match s {
-                Segment::Text(t) => out.push_str(t),
-                Segment::Var(v) => out.push_str(&value(*v)),
-            }
-        }
-        // Sections are joined with one blank line whatever the file's trailing newlines.
-        out.trim_end().to_string()
-    }
-}
-
-/// A loaded, checked set of prompt templates.
 #[derive(Clone, Debug)]
 pub struct PromptSet {
     source: String,
@@ -349,7 +268,7 @@ impl PromptSet {
                     "" => NO_REQUEST.to_string(),
                     r => r.to_string(),
                 },
-                SysVar::PenaltyDesign => self.penalty_doc.trim().to_string(),
+                SysVar::PenaltyDesign => schema_body(&self.penalty_doc).to_string(),
             }
         };
         let parts: Vec<String> = self.system.iter().map(|t| t.render(value)).collect();
@@ -388,6 +307,17 @@ impl PromptSet {
     }
 }
 
+/// The schema document from its first `## ` section on: its title and the note to
+/// maintainers above the first section are not for the model.
+fn schema_body(doc: &str) -> &str {
+    let body = if doc.starts_with("## ") {
+        doc
+    } else {
+        doc.find("\n## ").map_or(doc, |i| &doc[i + 1..])
+    };
+    body.trim()
+}
+
 /// One device per line, as a Markdown list.
 fn device_list(devices: &str) -> String {
     devices
@@ -409,39 +339,24 @@ fn device_list(devices: &str) -> String {
 mod tests {
     use super::*;
 
-    fn parse_sys(text: &str) -> Result<Template<SysVar>, LlmError> {
-        Template::parse("t.md", text, &SYS_VARS)
-    }
-
     #[test]
     fn builtin_prompts_parse() {
         let p = PromptSet::builtin();
         assert_eq!(p.source(), "builtin");
-        assert_eq!(p.system.len(), 6);
-    }
-
-    #[test]
-    fn json_braces_are_literal_and_double_brace_escapes() {
-        let t = parse_sys("{\"a\": {\"b\": 1}} {{feeder} { x } {feeder}").unwrap();
-        let s = t.render(|_| "F".into());
-        assert_eq!(s, "{\"a\": {\"b\": 1}} {feeder} { x } F");
-    }
-
-    #[test]
-    fn unknown_placeholder_reports_line_and_column() {
-        let e = parse_sys("line one\n  ok {feeder} then {vmin}\n").unwrap_err();
-        match e {
-            LlmError::UnknownPlaceholder {
-                line, column, name, ..
-            } => assert_eq!((line, column, name.as_str()), (2, 20, "vmin")),
-            other => panic!("wrong error {other}"),
-        }
+        assert_eq!(p.system.len(), SYSTEM_FILES.len());
     }
 
     #[test]
     fn reinforcement_names_are_not_system_names() {
-        assert!(parse_sys("{cost_k}").is_err());
+        assert!(Template::parse("s.md", "{cost_k}", &SYS_VARS).is_err());
         assert!(Template::parse("r.md", "{v_min_pu}", &RP_VARS).is_err());
+    }
+
+    #[test]
+    fn the_schema_title_block_is_left_out() {
+        assert_eq!(schema_body("# T\nnote\n\n## A\nx\n"), "## A\nx");
+        assert_eq!(schema_body("## A\nx"), "## A\nx");
+        assert_eq!(schema_body("plain text"), "plain text");
     }
 
     #[test]
