@@ -116,9 +116,15 @@ fn the_system_prompt_embeds_the_penalty_schema_document() {
     let doc = std::fs::read_to_string(shipped_dir().join(PENALTY_DOC_FILE)).unwrap();
     assert!(!doc.trim().is_empty());
     let s = PromptSet::builtin().system(&facts(), "");
+    // From its first section on: the title and its note to maintainers stay out.
+    let body = &doc[doc.find("\n## ").unwrap() + 1..];
     assert!(
-        s.contains(doc.trim()),
+        s.contains(body.trim()),
         "penalty-design.md is not embedded verbatim"
+    );
+    assert!(
+        !s.contains(doc.lines().next().unwrap()),
+        "the title is left out"
     );
     assert!(s.contains("(none given"), "an empty request is said so");
 }
