@@ -15,11 +15,12 @@
 use std::fmt;
 use std::time::Duration;
 
-use serde_json::{json, Value};
+use serde_json::json;
 
 use super::chat::ChatConfig;
 use super::designer::{DesignRequest, Designer};
 use super::error::{redact, LlmError};
+use super::protocol::parse_answer;
 use super::Message;
 
 /// A designer backed by an OpenAI-compatible chat-completions server.
@@ -56,13 +57,17 @@ enum Transient {
 
 impl ChatDesigner {
     pub fn new(config: ChatConfig) -> Self {
-        let agent: ureq::Agent = ureq::Agent::config_builder()
+        let mut builder = ureq::Agent::config_builder()
             // Status codes are the protocol here: read 4xx/5xx bodies instead of erroring.
             .http_status_as_error(false)
             .timeout_global(Some(config.timeout))
-            .user_agent(format!("rl2/{}", crate::VERSION))
-            .build()
-            .into();
+            .user_agent(format!("rl2/{}", crate::VERSION));
+        if is_loopback(&config.base_url) {
+            // A local server (Ollama, vLLM, llama.cpp) is never behind the HTTP(S)_PROXY
+            // of the environment, which ureq would otherwise use.
+            builder = builder.proxy(None);
+        }
+        let agent: ureq::Agent = builder.build().into();
         ChatDesigner {
             json_mode: config.json_mode,
             seed_field: config.seed.is_some(),
@@ -250,6 +255,22 @@ impl Designer for ChatDesigner {
     }
 }
 
+/// Whether the URL's host is this machine.
+fn is_loopback(url: &str) -> bool {
+    let rest = url.split_once("://").map_or(url, |(_, r)| r);
+    let authority = rest.split('/').next().unwrap_or("");
+    let host_port = authority.rsplit('@').next().unwrap_or("");
+    let host = if let Some(v6) = host_port.strip_prefix('[') {
+        v6.split(']').next().unwrap_or("")
+    } else {
+        host_port.split(':').next().unwrap_or("")
+    };
+    host.eq_ignore_ascii_case("localhost")
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
 fn is_timeout(e: &ureq::Error) -> bool {
     match e {
         ureq::Error::Timeout(_) => true,
@@ -281,61 +302,6 @@ pub(crate) fn backoff_delay(
     retry_after.unwrap_or(exp).min(c.retry_max_delay)
 }
 
-/// `choices[0].message.content` of a chat-completions body.
-fn parse_answer(url: &str, body: &str, secret: Option<&str>) -> Result<String, LlmError> {
-    let protocol = |detail: &str| LlmError::Protocol {
-        url: url.to_string(),
-        detail: detail.to_string(),
-        body: redact(body, secret),
-    };
-    let v: Value = serde_json::from_str(body).map_err(|e| protocol(&format!("not JSON ({e})")))?;
-    if let Some(err) = v.get("error").filter(|e| !e.is_null()) {
-        let msg = err.get("message").and_then(Value::as_str).unwrap_or("");
-        return Err(protocol(&format!("the server reported an error: {msg}")));
-    }
-    let choice = v
-        .get("choices")
-        .and_then(Value::as_array)
-        .and_then(|c| c.first())
-        .ok_or_else(|| protocol("no `choices` array with an entry"))?;
-    let finish_reason = choice
-        .get("finish_reason")
-        .and_then(Value::as_str)
-        .unwrap_or("none given")
-        .to_string();
-    let message = choice
-        .get("message")
-        .ok_or_else(|| protocol("`choices[0]` has no `message`"))?;
-    let content = match message.get("content") {
-        Some(Value::String(s)) => s.clone(),
-        // Some servers send content as a list of parts: [{"type":"text","text":"..."}].
-        Some(Value::Array(parts)) => parts
-            .iter()
-            .filter_map(|p| p.get("text").and_then(Value::as_str))
-            .collect::<Vec<_>>()
-            .join(""),
-        Some(Value::Null) | None => String::new(),
-        Some(_) => return Err(protocol("`choices[0].message.content` is not text")),
-    };
-    let content = strip_think(&content);
-    if content.trim().is_empty() {
-        return Err(LlmError::EmptyAnswer {
-            url: url.to_string(),
-            finish_reason,
-        });
-    }
-    Ok(content.to_string())
-}
-
-/// Drops a leading `<think>…</think>` block (reasoning models served by Ollama or vLLM).
-fn strip_think(content: &str) -> &str {
-    let t = content.trim_start();
-    match (t.strip_prefix("<think>"), t.find("</think>")) {
-        (Some(_), Some(end)) => t[end + "</think>".len()..].trim_start(),
-        _ => content,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -355,6 +321,24 @@ mod tests {
     }
 
     #[test]
+    fn loopback_hosts_are_recognised() {
+        for u in [
+            "http://localhost:11434/v1",
+            "http://127.0.0.1:8080/v1",
+            "http://[::1]:8000/v1",
+        ] {
+            assert!(is_loopback(u), "{u}");
+        }
+        for u in [
+            "https://api.openai.com/v1",
+            "http://10.0.0.5:8000/v1",
+            "http://localhost.example/v1",
+        ] {
+            assert!(!is_loopback(u), "{u}");
+        }
+    }
+
+    #[test]
     fn field_names_match_whole_words_only() {
         assert!(names_field("unknown field 'seed'", "seed"));
         assert!(!names_field("random_seeded value", "seed"));
@@ -365,26 +349,12 @@ mod tests {
     }
 
     #[test]
-    fn answers_are_read_from_the_protocol() {
-        let ok = r#"{"choices":[{"message":{"role":"assistant","content":"<think>hm</think> {\"a\":1}"},"finish_reason":"stop"}]}"#;
-        assert_eq!(parse_answer("u", ok, None).unwrap(), "{\"a\":1}");
-        let parts = r#"{"choices":[{"message":{"content":[{"type":"text","text":"ab"},{"type":"text","text":"c"}]}}]}"#;
-        assert_eq!(parse_answer("u", parts, None).unwrap(), "abc");
-        let empty = r#"{"choices":[{"message":{"content":null},"finish_reason":"length"}]}"#;
-        let e = parse_answer("u", empty, None).unwrap_err().to_string();
-        assert!(e.contains("finish_reason: length"), "{e}");
-        let e = parse_answer("u", r#"{"object":"list"}"#, None)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("no `choices`"), "{e}");
-    }
-
-    #[test]
     fn request_body_has_table_i_settings_and_json_mode() {
         let mut c = ChatConfig::new("http://x/v1", "qwen-max");
         c.seed = Some(7);
         let d = ChatDesigner::new(c);
-        let v: Value = serde_json::from_str(&d.request_body(&[Message::user("hi")])).unwrap();
+        let v: serde_json::Value =
+            serde_json::from_str(&d.request_body(&[Message::user("hi")])).unwrap();
         assert_eq!(v["model"], "qwen-max");
         assert_eq!(v["temperature"], 0.8);
         assert_eq!(v["top_p"], 0.8);

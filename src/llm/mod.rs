@@ -54,6 +54,7 @@ mod error;
 mod http;
 mod offline;
 mod prompt;
+mod protocol;
 mod replay;
 mod template;
 
