@@ -126,6 +126,7 @@ pub fn reinforcement_placeholders() -> Vec<&'static str> {
     RP_VARS.iter().map(|(n, _)| *n).collect()
 }
 
+/// A loaded, checked set of prompt templates.
 #[derive(Clone, Debug)]
 pub struct PromptSet {
     source: String,

@@ -91,8 +91,6 @@ impl<V: Copy> Template<V> {
     }
 }
 
-/// A loaded, checked set of prompt templates.
-
 #[cfg(test)]
 mod tests {
     use super::*;
