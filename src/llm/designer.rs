@@ -35,9 +35,9 @@ pub trait Designer {
 
 /// The user message that sends a failed verification back to the designer.
 fn retry_message(attempt: usize, max_attempts: usize, feedback: &str) -> String {
+    // The verification report already says what to correct and asks for a new answer.
     format!(
-        "Your answer (attempt {attempt} of {max_attempts}) did not pass the checks:\n\n\
-         {}\n\nCorrect the design and answer again with the complete JSON object only.",
+        "Your answer (attempt {attempt} of {max_attempts}) did not pass the checks.\n\n{}",
         feedback.trim()
     )
 }
@@ -80,9 +80,9 @@ pub fn design_verified_with(
         dialogue.push(Message::assistant(answer.clone()));
         let failure = match extract_design(&answer) {
             Err(e) => format!(
-                "The answer could not be read as a penalty design: {e}. Answer with one JSON \
-                 object with the fields voltage_penalty and branch_penalty, each holding a \
-                 formula and a rationale."
+                "The answer could not be read as a penalty design: {e}. Answer again with \
+                 one JSON object with the fields voltage_penalty and branch_penalty, each \
+                 holding a formula and a rationale."
             ),
             Ok(design) => {
                 let report = verify_with(&design, limits, options);
