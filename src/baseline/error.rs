@@ -54,7 +54,12 @@ pub enum BaselineError {
         recomputed: f64,
     },
     /// The values break a row of the model: variables are missing or from another model.
-    ViolatesModel { source_name: String, row: String, amount: f64, zeros_omitted: bool },
+    ViolatesModel {
+        source_name: String,
+        row: String,
+        amount: f64,
+        zeros_omitted: bool,
+    },
     /// No solver could be started.
     SolverNotInstalled { tried: String },
     /// The solver started but failed (could not read the file, crashed, ...).
@@ -126,8 +131,16 @@ impl fmt::Display for BaselineError {
                 "{source_name}: the file states objective {stated}, but its values give \
                  {recomputed}: the file is truncated or belongs to another model"
             ),
-            ViolatesModel { source_name, row, amount, zeros_omitted } => {
-                write!(f, "{source_name}: the values violate `{row}` of the model by {amount:.3e}")?;
+            ViolatesModel {
+                source_name,
+                row,
+                amount,
+                zeros_omitted,
+            } => {
+                write!(
+                    f,
+                    "{source_name}: the values violate `{row}` of the model by {amount:.3e}"
+                )?;
                 if *zeros_omitted {
                     write!(f, "; SCIP's .sol format leaves out zeros, so a variable missing from a truncated file reads as 0")?;
                 }

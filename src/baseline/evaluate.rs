@@ -47,12 +47,20 @@ fn max_diff(a: &Setpoints, b: &Setpoints) -> f64 {
 }
 
 /// Runs `schedule` through the env on `day` and measures it.
-pub fn evaluate(scenario: Arc<Scenario>, day: Day, schedule: &Schedule) -> Result<Evaluation, BaselineError> {
+pub fn evaluate(
+    scenario: Arc<Scenario>,
+    day: Day,
+    schedule: &Schedule,
+) -> Result<Evaluation, BaselineError> {
     scenario.check_day(day)?;
     if schedule.setpoints.len() != scenario.steps {
         return Err(BaselineError::Evaluation {
             step: schedule.setpoints.len().min(scenario.steps),
-            message: format!("the schedule has {} steps, the day {}", schedule.setpoints.len(), scenario.steps),
+            message: format!(
+                "the schedule has {} steps, the day {}",
+                schedule.setpoints.len(),
+                scenario.steps
+            ),
         });
     }
     let mut env = AdnEnv::new(scenario, Arc::new(NoPenalty))?;
@@ -72,14 +80,22 @@ pub fn evaluate(scenario: Arc<Scenario>, day: Day, schedule: &Schedule) -> Resul
         if r.pf_failed {
             return Err(BaselineError::Evaluation {
                 step: t,
-                message: format!("the AC power flow did not converge ({} iterations)", r.pf_iterations),
+                message: format!(
+                    "the AC power flow did not converge ({} iterations)",
+                    r.pf_iterations
+                ),
             });
         }
         out.max_clip = out.max_clip.max(max_diff(sp, &r.setpoints));
         out.step_cost_k.push(r.cost_k);
         out.p0_ac_mw.push(r.p0_mw);
         out.max_p0_diff_mw = out.max_p0_diff_mw.max((r.p0_mw - schedule.p0_mw[t]).abs());
-        let vm_diff = env.vm_pu().iter().zip(&schedule.vm_pu[t]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let vm_diff = env
+            .vm_pu()
+            .iter()
+            .zip(&schedule.vm_pu[t])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         out.max_vm_diff_pu = out.max_vm_diff_pu.max(vm_diff);
     }
     out.metrics = env.day_metrics();

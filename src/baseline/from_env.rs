@@ -10,7 +10,12 @@ impl DayData {
     pub fn from_scenario(scenario: &Scenario, day: Day) -> Result<DayData, BaselineError> {
         let net = &scenario.network;
         let mut branches = Vec::new();
-        for (k, br) in net.branches.iter().enumerate().filter(|(_, b)| b.in_service) {
+        for (k, br) in net
+            .branches
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| b.in_service)
+        {
             let (a, b) = (net.buses[br.from.0].id, net.buses[br.to.0].id);
             if (br.tap_ratio - 1.0).abs() > 1e-12 || br.shift_deg != 0.0 {
                 return Err(BaselineError::Unsupported(format!(
@@ -18,7 +23,14 @@ impl DayData {
                     br.tap_ratio, br.shift_deg
                 )));
             }
-            branches.push(BranchData { from: br.from.0, to: br.to.0, r_pu: br.r_pu, x_pu: br.x_pu, b_pu: br.b_pu, case_index: k });
+            branches.push(BranchData {
+                from: br.from.0,
+                to: br.to.0,
+                r_pu: br.r_pu,
+                x_pu: br.x_pu,
+                b_pu: br.b_pu,
+                case_index: k,
+            });
         }
         let slack = net.slack.0;
         let slack_vm_pu = net
@@ -44,7 +56,13 @@ impl DayData {
             buses: net
                 .buses
                 .iter()
-                .map(|b| BusData { id: b.id.0, pd_mw: b.pd_mw, qd_mvar: b.qd_mvar, gs_mw: b.gs_mw, bs_mvar: b.bs_mvar })
+                .map(|b| BusData {
+                    id: b.id.0,
+                    pd_mw: b.pd_mw,
+                    qd_mvar: b.qd_mvar,
+                    gs_mw: b.gs_mw,
+                    bs_mvar: b.bs_mvar,
+                })
                 .collect(),
             slack,
             slack_vm_pu,

@@ -15,22 +15,24 @@ pub mod input;
 pub mod lp;
 pub mod model;
 pub mod mps;
+pub mod run;
 pub mod schedule;
 pub mod scip;
 pub mod solution;
 
-pub use from_env::build;
 pub use distflow::{build_from_data, MisocpModel, StepVars, TreeBranch};
 pub use error::BaselineError;
+pub use evaluate::{evaluate, Evaluation};
 pub use export::{write_atomic, ExportedFiles};
+pub use from_env::build;
 pub use input::{BessData, BranchData, BusData, DayData, DgData, PvData};
 pub use model::{
     check_name, LinearRow, Problem, QuadRow, Sense, VarId, VarInfo, VarType, Variable,
 };
+pub use run::{import_and_evaluate, run_day, Outcome, ProblemFormat, RunOptions};
+pub use schedule::{schedule, ConeGap, Schedule, ROW_TOLERANCE};
 pub use scip::{
     pyscipopt_available, solve, solve_with_scip, SolveStatus, SolverChoice, SolverOptions,
     SolverRun,
 };
 pub use solution::{read_solution, SolValue, Solution, SolutionFormat};
-pub use evaluate::{evaluate, Evaluation};
-pub use schedule::{schedule, ConeGap, Schedule, ROW_TOLERANCE};

@@ -87,7 +87,8 @@ pub fn schedule(model: &MisocpModel, sol: &Solution) -> Result<Schedule, Baselin
         out.soc_frac.push(val(&s.bess_soc));
         let get = |id: Option<super::VarId>| id.map_or(0.0, |k| x[k.0]);
         out.p0_mw.push(get(s.p_buy) - get(s.p_sell));
-        out.vm_pu.push(s.v.iter().map(|k| x[k.0].max(0.0).sqrt()).collect());
+        out.vm_pu
+            .push(s.v.iter().map(|k| x[k.0].max(0.0).sqrt()).collect());
         for (k, b) in model.tree.iter().enumerate() {
             let lv = x[s.l[k].0] * x[s.v[b.parent].0];
             let gap = lv - x[s.p[k].0].powi(2) - x[s.q[k].0].powi(2);

@@ -9,8 +9,8 @@ use std::sync::Arc;
 
 use super::CliError;
 use crate::env::{
-    run_day, write_trace_csv, AdnEnv, ConstantPolicy, DayMetrics, IdlePolicy, NoPenalty, Policy, RulePolicy,
-    Scenario,
+    run_day, write_trace_csv, AdnEnv, ConstantPolicy, DayMetrics, IdlePolicy, NoPenalty, Policy,
+    RulePolicy, Scenario,
 };
 
 #[derive(Debug, clap::Args)]
@@ -79,12 +79,33 @@ fn hhmm(scenario: &Scenario, step: usize) -> String {
 fn print_summary(s: &Scenario, policy: &str, m: &DayMetrics) {
     println!("{} {} policy {policy}: {} steps", s.name, m.day, m.steps);
     println!("  cost                {:.4} k", m.cost_k);
-    println!("  VVR mean            {:.5}  ({} bus-steps outside [{}, {}] pu)", m.vvr_mean, m.voltage_violations, s.v_min_pu, s.v_max_pu);
-    println!("  BVR mean            {:.5}  ({} branch-steps above {} MVA)", m.bvr_mean, m.branch_violations, s.s_max_mva);
-    println!("  min V               {:.5} pu at bus {}, step {} ({})", m.min_vm_pu, m.min_vm_bus, m.min_vm_step, hhmm(s, m.min_vm_step));
-    println!("  max V               {:.5} pu at bus {}, step {} ({})", m.max_vm_pu, m.max_vm_bus, m.max_vm_step, hhmm(s, m.max_vm_step));
+    println!(
+        "  VVR mean            {:.5}  ({} bus-steps outside [{}, {}] pu)",
+        m.vvr_mean, m.voltage_violations, s.v_min_pu, s.v_max_pu
+    );
+    println!(
+        "  BVR mean            {:.5}  ({} branch-steps above {} MVA)",
+        m.bvr_mean, m.branch_violations, s.s_max_mva
+    );
+    println!(
+        "  min V               {:.5} pu at bus {}, step {} ({})",
+        m.min_vm_pu,
+        m.min_vm_bus,
+        m.min_vm_step,
+        hhmm(s, m.min_vm_step)
+    );
+    println!(
+        "  max V               {:.5} pu at bus {}, step {} ({})",
+        m.max_vm_pu,
+        m.max_vm_bus,
+        m.max_vm_step,
+        hhmm(s, m.max_vm_step)
+    );
     if m.pf_failures > 0 {
-        println!("  power flow FAILED at step {}: the day ended early", m.steps.saturating_sub(1));
+        println!(
+            "  power flow FAILED at step {}: the day ended early",
+            m.steps.saturating_sub(1)
+        );
     }
 }
 
@@ -97,7 +118,10 @@ fn write_atomically(
     tmp.push(".tmp");
     let tmp = PathBuf::from(tmp);
     let io = |e: std::io::Error| {
-        CliError::from(std::io::Error::new(e.kind(), format!("cannot write {}: {e}", path.display())))
+        CliError::from(std::io::Error::new(
+            e.kind(),
+            format!("cannot write {}: {e}", path.display()),
+        ))
     };
     {
         let file = std::fs::File::create(&tmp).map_err(io)?;

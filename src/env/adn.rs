@@ -121,10 +121,16 @@ impl AdnEnv {
         let pf = PowerFlow::new(net, PfOptions::default()).map_err(EnvError::PowerFlow)?;
         let layout = ObservationLayout::new(&scenario);
         let n = net.n_buses();
-        let in_service: Vec<usize> = (0..net.n_branches()).filter(|&k| net.branches[k].in_service).collect();
+        let in_service: Vec<usize> = (0..net.n_branches())
+            .filter(|&k| net.branches[k].in_service)
+            .collect();
         let dev = &scenario.devices;
         let zero = dev.zero_setpoints();
-        let result = StepResult { setpoints: zero.clone(), soc_frac: vec![0.0; dev.batteries.len()], ..StepResult::default() };
+        let result = StepResult {
+            setpoints: zero.clone(),
+            soc_frac: vec![0.0; dev.batteries.len()],
+            ..StepResult::default()
+        };
         let mut env = AdnEnv {
             pf,
             day: scenario.test_day(),
@@ -232,7 +238,13 @@ impl AdnEnv {
             qd[i] = self.qd_mvar[i];
         }
         for (k, pv) in scn.devices.pvs.iter().enumerate() {
-            let g = self.profile.pv_available_frac.get(k).and_then(|v| v.get(t)).copied().unwrap_or(0.0);
+            let g = self
+                .profile
+                .pv_available_frac
+                .get(k)
+                .and_then(|v| v.get(t))
+                .copied()
+                .unwrap_or(0.0);
             self.pv_avail_mw[k] = pv.s_max_mva * g;
         }
     }
@@ -259,7 +271,12 @@ impl AdnEnv {
 
     fn fill_observation(&mut self) {
         let t = self.t.min(self.scenario.steps.saturating_sub(1));
-        let buy = self.profile.buy_price_per_kwh.get(t).copied().unwrap_or(0.0);
+        let buy = self
+            .profile
+            .buy_price_per_kwh
+            .get(t)
+            .copied()
+            .unwrap_or(0.0);
         let inputs = ObsInputs {
             pd_mw: &self.pd_mw,
             qd_mvar: &self.qd_mvar,
@@ -306,13 +323,27 @@ impl AdnEnv {
         // 1. Equipment constraints, against the state before the step.
         let sp = &mut self.result.setpoints;
         sp.copy_from(req);
-        let state = DeviceState { dg_p_prev_mw: &self.last.dg_p_mw, soc_frac: &self.soc, pv_available_mw: &self.pv_avail_mw };
+        let state = DeviceState {
+            dg_p_prev_mw: &self.last.dg_p_mw,
+            soc_frac: &self.soc,
+            pv_available_mw: &self.pv_avail_mw,
+        };
         scn.devices.clip(&state, dt_h, sp);
         // 2. Power flow (the step-t loads are already in place).
         self.last.copy_from(&self.result.setpoints);
         self.set_injections_from_last();
-        let buy = self.profile.buy_price_per_kwh.get(t).copied().unwrap_or(0.0);
-        let sell = self.profile.sell_price_per_kwh.get(t).copied().unwrap_or(0.0);
+        let buy = self
+            .profile
+            .buy_price_per_kwh
+            .get(t)
+            .copied()
+            .unwrap_or(0.0);
+        let sell = self
+            .profile
+            .sell_price_per_kwh
+            .get(t)
+            .copied()
+            .unwrap_or(0.0);
         let solved = self.pf.solve(Start::Warm);
         let r = &mut self.result;
         r.step = t;
@@ -330,7 +361,15 @@ impl AdnEnv {
                 r.q0_mvar = q0;
                 r.loss_mw = self.pf.losses().0;
                 // 3. Cost, reward, penalties, metrics.
-                r.cost = step_cost(&scn.devices.dgs, &scn.devices.batteries, &r.setpoints, p0, buy, sell, dt_h);
+                r.cost = step_cost(
+                    &scn.devices.dgs,
+                    &scn.devices.batteries,
+                    &r.setpoints,
+                    p0,
+                    buy,
+                    sell,
+                    dt_h,
+                );
                 r.cost_k = r.cost.total_k();
                 r.reward = -r.cost_k;
                 let n_bus = self.vm_pu.len().max(1) as f64;
@@ -338,11 +377,19 @@ impl AdnEnv {
                 r.voltage_penalty = self.penalty.voltage_sum(&self.vm_pu) / n_bus;
                 r.branch_penalty = self.penalty.branch_sum(&self.s_mva) / n_br;
                 r.final_reward = scn.beta_r * r.reward - r.voltage_penalty - r.branch_penalty;
-                let (vvr, bvr) =
-                    self.metrics.record(t, r.cost_k, &self.vm_pu, &self.s_mva, scn.v_min_pu, scn.v_max_pu, scn.s_max_mva);
+                let (vvr, bvr) = self.metrics.record(
+                    t,
+                    r.cost_k,
+                    &self.vm_pu,
+                    &self.s_mva,
+                    scn.v_min_pu,
+                    scn.v_max_pu,
+                    scn.s_max_mva,
+                );
                 r.vvr = vvr;
                 r.bvr = bvr;
-                r.voltage_violations = super::metrics::voltage_violations(&self.vm_pu, scn.v_min_pu, scn.v_max_pu);
+                r.voltage_violations =
+                    super::metrics::voltage_violations(&self.vm_pu, scn.v_min_pu, scn.v_max_pu);
                 r.branch_violations = super::metrics::branch_violations(&self.s_mva, scn.s_max_mva);
                 r.min_vm_pu = self.vm_pu.iter().copied().fold(f64::INFINITY, f64::min);
                 r.max_vm_pu = self.vm_pu.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -370,13 +417,21 @@ impl AdnEnv {
                 r.p0_mw = p0;
                 r.q0_mvar = 0.0;
                 r.loss_mw = 0.0;
-                r.cost = step_cost(&scn.devices.dgs, &scn.devices.batteries, &r.setpoints, p0, buy, sell, dt_h);
+                r.cost = step_cost(
+                    &scn.devices.dgs,
+                    &scn.devices.batteries,
+                    &r.setpoints,
+                    p0,
+                    buy,
+                    sell,
+                    dt_h,
+                );
                 r.cost_k = r.cost.total_k();
                 r.reward = -r.cost_k;
                 r.voltage_penalty = 0.0;
                 r.branch_penalty = 0.0;
-                r.final_reward =
-                    scn.beta_r * r.reward - scn.pf_failure_penalty_per_step * (scn.steps - t) as f64;
+                r.final_reward = scn.beta_r * r.reward
+                    - scn.pf_failure_penalty_per_step * (scn.steps - t) as f64;
                 r.vvr = 0.0;
                 r.bvr = 0.0;
                 r.voltage_violations = 0;
@@ -404,7 +459,8 @@ impl AdnEnv {
     /// The summary of the episode so far.
     pub fn day_metrics(&self) -> DayMetrics {
         let buses = &self.scenario.network.buses;
-        self.metrics.summary(self.day.to_string(), |i| buses[i].id.0)
+        self.metrics
+            .summary(self.day.to_string(), |i| buses[i].id.0)
     }
 
     pub fn scenario(&self) -> &Scenario {

@@ -66,9 +66,21 @@ pub fn step_cost(
     sell_per_kwh: f64,
     dt_h: f64,
 ) -> StepCost {
-    let dg_k = dgs.iter().zip(&sp.dg_p_mw).map(|(d, &p)| dg_cost_k(d, p, dt_h)).sum();
-    let bess_k = batteries.iter().zip(&sp.bess_p_mw).map(|(b, &p)| bess_cost_k(b, p, dt_h)).sum();
-    StepCost { dg_k, bess_k, grid_k: grid_cost_k(p0_mw, buy_per_kwh, sell_per_kwh, dt_h) }
+    let dg_k = dgs
+        .iter()
+        .zip(&sp.dg_p_mw)
+        .map(|(d, &p)| dg_cost_k(d, p, dt_h))
+        .sum();
+    let bess_k = batteries
+        .iter()
+        .zip(&sp.bess_p_mw)
+        .map(|(b, &p)| bess_cost_k(b, p, dt_h))
+        .sum();
+    StepCost {
+        dg_k,
+        bess_k,
+        grid_k: grid_cost_k(p0_mw, buy_per_kwh, sell_per_kwh, dt_h),
+    }
 }
 
 #[cfg(test)]

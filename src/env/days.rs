@@ -16,24 +16,34 @@ pub struct Day {
 
 impl Day {
     /// 1970-01-01.
-    pub const EPOCH: Day = Day { days_since_epoch: 0 };
+    pub const EPOCH: Day = Day {
+        days_since_epoch: 0,
+    };
 
     /// The day of a civil date, or `None` if the month or day is out of range.
     pub fn from_ymd(year: i32, month: u32, day: u32) -> Option<Day> {
         if !(1..=12).contains(&month) || day == 0 || day > days_in_month(year, month) {
             return None;
         }
-        Some(Day { days_since_epoch: days_from_civil(year, month, day) })
+        Some(Day {
+            days_since_epoch: days_from_civil(year, month, day),
+        })
     }
 
     /// Parses `YYYY-MM-DD`.
     pub fn parse(text: &str) -> Result<Day, EnvError> {
-        let bad = |m: &str| EnvError::Day { date: text.to_string(), message: m.to_string() };
+        let bad = |m: &str| EnvError::Day {
+            date: text.to_string(),
+            message: m.to_string(),
+        };
         let b = text.as_bytes();
         if b.len() != 10 || b[4] != b'-' || b[7] != b'-' {
             return Err(bad("expected a date written YYYY-MM-DD"));
         }
-        let num = |s: &str| s.parse::<u32>().map_err(|_| bad("expected a date written YYYY-MM-DD"));
+        let num = |s: &str| {
+            s.parse::<u32>()
+                .map_err(|_| bad("expected a date written YYYY-MM-DD"))
+        };
         let (y, m, d) = (num(&text[0..4])?, num(&text[5..7])?, num(&text[8..10])?);
         Day::from_ymd(y as i32, m, d).ok_or_else(|| bad("no such calendar date"))
     }
@@ -45,7 +55,9 @@ impl Day {
 
     /// The day `n` days later (earlier for negative `n`).
     pub fn offset(self, n: i32) -> Day {
-        Day { days_since_epoch: self.days_since_epoch + n }
+        Day {
+            days_since_epoch: self.days_since_epoch + n,
+        }
     }
 
     /// Number of days from `earlier` to `self` (negative if `self` is before).
@@ -118,7 +130,10 @@ mod tests {
         assert_eq!(d.days_since(jan1), 34);
         assert_eq!(jan1.offset(365).to_string(), "2016-12-31"); // leap year
         assert_eq!(jan1.offset(366).to_string(), "2017-01-01");
-        assert_eq!(Day::parse("2016-02-29").unwrap().offset(1).to_string(), "2016-03-01");
+        assert_eq!(
+            Day::parse("2016-02-29").unwrap().offset(1).to_string(),
+            "2016-03-01"
+        );
         assert_eq!(Day::parse("1970-01-01").unwrap().days_since_epoch, 0);
         for n in -1000..1000 {
             let day = jan1.offset(n);
@@ -128,7 +143,14 @@ mod tests {
 
     #[test]
     fn rejects_bad_dates() {
-        for bad in ["2016-2-04", "2015-02-29", "2016-13-01", "2016-00-10", "20160204", "2016-02-4x"] {
+        for bad in [
+            "2016-2-04",
+            "2015-02-29",
+            "2016-13-01",
+            "2016-00-10",
+            "20160204",
+            "2016-02-4x",
+        ] {
             assert!(Day::parse(bad).is_err(), "{bad}");
         }
     }

@@ -102,7 +102,9 @@ impl DgSpec {
 impl PvSpec {
     /// The inverter's reactive capability at active power `p_mw` (eq. 12).
     pub fn q_limit_mvar(&self, p_mw: f64) -> f64 {
-        (self.s_max_mva * self.s_max_mva - p_mw * p_mw).max(0.0).sqrt()
+        (self.s_max_mva * self.s_max_mva - p_mw * p_mw)
+            .max(0.0)
+            .sqrt()
     }
 
     /// `q_mvar` clipped to the inverter circle.
@@ -157,7 +159,12 @@ pub(crate) mod tests {
         }
     }
     pub(crate) fn pv() -> PvSpec {
-        PvSpec { bus: BusIdx(21), bus_id: BusId(22), s_max_mva: 1.0, profile_column: "PV3".into() }
+        PvSpec {
+            bus: BusIdx(21),
+            bus_id: BusId(22),
+            s_max_mva: 1.0,
+            profile_column: "PV3".into(),
+        }
     }
     pub(crate) fn bess() -> BessSpec {
         BessSpec {
@@ -186,7 +193,10 @@ pub(crate) mod tests {
         assert_eq!(g.clip_q_mvar(0.9), 0.6);
         assert_eq!(g.clip_q_mvar(-0.9), -0.4);
         assert_eq!(g.clip_p_mw(0.4, f64::NAN), 0.2); // NaN goes to the floor, no panic
-        let g = DgSpec { p_min_mw: 0.3, ..dg() }; // start below a minimum: ramp towards it
+        let g = DgSpec {
+            p_min_mw: 0.3,
+            ..dg()
+        }; // start below a minimum: ramp towards it
         assert_eq!(g.p_window_mw(0.0), (0.2, 0.2));
     }
 

@@ -11,14 +11,25 @@ use crate::grid::GridError;
 #[derive(Debug)]
 pub enum EnvError {
     /// A file could not be read.
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// `scenario.json` is not valid JSON or does not have the expected shape (serde's
     /// message names the unknown or missing field, with line and column).
     Json { path: PathBuf, message: String },
     /// A field of `scenario.json` holds a value that is not allowed.
-    Field { path: PathBuf, field: String, message: String },
+    Field {
+        path: PathBuf,
+        field: String,
+        message: String,
+    },
     /// The profile file is malformed at a given line (1-based, the header is line 1).
-    Profile { path: PathBuf, line: usize, message: String },
+    Profile {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
     /// The scenario's case file could not be read by the grid module.
     Case { path: PathBuf, source: GridError },
     /// A date that is not `YYYY-MM-DD` or not a day of the profile data.
@@ -28,8 +39,16 @@ pub enum EnvError {
 }
 
 impl EnvError {
-    pub(crate) fn field(path: &std::path::Path, field: impl Into<String>, message: impl Into<String>) -> Self {
-        EnvError::Field { path: path.to_path_buf(), field: field.into(), message: message.into() }
+    pub(crate) fn field(
+        path: &std::path::Path,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        EnvError::Field {
+            path: path.to_path_buf(),
+            field: field.into(),
+            message: message.into(),
+        }
     }
 }
 
@@ -38,10 +57,18 @@ impl fmt::Display for EnvError {
         match self {
             EnvError::Io { path, source } => write!(f, "cannot read {}: {source}", path.display()),
             EnvError::Json { path, message } => write!(f, "{}: {message}", path.display()),
-            EnvError::Field { path, field, message } => {
+            EnvError::Field {
+                path,
+                field,
+                message,
+            } => {
                 write!(f, "{}: field `{field}`: {message}", path.display())
             }
-            EnvError::Profile { path, line, message } => {
+            EnvError::Profile {
+                path,
+                line,
+                message,
+            } => {
                 write!(f, "{}: line {line}: {message}", path.display())
             }
             EnvError::Case { path, source } => {

@@ -76,7 +76,11 @@ pub struct DeviceState<'a> {
 /// `a ∈ [−1, 1]` → `[lo, hi]`.
 #[inline]
 pub fn affine(a: f64, lo: f64, hi: f64) -> f64 {
-    let a = if a.is_finite() { clamp(a, -1.0, 1.0) } else { 0.0 };
+    let a = if a.is_finite() {
+        clamp(a, -1.0, 1.0)
+    } else {
+        0.0
+    };
     lo + 0.5 * (a + 1.0) * (hi - lo)
 }
 
@@ -150,13 +154,22 @@ impl Devices {
         };
         for (i, d) in self.dgs.iter().enumerate() {
             put(i, inverse_affine(sp.dg_p_mw[i], d.p_min_mw, d.p_max_mw));
-            put(nd + i, inverse_affine(sp.dg_q_mvar[i], d.q_min_mvar, d.q_max_mvar));
+            put(
+                nd + i,
+                inverse_affine(sp.dg_q_mvar[i], d.q_min_mvar, d.q_max_mvar),
+            );
         }
         for (i, b) in self.batteries.iter().enumerate() {
-            put(2 * nd + i, inverse_affine(sp.bess_p_mw[i], b.p_min_mw, b.p_max_mw));
+            put(
+                2 * nd + i,
+                inverse_affine(sp.bess_p_mw[i], b.p_min_mw, b.p_max_mw),
+            );
         }
         for (i, p) in self.pvs.iter().enumerate() {
-            put(2 * nd + nb + i, inverse_affine(sp.pv_q_mvar[i], -p.s_max_mva, p.s_max_mva));
+            put(
+                2 * nd + nb + i,
+                inverse_affine(sp.pv_q_mvar[i], -p.s_max_mva, p.s_max_mva),
+            );
         }
     }
 
@@ -185,7 +198,11 @@ mod tests {
     use super::*;
 
     fn devices() -> Devices {
-        Devices { dgs: vec![dg(), dg()], pvs: vec![pv(), pv()], batteries: vec![bess(), bess()] }
+        Devices {
+            dgs: vec![dg(), dg()],
+            pvs: vec![pv(), pv()],
+            batteries: vec![bess(), bess()],
+        }
     }
 
     #[test]
@@ -242,7 +259,12 @@ mod tests {
         dev.setpoints_to_action(&sp, &mut a);
         let mut back = dev.zero_setpoints();
         dev.action_to_setpoints(&a, &mut back);
-        for (x, y) in [(&sp.dg_p_mw, &back.dg_p_mw), (&sp.dg_q_mvar, &back.dg_q_mvar), (&sp.bess_p_mw, &back.bess_p_mw), (&sp.pv_q_mvar, &back.pv_q_mvar)] {
+        for (x, y) in [
+            (&sp.dg_p_mw, &back.dg_p_mw),
+            (&sp.dg_q_mvar, &back.dg_q_mvar),
+            (&sp.bess_p_mw, &back.bess_p_mw),
+            (&sp.pv_q_mvar, &back.pv_q_mvar),
+        ] {
             for (u, v) in x.iter().zip(y) {
                 assert!((u - v).abs() < 1e-12);
             }

@@ -15,7 +15,10 @@ use serde::{Deserialize, Serialize};
 /// Number of voltages outside `[v_min, v_max]`.
 #[inline]
 pub fn voltage_violations(vm_pu: &[f64], v_min_pu: f64, v_max_pu: f64) -> u32 {
-    vm_pu.iter().filter(|&&v| v > v_max_pu || v < v_min_pu).count() as u32
+    vm_pu
+        .iter()
+        .filter(|&&v| v > v_max_pu || v < v_min_pu)
+        .count() as u32
 }
 
 /// Number of branch loadings above `s_max`.
@@ -104,8 +107,16 @@ impl MetricsAcc {
     ) -> (f64, f64) {
         let nv = voltage_violations(vm_pu, v_min_pu, v_max_pu);
         let nb = branch_violations(s_mva, s_max_mva);
-        let step_vvr = if vm_pu.is_empty() { 0.0 } else { f64::from(nv) / vm_pu.len() as f64 };
-        let step_bvr = if s_mva.is_empty() { 0.0 } else { f64::from(nb) / s_mva.len() as f64 };
+        let step_vvr = if vm_pu.is_empty() {
+            0.0
+        } else {
+            f64::from(nv) / vm_pu.len() as f64
+        };
+        let step_bvr = if s_mva.is_empty() {
+            0.0
+        } else {
+            f64::from(nb) / s_mva.len() as f64
+        };
         self.cost_k += cost_k;
         self.vvr_sum += step_vvr;
         self.bvr_sum += step_bvr;
@@ -178,9 +189,25 @@ mod tests {
     fn day_aggregates() {
         let mut acc = MetricsAcc::default();
         acc.reset();
-        let (v0, b0) = acc.record(0, 1.5, &[1.0, 0.94, 0.96, 0.93], &[1.0, 6.0], 0.95, 1.05, 5.0);
+        let (v0, b0) = acc.record(
+            0,
+            1.5,
+            &[1.0, 0.94, 0.96, 0.93],
+            &[1.0, 6.0],
+            0.95,
+            1.05,
+            5.0,
+        );
         assert_eq!((v0, b0), (0.5, 0.5));
-        acc.record(1, 0.5, &[1.0, 0.99, 1.06, 0.97], &[1.0, 2.0], 0.95, 1.05, 5.0);
+        acc.record(
+            1,
+            0.5,
+            &[1.0, 0.99, 1.06, 0.97],
+            &[1.0, 2.0],
+            0.95,
+            1.05,
+            5.0,
+        );
         acc.record_failure(0.25);
         let m = acc.summary("2016-02-04".into(), |i| i as u32 + 1);
         assert_eq!(m.cost_k, 2.25);

@@ -73,31 +73,63 @@ impl ObservationLayout {
             v_mid_pu: 0.5 * (s.v_min_pu + s.v_max_pu),
             v_half_pu: nonzero(0.5 * (s.v_max_pu - s.v_min_pu)),
             dg_p_scale: dev.dgs.iter().map(|d| nonzero(d.p_max_mw)).collect(),
-            dg_q_scale: dev.dgs.iter().map(|d| nonzero(d.q_min_mvar.abs().max(d.q_max_mvar.abs()))).collect(),
+            dg_q_scale: dev
+                .dgs
+                .iter()
+                .map(|d| nonzero(d.q_min_mvar.abs().max(d.q_max_mvar.abs())))
+                .collect(),
             pv_scale: dev.pvs.iter().map(|p| nonzero(p.s_max_mva)).collect(),
-            bess_scale: dev.batteries.iter().map(|b| nonzero(b.p_min_mw.abs().max(b.p_max_mw.abs()))).collect(),
+            bess_scale: dev
+                .batteries
+                .iter()
+                .map(|b| nonzero(b.p_min_mw.abs().max(b.p_max_mw.abs())))
+                .collect(),
             price_scale: nonzero(s.buy_price_per_kwh.iter().copied().fold(0.0, f64::max)),
         }
     }
 
     pub fn dim(&self) -> usize {
-        3 * self.n_bus + 2 * self.dg_p_scale.len() + 2 * self.pv_scale.len() + 2 * self.bess_scale.len() + 2
+        3 * self.n_bus
+            + 2 * self.dg_p_scale.len()
+            + 2 * self.pv_scale.len()
+            + 2 * self.bess_scale.len()
+            + 2
     }
 
     pub fn names(s: &Scenario) -> Vec<String> {
         let mut names = Vec::new();
         for prefix in ["p_load", "q_load", "vm"] {
-            names.extend(s.network.buses.iter().map(|b| format!("{prefix}_bus{}", b.id.0)));
+            names.extend(
+                s.network
+                    .buses
+                    .iter()
+                    .map(|b| format!("{prefix}_bus{}", b.id.0)),
+            );
         }
         let dev = &s.devices;
         for q in ["p", "q"] {
-            names.extend(dev.dgs.iter().enumerate().map(|(k, d)| format!("dg{}_{q}_bus{}", k + 1, d.bus_id.0)));
+            names.extend(
+                dev.dgs
+                    .iter()
+                    .enumerate()
+                    .map(|(k, d)| format!("dg{}_{q}_bus{}", k + 1, d.bus_id.0)),
+            );
         }
         for q in ["p", "q"] {
-            names.extend(dev.pvs.iter().enumerate().map(|(k, p)| format!("pv{}_{q}_bus{}", k + 1, p.bus_id.0)));
+            names.extend(
+                dev.pvs
+                    .iter()
+                    .enumerate()
+                    .map(|(k, p)| format!("pv{}_{q}_bus{}", k + 1, p.bus_id.0)),
+            );
         }
         for q in ["p", "soc"] {
-            names.extend(dev.batteries.iter().enumerate().map(|(k, b)| format!("bess{}_{q}_bus{}", k + 1, b.bus_id.0)));
+            names.extend(
+                dev.batteries
+                    .iter()
+                    .enumerate()
+                    .map(|(k, b)| format!("bess{}_{q}_bus{}", k + 1, b.bus_id.0)),
+            );
         }
         names.push("time_of_day".into());
         names.push("price_buy".into());
@@ -114,12 +146,29 @@ impl ObservationLayout {
         };
         x.pd_mw.iter().for_each(|p| put(p / self.p_scale_mw));
         x.qd_mvar.iter().for_each(|q| put(q / self.q_scale_mvar));
-        x.vm_pu.iter().for_each(|v| put((v - self.v_mid_pu) / self.v_half_pu));
-        x.dg_p_mw.iter().zip(&self.dg_p_scale).for_each(|(p, s)| put(p / s));
-        x.dg_q_mvar.iter().zip(&self.dg_q_scale).for_each(|(q, s)| put(q / s));
-        x.pv_p_mw.iter().zip(&self.pv_scale).for_each(|(p, s)| put(p / s));
-        x.pv_q_mvar.iter().zip(&self.pv_scale).for_each(|(q, s)| put(q / s));
-        x.bess_p_mw.iter().zip(&self.bess_scale).for_each(|(p, s)| put(p / s));
+        x.vm_pu
+            .iter()
+            .for_each(|v| put((v - self.v_mid_pu) / self.v_half_pu));
+        x.dg_p_mw
+            .iter()
+            .zip(&self.dg_p_scale)
+            .for_each(|(p, s)| put(p / s));
+        x.dg_q_mvar
+            .iter()
+            .zip(&self.dg_q_scale)
+            .for_each(|(q, s)| put(q / s));
+        x.pv_p_mw
+            .iter()
+            .zip(&self.pv_scale)
+            .for_each(|(p, s)| put(p / s));
+        x.pv_q_mvar
+            .iter()
+            .zip(&self.pv_scale)
+            .for_each(|(q, s)| put(q / s));
+        x.bess_p_mw
+            .iter()
+            .zip(&self.bess_scale)
+            .for_each(|(p, s)| put(p / s));
         x.soc_frac.iter().for_each(|&s| put(s));
         put(x.time_frac);
         put(x.buy_per_kwh / self.price_scale);

@@ -115,9 +115,17 @@ impl Policy for RulePolicy {
         let droop_at = |bus: usize| droop(vm[bus], scn.v_min_pu, scn.v_max_pu);
 
         for (k, d) in dev.dgs.iter().enumerate() {
-            self.sp.dg_p_mw[k] = if buy > d.cost_per_kwh { d.p_max_mw } else { d.p_min_mw };
+            self.sp.dg_p_mw[k] = if buy > d.cost_per_kwh {
+                d.p_max_mw
+            } else {
+                d.p_min_mw
+            };
             let q = droop_at(d.bus.0);
-            self.sp.dg_q_mvar[k] = if q >= 0.0 { q * d.q_max_mvar.max(0.0) } else { q * (-d.q_min_mvar).max(0.0) };
+            self.sp.dg_q_mvar[k] = if q >= 0.0 {
+                q * d.q_max_mvar.max(0.0)
+            } else {
+                q * (-d.q_min_mvar).max(0.0)
+            };
         }
         for (k, b) in dev.batteries.iter().enumerate() {
             let soc = env.soc_frac()[k];
@@ -144,7 +152,11 @@ impl Policy for RulePolicy {
 
 /// Runs one whole named day under `policy`: the day's summary and its per-step trace.
 /// Fails only if the profile data does not cover `day`.
-pub fn run_day(env: &mut AdnEnv, policy: &mut dyn Policy, day: Day) -> Result<(DayMetrics, Vec<TraceRow>), EnvError> {
+pub fn run_day(
+    env: &mut AdnEnv,
+    policy: &mut dyn Policy,
+    day: Day,
+) -> Result<(DayMetrics, Vec<TraceRow>), EnvError> {
     env.scenario().check_day(day)?;
     // A named day draws nothing from the generator.
     env.reset(DayChoice::Named(day), &mut StdRng::seed_from_u64(0));

@@ -43,7 +43,10 @@ pub struct ProfileTable {
 impl ProfileTable {
     /// The values of a column that was requested when reading, one per row.
     pub fn column(&self, name: &str) -> Option<&[f64]> {
-        self.columns.iter().find(|(n, _)| n == name).map(|(_, v)| v.as_slice())
+        self.columns
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_slice())
     }
 }
 
@@ -78,7 +81,10 @@ fn expected_label(jan1: Day, minute_cet: i64, clock: Clock) -> (Day, u32) {
             m += 60;
         }
     }
-    (jan1.offset(m.div_euclid(1440) as i32), m.rem_euclid(1440) as u32)
+    (
+        jan1.offset(m.div_euclid(1440) as i32),
+        m.rem_euclid(1440) as u32,
+    )
 }
 
 /// A column to read, with the scenario field that asked for it (named in the error when
@@ -97,8 +103,10 @@ pub fn read_profiles(
     steps_per_day: usize,
     clock: Clock,
 ) -> Result<ProfileTable, EnvError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| EnvError::Io { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| EnvError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     parse_profiles(&text, path, scenario_path, requests, steps_per_day, clock)
 }
 
@@ -111,15 +119,30 @@ pub fn parse_profiles(
     steps_per_day: usize,
     clock: Clock,
 ) -> Result<ProfileTable, EnvError> {
-    let err = |line: usize, message: String| EnvError::Profile { path: path.to_path_buf(), line, message };
+    let err = |line: usize, message: String| EnvError::Profile {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
     if steps_per_day == 0 || 1440 % steps_per_day != 0 {
-        return Err(err(1, format!("{steps_per_day} steps per day do not divide a day into whole minutes")));
+        return Err(err(
+            1,
+            format!("{steps_per_day} steps per day do not divide a day into whole minutes"),
+        ));
     }
     let step_min = (1440 / steps_per_day) as u32;
     let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
+    let header: Vec<&str> = lines
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(str::trim)
+        .collect();
     if header.first() != Some(&"time") {
-        return Err(err(1, "the header must start with the column `time`".into()));
+        return Err(err(
+            1,
+            "the header must start with the column `time`".into(),
+        ));
     }
     let mut wanted: Vec<(usize, Vec<f64>)> = Vec::with_capacity(requests.len());
     for r in requests {
@@ -127,7 +150,12 @@ pub fn parse_profiles(
             return Err(EnvError::field(
                 scenario_path,
                 r.field,
-                format!("profile column `{}` is not in {} (columns: {})", r.column, path.display(), header[1..].join(", ")),
+                format!(
+                    "profile column `{}` is not in {} (columns: {})",
+                    r.column,
+                    path.display(),
+                    header[1..].join(", ")
+                ),
             ));
         };
         wanted.push((col, Vec::with_capacity(366 * steps_per_day)));
@@ -142,17 +170,35 @@ pub fn parse_profiles(
         }
         let fields: Vec<&str> = row.split(',').collect();
         if fields.len() != header.len() {
-            return Err(err(line, format!("{} fields, the header has {}", fields.len(), header.len())));
+            return Err(err(
+                line,
+                format!("{} fields, the header has {}", fields.len(), header.len()),
+            ));
         }
-        let (day, minute) = parse_time(fields[0].trim())
-            .ok_or_else(|| err(line, format!("time `{}` is not YYYY-MM-DDTHH:MM", fields[0])))?;
+        let (day, minute) = parse_time(fields[0].trim()).ok_or_else(|| {
+            err(
+                line,
+                format!("time `{}` is not YYYY-MM-DDTHH:MM", fields[0]),
+            )
+        })?;
         let start = *first_day.get_or_insert(day);
         if n_rows == 0 && (minute != 0 || day.ymd().1 != 1 || day.ymd().2 != 1) {
-            return Err(err(line, format!("the first row must be January 1 at 00:00, found `{}`", fields[0])));
+            return Err(err(
+                line,
+                format!(
+                    "the first row must be January 1 at 00:00, found `{}`",
+                    fields[0]
+                ),
+            ));
         }
-        let (expect_day, expect_min) = expected_label(start, n_rows as i64 * i64::from(step_min), clock);
+        let (expect_day, expect_min) =
+            expected_label(start, n_rows as i64 * i64::from(step_min), clock);
         if day != expect_day || minute != expect_min {
-            let clock_name = if clock == Clock::EuSummerTime { ", CET/CEST labels" } else { "" };
+            let clock_name = if clock == Clock::EuSummerTime {
+                ", CET/CEST labels"
+            } else {
+                ""
+            };
             return Err(err(
                 line,
                 format!(
@@ -167,7 +213,12 @@ pub fn parse_profiles(
             let cell = fields[*col].trim();
             match cell.parse::<f64>() {
                 Ok(v) if v.is_finite() => values.push(v),
-                _ => return Err(err(line, format!("column `{}`: `{cell}` is not a finite number", r.column))),
+                _ => {
+                    return Err(err(
+                        line,
+                        format!("column `{}`: `{cell}` is not a finite number", r.column),
+                    ))
+                }
             }
         }
         n_rows += 1;
@@ -183,8 +234,17 @@ pub fn parse_profiles(
             format!("{n_rows} data rows, expected {expected_rows} (the whole year {year} at {step_min} min)"),
         ));
     }
-    let columns = requests.iter().map(|r| r.column.to_string()).zip(wanted.into_iter().map(|(_, v)| v)).collect();
-    Ok(ProfileTable { first_day, n_days: days_in_year(year), steps_per_day, columns })
+    let columns = requests
+        .iter()
+        .map(|r| r.column.to_string())
+        .zip(wanted.into_iter().map(|(_, v)| v))
+        .collect();
+    Ok(ProfileTable {
+        first_day,
+        n_days: days_in_year(year),
+        steps_per_day,
+        columns,
+    })
 }
 
 /// `YYYY-MM-DDTHH:MM` (optionally `:00` seconds) → (day, minute of day).
@@ -219,18 +279,37 @@ mod tests {
         for d in 0..days_in_year(year) {
             for k in 0..steps {
                 let min = k * 1440 / steps;
-                s += &format!("{}T{:02}:{:02},{},{}\n", jan1.offset(d as i32), min / 60, min % 60, d + 1, k);
+                s += &format!(
+                    "{}T{:02}:{:02},{},{}\n",
+                    jan1.offset(d as i32),
+                    min / 60,
+                    min % 60,
+                    d + 1,
+                    k
+                );
             }
         }
         s
     }
 
     fn req<'a>(cols: &'a [&'a str]) -> Vec<ColumnRequest<'a>> {
-        cols.iter().map(|c| ColumnRequest { field: "profiles.load_column", column: c }).collect()
+        cols.iter()
+            .map(|c| ColumnRequest {
+                field: "profiles.load_column",
+                column: c,
+            })
+            .collect()
     }
 
     fn parse(text: &str, cols: &[&str]) -> Result<ProfileTable, EnvError> {
-        parse_profiles(text, Path::new("p.csv"), Path::new("s.json"), &req(cols), 4, Clock::Fixed)
+        parse_profiles(
+            text,
+            Path::new("p.csv"),
+            Path::new("s.json"),
+            &req(cols),
+            4,
+            Clock::Fixed,
+        )
     }
 
     #[test]
@@ -254,12 +333,18 @@ mod tests {
         let mut lines: Vec<String> = good.lines().map(String::from).collect();
         lines[10] = lines[10].replace(",3,", ",x,");
         let e = parse(&lines.join("\n"), &["load"]).unwrap_err().to_string();
-        assert!(e.contains("line 11") && e.contains("`x` is not a finite number"), "{e}");
+        assert!(
+            e.contains("line 11") && e.contains("`x` is not a finite number"),
+            "{e}"
+        );
 
         let mut lines: Vec<String> = good.lines().map(String::from).collect();
         lines.remove(20); // a gap in the time stamps
         let e = parse(&lines.join("\n"), &["load"]).unwrap_err().to_string();
-        assert!(e.contains("line 21") && e.contains("out of sequence"), "{e}");
+        assert!(
+            e.contains("line 21") && e.contains("out of sequence"),
+            "{e}"
+        );
 
         let short: String = good.lines().take(100).collect::<Vec<_>>().join("\n");
         let e = parse(&short, &["load"]).unwrap_err().to_string();
@@ -289,13 +374,21 @@ mod tests {
 
     #[test]
     fn missing_column_names_the_scenario_field() {
-        let e = parse(&year_file(2016, 4), &["PV9"]).unwrap_err().to_string();
-        assert!(e.contains("s.json") && e.contains("profiles.load_column") && e.contains("PV9"), "{e}");
+        let e = parse(&year_file(2016, 4), &["PV9"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("s.json") && e.contains("profiles.load_column") && e.contains("PV9"),
+            "{e}"
+        );
     }
 
     #[test]
     fn normalises_by_the_maximum() {
-        assert_eq!(normalise_by_max(&[1.0, 4.0, 2.0]).unwrap(), vec![0.25, 1.0, 0.5]);
+        assert_eq!(
+            normalise_by_max(&[1.0, 4.0, 2.0]).unwrap(),
+            vec![0.25, 1.0, 0.5]
+        );
         assert!(normalise_by_max(&[0.0, 0.0]).is_none());
     }
 }

@@ -74,13 +74,25 @@ impl Scenario {
     /// Loads `dir/scenario.json` (or `dir` itself if it is a file), its case file and its
     /// profile file (both relative to the scenario's directory).
     pub fn load(dir: &Path) -> Result<Scenario, EnvError> {
-        let path = if dir.is_file() { dir.to_path_buf() } else { dir.join("scenario.json") };
-        let text = std::fs::read_to_string(&path).map_err(|source| EnvError::Io { path: path.clone(), source })?;
-        let file: ScenarioFile =
-            serde_json::from_str(&text).map_err(|e| EnvError::Json { path: path.clone(), message: e.to_string() })?;
+        let path = if dir.is_file() {
+            dir.to_path_buf()
+        } else {
+            dir.join("scenario.json")
+        };
+        let text = std::fs::read_to_string(&path).map_err(|source| EnvError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let file: ScenarioFile = serde_json::from_str(&text).map_err(|e| EnvError::Json {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
         let base = path.parent().unwrap_or(Path::new("."));
         let case_path = base.join(&file.case_file);
-        let case = Network::from_case_file(&case_path).map_err(|source| EnvError::Case { path: case_path, source })?;
+        let case = Network::from_case_file(&case_path).map_err(|source| EnvError::Case {
+            path: case_path,
+            source,
+        })?;
         Scenario::build(file, path.clone(), case.network, case.warnings, base)
     }
 
@@ -99,29 +111,60 @@ impl Scenario {
         chk.non_negative("beta_r", f.beta_r)?;
         chk.non_negative("pf_failure_penalty_per_step", f.pf_failure_penalty_per_step)?;
         if f.steps == 0 || (f.steps as f64 * f.dt_h - 24.0).abs() > 1e-9 {
-            return Err(EnvError::field(&path, "steps", format!("{} steps of {} h do not make a 24-hour day", f.steps, f.dt_h)));
+            return Err(EnvError::field(
+                &path,
+                "steps",
+                format!(
+                    "{} steps of {} h do not make a 24-hour day",
+                    f.steps, f.dt_h
+                ),
+            ));
         }
         let n = &f.training_noise;
         chk.non_negative("training_noise.sigma", n.sigma)?;
         chk.within("training_noise.clip_min", n.clip_min, 0.0, 1.0)?;
-        chk.ordered("training_noise.clip_min", n.clip_min, "training_noise.clip_max", n.clip_max)?;
+        chk.ordered(
+            "training_noise.clip_min",
+            n.clip_min,
+            "training_noise.clip_max",
+            n.clip_max,
+        )?;
         chk.within("training_noise.clip_max", n.clip_max, 1.0, f64::MAX)?;
         let (buy, sell) = compile_tariff(&f.tariff, f.steps, &chk)?;
         let devices = build_devices(&f, &network, &chk)?;
 
         // Profiles: the load column and each PV site's column.
-        let mut requests = vec![ColumnRequest { field: "profiles.load_column", column: &f.profiles.load_column }];
-        let pv_fields: Vec<String> = (0..f.pvs.len()).map(|k| format!("pvs[{k}].profile_column")).collect();
+        let mut requests = vec![ColumnRequest {
+            field: "profiles.load_column",
+            column: &f.profiles.load_column,
+        }];
+        let pv_fields: Vec<String> = (0..f.pvs.len())
+            .map(|k| format!("pvs[{k}].profile_column"))
+            .collect();
         for (k, pv) in f.pvs.iter().enumerate() {
-            requests.push(ColumnRequest { field: &pv_fields[k], column: &pv.profile_column });
+            requests.push(ColumnRequest {
+                field: &pv_fields[k],
+                column: &pv.profile_column,
+            });
         }
-        let table = read_profiles(&base.join(&f.profiles.file), &path, &requests, f.steps, f.profiles.clock)?;
+        let table = read_profiles(
+            &base.join(&f.profiles.file),
+            &path,
+            &requests,
+            f.steps,
+            f.profiles.clock,
+        )?;
         let scale = |field: &str, col: &str| -> Result<Vec<f64>, EnvError> {
             let raw = table.column(col).unwrap_or(&[]);
             match f.profiles.scaling {
                 Scaling::None => Ok(raw.to_vec()),
-                Scaling::AnnualMax => normalise_by_max(raw)
-                    .ok_or_else(|| EnvError::field(&path, field, format!("column `{col}` has no positive value to scale by"))),
+                Scaling::AnnualMax => normalise_by_max(raw).ok_or_else(|| {
+                    EnvError::field(
+                        &path,
+                        field,
+                        format!("column `{col}` has no positive value to scale by"),
+                    )
+                }),
             }
         };
         let load_factor = scale("profiles.load_column", &f.profiles.load_column)?;
@@ -141,20 +184,36 @@ impl Scenario {
             if in_data(d) {
                 Ok(d)
             } else {
-                Err(EnvError::field(&path, field, format!("{d} is not in the profile data ({first_day} … {last})")))
+                Err(EnvError::field(
+                    &path,
+                    field,
+                    format!("{d} is not in the profile data ({first_day} … {last})"),
+                ))
             }
         };
         let test_day = day_field("test_day", &f.test_day)?;
         let validation = match &f.validation_days {
-            ValidationFile::Every { first, every_days, count } => {
+            ValidationFile::Every {
+                first,
+                every_days,
+                count,
+            } => {
                 let mut d = day_field("validation_days.every.first", first)?;
                 if *every_days == 0 {
-                    return Err(EnvError::field(&path, "validation_days.every.every_days", "must be ≥ 1"));
+                    return Err(EnvError::field(
+                        &path,
+                        "validation_days.every.every_days",
+                        "must be ≥ 1",
+                    ));
                 }
                 let mut days = Vec::with_capacity(*count);
                 while days.len() < *count {
                     if !in_data(d) {
-                        return Err(EnvError::field(&path, "validation_days.every.count", format!("{count} days do not fit in the profile data (reached {d})")));
+                        return Err(EnvError::field(
+                            &path,
+                            "validation_days.every.count",
+                            format!("{count} days do not fit in the profile data (reached {d})"),
+                        ));
                     }
                     if d != test_day {
                         days.push(d);
@@ -169,7 +228,11 @@ impl Scenario {
                     let field = format!("validation_days.list[{k}]");
                     let d = day_field(&field, text)?;
                     if d == test_day || days.contains(&d) {
-                        return Err(EnvError::field(&path, field, format!("{d} is the test day or listed twice")));
+                        return Err(EnvError::field(
+                            &path,
+                            field,
+                            format!("{d} is the test day or listed twice"),
+                        ));
                     }
                     days.push(d);
                 }
@@ -181,7 +244,11 @@ impl Scenario {
             .filter(|d| *d != test_day && !validation.contains(d))
             .collect();
         if training.is_empty() {
-            return Err(EnvError::field(&path, "validation_days", "no training day is left"));
+            return Err(EnvError::field(
+                &path,
+                "validation_days",
+                "no training day is left",
+            ));
         }
 
         Ok(Scenario {
@@ -198,7 +265,11 @@ impl Scenario {
             steps: f.steps,
             beta_r: f.beta_r,
             pf_failure_penalty_per_step: f.pf_failure_penalty_per_step,
-            training_noise: LoadNoise { sigma: n.sigma, clip_min: n.clip_min, clip_max: n.clip_max },
+            training_noise: LoadNoise {
+                sigma: n.sigma,
+                clip_min: n.clip_min,
+                clip_max: n.clip_max,
+            },
             buy_price_per_kwh: buy,
             sell_price_per_kwh: sell,
             first_day,
@@ -213,7 +284,12 @@ impl Scenario {
 
     /// The limits the penalty formulas see (`v_min`, `v_max`, `s_max`).
     pub fn limits(&self) -> Limits {
-        Limits { v_min_pu: self.v_min_pu, v_max_pu: self.v_max_pu, s_max_mva: self.s_max_mva, extra: Vec::new() }
+        Limits {
+            v_min_pu: self.v_min_pu,
+            v_max_pu: self.v_max_pu,
+            s_max_mva: self.s_max_mva,
+            extra: Vec::new(),
+        }
     }
 
     pub fn test_day(&self) -> Day {
@@ -242,7 +318,10 @@ impl Scenario {
             Ok(())
         } else {
             let last = self.first_day.offset(self.n_days as i32 - 1);
-            Err(EnvError::Day { date: day.to_string(), message: format!("not in the profile data ({} … {last})", self.first_day) })
+            Err(EnvError::Day {
+                date: day.to_string(),
+                message: format!("not in the profile data ({} … {last})", self.first_day),
+            })
         }
     }
 
@@ -279,7 +358,8 @@ impl Scenario {
         };
         let range = k * self.steps..(k + 1) * self.steps;
         out.load_factor.clear();
-        out.load_factor.extend_from_slice(&self.load_factor[range.clone()]);
+        out.load_factor
+            .extend_from_slice(&self.load_factor[range.clone()]);
         out.pv_available_frac.resize(self.pv_frac.len(), Vec::new());
         for (dst, src) in out.pv_available_frac.iter_mut().zip(&self.pv_frac) {
             dst.clear();
@@ -290,15 +370,31 @@ impl Scenario {
     }
 }
 
-fn bus(net: &Network, number: u32, field: &str, chk: &Checker<'_>) -> Result<(BusIdx, BusId), EnvError> {
+fn bus(
+    net: &Network,
+    number: u32,
+    field: &str,
+    chk: &Checker<'_>,
+) -> Result<(BusIdx, BusId), EnvError> {
     let id = BusId(number);
     let idx = net.bus_idx(id).ok_or_else(|| {
         let lo = net.buses.iter().map(|b| b.id.0).min().unwrap_or(0);
         let hi = net.buses.iter().map(|b| b.id.0).max().unwrap_or(0);
-        EnvError::field(chk.path, field, format!("bus {number} is not a bus of `{}` (buses {lo}–{hi})", net.name))
+        EnvError::field(
+            chk.path,
+            field,
+            format!(
+                "bus {number} is not a bus of `{}` (buses {lo}–{hi})",
+                net.name
+            ),
+        )
     })?;
     if idx == net.slack {
-        return Err(EnvError::field(chk.path, field, format!("bus {number} is the slack bus; a device there has no effect")));
+        return Err(EnvError::field(
+            chk.path,
+            field,
+            format!("bus {number} is the slack bus; a device there has no effect"),
+        ));
     }
     Ok((idx, id))
 }
@@ -310,7 +406,12 @@ fn build_devices(f: &ScenarioFile, net: &Network, chk: &Checker<'_>) -> Result<D
         let (bus, bus_id) = bus(net, d.bus, &n("bus"), chk)?;
         chk.non_negative(&n("p_min_mw"), d.p_min_mw)?;
         chk.ordered(&n("p_min_mw"), d.p_min_mw, &n("p_max_mw"), d.p_max_mw)?;
-        chk.ordered(&n("q_min_mvar"), d.q_min_mvar, &n("q_max_mvar"), d.q_max_mvar)?;
+        chk.ordered(
+            &n("q_min_mvar"),
+            d.q_min_mvar,
+            &n("q_max_mvar"),
+            d.q_max_mvar,
+        )?;
         chk.non_negative(&n("ramp_mw_per_step"), d.ramp_mw_per_step)?;
         chk.within(&n("p_initial_mw"), d.p_initial_mw, 0.0, d.p_max_mw)?;
         chk.non_negative(&n("cost_per_kwh"), d.cost_per_kwh)?;
@@ -329,7 +430,12 @@ fn build_devices(f: &ScenarioFile, net: &Network, chk: &Checker<'_>) -> Result<D
     for (k, p) in f.pvs.iter().enumerate() {
         let (bus, bus_id) = bus(net, p.bus, &format!("pvs[{k}].bus"), chk)?;
         chk.positive(&format!("pvs[{k}].s_max_mva"), p.s_max_mva)?;
-        dev.pvs.push(PvSpec { bus, bus_id, s_max_mva: p.s_max_mva, profile_column: p.profile_column.clone() });
+        dev.pvs.push(PvSpec {
+            bus,
+            bus_id,
+            s_max_mva: p.s_max_mva,
+            profile_column: p.profile_column.clone(),
+        });
     }
     for (k, b) in f.batteries.iter().enumerate() {
         let n = |s: &str| format!("batteries[{k}].{s}");
@@ -338,9 +444,19 @@ fn build_devices(f: &ScenarioFile, net: &Network, chk: &Checker<'_>) -> Result<D
         chk.non_negative(&n("p_max_mw"), b.p_max_mw)?;
         chk.positive(&n("energy_mwh"), b.energy_mwh)?;
         chk.within(&n("soc_min_frac"), b.soc_min_frac, 0.0, 1.0)?;
-        chk.ordered(&n("soc_min_frac"), b.soc_min_frac, &n("soc_max_frac"), b.soc_max_frac)?;
+        chk.ordered(
+            &n("soc_min_frac"),
+            b.soc_min_frac,
+            &n("soc_max_frac"),
+            b.soc_max_frac,
+        )?;
         chk.within(&n("soc_max_frac"), b.soc_max_frac, 0.0, 1.0)?;
-        chk.within(&n("soc_initial_frac"), b.soc_initial_frac, b.soc_min_frac, b.soc_max_frac)?;
+        chk.within(
+            &n("soc_initial_frac"),
+            b.soc_initial_frac,
+            b.soc_min_frac,
+            b.soc_max_frac,
+        )?;
         chk.within(&n("efficiency"), b.efficiency, f64::MIN_POSITIVE, 1.0)?;
         chk.non_negative(&n("cost_charge_per_kwh"), b.cost_charge_per_kwh)?;
         chk.non_negative(&n("cost_discharge_per_kwh"), b.cost_discharge_per_kwh)?;

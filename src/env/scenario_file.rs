@@ -93,7 +93,11 @@ pub(crate) struct WindowFile {
 #[serde(deny_unknown_fields, rename_all = "snake_case")]
 pub(crate) enum ValidationFile {
     /// `count` days: `first`, then every `every_days`-th day, skipping the test day.
-    Every { first: String, every_days: u32, count: usize },
+    Every {
+        first: String,
+        every_days: u32,
+        count: usize,
+    },
     /// An explicit list of dates.
     List(Vec<String>),
 }
@@ -188,13 +192,22 @@ impl Checker<'_> {
     }
 
     /// `lo ≤ hi`, the error naming the `hi` field.
-    pub fn ordered(&self, lo_field: &str, lo: f64, hi_field: &str, hi: f64) -> Result<(), EnvError> {
+    pub fn ordered(
+        &self,
+        lo_field: &str,
+        lo: f64,
+        hi_field: &str,
+        hi: f64,
+    ) -> Result<(), EnvError> {
         self.finite(lo_field, lo)?;
         self.finite(hi_field, hi)?;
         if lo <= hi {
             Ok(())
         } else {
-            Err(self.err(hi_field, format!("{hi} is below `{lo_field}` = {lo}; ratings must be in order")))
+            Err(self.err(
+                hi_field,
+                format!("{hi} is below `{lo_field}` = {lo}; ratings must be in order"),
+            ))
         }
     }
 
@@ -233,11 +246,19 @@ pub(crate) fn compile_tariff(
     let mut windows = Vec::with_capacity(t.buy.len());
     for (k, w) in t.buy.iter().enumerate() {
         let f = |name: &str| format!("tariff.buy[{k}].{name}");
-        let bad = |name: &str, v: &str| chk.err(&f(name), format!("`{v}` is not a time HH:MM between 00:00 and 24:00"));
+        let bad = |name: &str, v: &str| {
+            chk.err(
+                &f(name),
+                format!("`{v}` is not a time HH:MM between 00:00 and 24:00"),
+            )
+        };
         let from = parse_hhmm(&w.from).ok_or_else(|| bad("from", &w.from))?;
         let to = parse_hhmm(&w.to).ok_or_else(|| bad("to", &w.to))?;
         if to <= from {
-            return Err(chk.err(&f("to"), format!("`{}` is not after `from` = `{}`", w.to, w.from)));
+            return Err(chk.err(
+                &f("to"),
+                format!("`{}` is not after `from` = `{}`", w.to, w.from),
+            ));
         }
         chk.non_negative(&f("price_per_kwh"), w.price_per_kwh)?;
         windows.push((from, to, w.price_per_kwh));
@@ -252,9 +273,17 @@ pub(crate) fn compile_tariff(
         let hhmm = format!("{:02}:{:02}", minute as u32 / 60, minute as u32 % 60);
         match hits.as_slice() {
             [k] => buy.push(windows[*k].2),
-            [] => return Err(chk.err("tariff.buy", format!("no window covers the step starting at {hhmm}"))),
+            [] => {
+                return Err(chk.err(
+                    "tariff.buy",
+                    format!("no window covers the step starting at {hhmm}"),
+                ))
+            }
             [a, b, ..] => {
-                return Err(chk.err("tariff.buy", format!("windows [{a}] and [{b}] overlap at {hhmm}")));
+                return Err(chk.err(
+                    "tariff.buy",
+                    format!("windows [{a}] and [{b}] overlap at {hhmm}"),
+                ));
             }
         }
     }
@@ -268,7 +297,13 @@ mod tests {
 
     fn tariff(json: &str) -> Result<(Vec<f64>, Vec<f64>), EnvError> {
         let t: TariffFile = serde_json::from_str(json).unwrap();
-        compile_tariff(&t, 96, &Checker { path: Path::new("s.json") })
+        compile_tariff(
+            &t,
+            96,
+            &Checker {
+                path: Path::new("s.json"),
+            },
+        )
     }
 
     #[test]
@@ -286,8 +321,14 @@ mod tests {
         )
         .unwrap();
         assert_eq!(buy.len(), 96);
-        assert_eq!((buy[0], buy[31], buy[32], buy[39], buy[40], buy[59], buy[60]), (0.3, 0.3, 0.6, 0.6, 1.0, 1.0, 0.6));
-        assert_eq!((buy[72], buy[84], buy[87], buy[88], buy[95]), (1.0, 0.6, 0.6, 0.3, 0.3));
+        assert_eq!(
+            (buy[0], buy[31], buy[32], buy[39], buy[40], buy[59], buy[60]),
+            (0.3, 0.3, 0.6, 0.6, 1.0, 1.0, 0.6)
+        );
+        assert_eq!(
+            (buy[72], buy[84], buy[87], buy[88], buy[95]),
+            (1.0, 0.6, 0.6, 0.3, 0.3)
+        );
         assert_eq!(sell[40], 0.5);
     }
 
@@ -302,8 +343,14 @@ mod tests {
         let e = tariff(overlap).unwrap_err().to_string();
         assert!(e.contains("overlap at 11:00"), "{e}");
         let bad = r#"{"buy": [{"from": "00:00", "to": "25:00", "price_per_kwh": 0.3}], "sell_fraction_of_buy": 0.5}"#;
-        assert!(tariff(bad).unwrap_err().to_string().contains("`tariff.buy[0].to`"));
+        assert!(tariff(bad)
+            .unwrap_err()
+            .to_string()
+            .contains("`tariff.buy[0].to`"));
         let neg = r#"{"buy": [{"from": "00:00", "to": "24:00", "price_per_kwh": -1}], "sell_fraction_of_buy": 0.5}"#;
-        assert!(tariff(neg).unwrap_err().to_string().contains("`tariff.buy[0].price_per_kwh`"));
+        assert!(tariff(neg)
+            .unwrap_err()
+            .to_string()
+            .contains("`tariff.buy[0].price_per_kwh`"));
     }
 }

@@ -61,15 +61,39 @@ impl TraceRow {
 pub fn trace_csv_header(s: &Scenario) -> String {
     let dev = &s.devices;
     let mut cols: Vec<String> = vec!["step".into(), "time".into()];
-    let dg = |q: &'static str| dev.dgs.iter().enumerate().map(move |(k, d)| format!("dg{}_{q}_bus{}", k + 1, d.bus_id.0));
-    let bs = |q: &'static str| dev.batteries.iter().enumerate().map(move |(k, b)| format!("bess{}_{q}_bus{}", k + 1, b.bus_id.0));
-    let pv = |q: &'static str| dev.pvs.iter().enumerate().map(move |(k, p)| format!("pv{}_{q}_bus{}", k + 1, p.bus_id.0));
+    let dg = |q: &'static str| {
+        dev.dgs
+            .iter()
+            .enumerate()
+            .map(move |(k, d)| format!("dg{}_{q}_bus{}", k + 1, d.bus_id.0))
+    };
+    let bs = |q: &'static str| {
+        dev.batteries
+            .iter()
+            .enumerate()
+            .map(move |(k, b)| format!("bess{}_{q}_bus{}", k + 1, b.bus_id.0))
+    };
+    let pv = |q: &'static str| {
+        dev.pvs
+            .iter()
+            .enumerate()
+            .map(move |(k, p)| format!("pv{}_{q}_bus{}", k + 1, p.bus_id.0))
+    };
     cols.extend(dg("p_mw"));
     cols.extend(dg("q_mvar"));
     cols.extend(bs("p_mw"));
     cols.extend(pv("p_mw"));
     cols.extend(pv("q_mvar"));
-    for c in ["p0_mw", "q0_mvar", "loss_mw", "cost_k", "reward", "voltage_penalty", "branch_penalty", "final_reward"] {
+    for c in [
+        "p0_mw",
+        "q0_mvar",
+        "loss_mw",
+        "cost_k",
+        "reward",
+        "voltage_penalty",
+        "branch_penalty",
+        "final_reward",
+    ] {
         cols.push(c.into());
     }
     for c in ["vvr", "bvr", "min_vm_pu", "max_vm_pu"] {
@@ -86,7 +110,16 @@ pub fn write_trace_csv(w: &mut dyn Write, s: &Scenario, rows: &[TraceRow]) -> io
     for r in rows {
         let sp = &r.setpoints;
         let mut line = format!("{},{}", r.step, r.time);
-        let flows = [r.p0_mw, r.q0_mvar, r.loss_mw, r.cost_k, r.reward, r.voltage_penalty, r.branch_penalty, r.final_reward];
+        let flows = [
+            r.p0_mw,
+            r.q0_mvar,
+            r.loss_mw,
+            r.cost_k,
+            r.reward,
+            r.voltage_penalty,
+            r.branch_penalty,
+            r.final_reward,
+        ];
         let safety = [r.vvr, r.bvr, r.min_vm_pu, r.max_vm_pu];
         let nums = sp
             .dg_p_mw

@@ -1,0 +1,195 @@
+//! One call for the whole baseline of a day: build the model, export it (LP, MPS,
+//! sidecar, optionally CBF), solve it with SCIP, import the solution, re-evaluate it with
+//! the AC power flow, and write `<stem>.result.json` beside the model. `rl2 baseline`
+//! and the paper's `reproduce` both call [`run_day`].
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde_json::{json, Value};
+
+use crate::env::{Day, Scenario};
+
+use super::evaluate::{evaluate, Evaluation};
+use super::export::{write_atomic, ExportedFiles};
+use super::schedule::{schedule, Schedule};
+use super::scip::{solve, SolverOptions, SolverRun};
+use super::solution::read_solution;
+use super::{build, BaselineError, MisocpModel};
+
+/// Which exported file the solver reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProblemFormat {
+    Lp,
+    Mps,
+}
+
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    pub solve: bool,
+    pub format: ProblemFormat,
+    pub solver: SolverOptions,
+    /// Also write `<stem>.cbf` (for MOSEK; SCIP cannot read it).
+    pub cbf: bool,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            solve: true,
+            format: ProblemFormat::Lp,
+            solver: SolverOptions::default(),
+            cbf: false,
+        }
+    }
+}
+
+/// What [`run_day`] did; `solver` is `None` without `solve`, `schedule`/`evaluation` are
+/// `None` when the solver found no solution.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    pub case: String,
+    pub day: String,
+    pub files: ExportedFiles,
+    pub cbf: Option<PathBuf>,
+    pub result_path: PathBuf,
+    pub n_variables: usize,
+    pub n_binaries: usize,
+    pub n_linear_rows: usize,
+    pub n_quadratic_rows: usize,
+    pub solver: Option<SolverRun>,
+    pub schedule: Option<Schedule>,
+    pub evaluation: Option<Evaluation>,
+}
+
+impl Outcome {
+    /// Solved to proven optimality, imported and re-evaluated.
+    pub fn is_optimal(&self) -> bool {
+        self.solver.as_ref().is_some_and(SolverRun::is_optimal) && self.evaluation.is_some()
+    }
+
+    /// The one-object summary `rl2 baseline --json` prints.
+    pub fn summary_json(&self) -> Value {
+        let run = self.solver.as_ref();
+        let ev = self.evaluation.as_ref();
+        let sc = self.schedule.as_ref();
+        let objective = run.and_then(|r| r.objective);
+        let rel = match (objective, ev) {
+            (Some(o), Some(e)) => Some((e.ac_cost_k - o) / o.abs().max(1e-12)),
+            _ => None,
+        };
+        json!({
+            "case": self.case,
+            "day": self.day,
+            "solver": run.map(|r| r.solver.clone()),
+            "status": run.map_or("not solved".to_string(), |r| r.status.to_string()),
+            "optimal": self.is_optimal(),
+            "objective_k": objective,
+            "dual_bound_k": run.and_then(|r| r.dual_bound),
+            "gap": run.and_then(|r| r.gap),
+            "solve_time_s": run.map(|r| r.solve_time_s),
+            "wall_time_s": run.map(|r| r.wall_time_s),
+            "ac_cost_k": ev.map(|e| e.ac_cost_k),
+            "ac_cost_vs_objective_rel": rel,
+            "vvr_mean": ev.map(|e| e.metrics.vvr_mean),
+            "bvr_mean": ev.map(|e| e.metrics.bvr_mean),
+            "voltage_violations": ev.map(|e| e.metrics.voltage_violations),
+            "branch_violations": ev.map(|e| e.metrics.branch_violations),
+            "pf_failures": ev.map(|e| e.metrics.pf_failures),
+            "min_vm_pu": ev.map(|e| e.metrics.min_vm_pu),
+            "max_vm_pu": ev.map(|e| e.metrics.max_vm_pu),
+            "max_cone_gap": sc.map(|s| s.cone_gap.max_gap),
+            "max_cone_gap_rel": sc.map(|s| s.cone_gap.relative),
+            "max_cone_gap_branch": sc.map(|s| format!("{}-{}", s.cone_gap.branch.0, s.cone_gap.branch.1)),
+            "max_cone_gap_step": sc.map(|s| s.cone_gap.step),
+            "max_row_violation": sc.map(|s| s.max_row_violation),
+            "max_vm_diff_pu": ev.map(|e| e.max_vm_diff_pu),
+            "max_p0_diff_mw": ev.map(|e| e.max_p0_diff_mw),
+            "max_clip": ev.map(|e| e.max_clip),
+            "n_variables": self.n_variables,
+            "n_binaries": self.n_binaries,
+            "n_linear_rows": self.n_linear_rows,
+            "n_quadratic_rows": self.n_quadratic_rows,
+            "files": {
+                "lp": self.files.lp,
+                "mps": self.files.mps,
+                "sidecar": self.files.sidecar,
+                "cbf": self.cbf,
+                "solution": run.and_then(|r| r.solution_path.clone()),
+                "log": run.map(|r| r.log_path.clone()),
+                "result": self.result_path,
+            },
+        })
+    }
+}
+
+/// Builds, exports and (with `opts.solve`) solves, imports and re-evaluates `day`.
+pub fn run_day(
+    scenario: Arc<Scenario>,
+    day: Day,
+    out_dir: &Path,
+    opts: &RunOptions,
+) -> Result<Outcome, BaselineError> {
+    let model = build(&scenario, day)?;
+    let stem = format!("{}-{day}", scenario.name);
+    let files = model.export(out_dir, &stem)?;
+    let cbf = if opts.cbf {
+        let path = out_dir.join(format!("{stem}.cbf"));
+        let mut text = Vec::new();
+        model.problem.write_cbf(&mut text)?;
+        write_atomic(&path, |w| w.write_all(&text))?;
+        Some(path)
+    } else {
+        None
+    };
+    let p = &model.problem;
+    let mut out = Outcome {
+        case: scenario.name.clone(),
+        day: day.to_string(),
+        result_path: out_dir.join(format!("{stem}.result.json")),
+        files,
+        cbf,
+        n_variables: p.vars().len(),
+        n_binaries: p.n_binaries(),
+        n_linear_rows: p.rows().len(),
+        n_quadratic_rows: p.quad_rows().len(),
+        solver: None,
+        schedule: None,
+        evaluation: None,
+    };
+    if opts.solve {
+        let input = match opts.format {
+            ProblemFormat::Lp => &out.files.lp,
+            ProblemFormat::Mps => &out.files.mps,
+        };
+        let run = solve(input, &opts.solver)?;
+        if let Some(path) = &run.solution_path {
+            let (sched, ev) = import_and_evaluate(&model, Arc::clone(&scenario), day, path)?;
+            out.schedule = Some(sched);
+            out.evaluation = Some(ev);
+        }
+        out.solver = Some(run);
+    }
+    let mut record = out.summary_json();
+    record["schedule"] = serde_json::to_value(&out.schedule).unwrap_or(Value::Null);
+    record["ac_step_cost_k"] = json!(out.evaluation.as_ref().map(|e| &e.step_cost_k));
+    write_atomic(&out.result_path, |w| {
+        serde_json::to_writer_pretty(&mut *w, &record).map_err(std::io::Error::other)?;
+        writeln!(w)
+    })?;
+    Ok(out)
+}
+
+/// Reads a solution file of `model`, rebuilds the schedule and re-evaluates it.
+pub fn import_and_evaluate(
+    model: &MisocpModel,
+    scenario: Arc<Scenario>,
+    day: Day,
+    solution: &Path,
+) -> Result<(Schedule, Evaluation), BaselineError> {
+    let text = std::fs::read_to_string(solution).map_err(|e| BaselineError::io(solution, e))?;
+    let sol = read_solution(&text, &solution.display().to_string())?;
+    let sched = schedule(model, &sol)?;
+    let ev = evaluate(scenario, day, &sched)?;
+    Ok((sched, ev))
+}
