@@ -100,7 +100,10 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         episodes: 2,
         threads: 2,
         solve_misocp: solve,
-        misocp_time_limit_s: 600.0,
+        // Far too short for the day's optimum (about a minute): this exercises the
+        // path where the solver stops without one, which must not be read as an optimum.
+        // The optimum itself is tested in tests/baseline.rs.
+        misocp_time_limit_s: 2.0,
         command: "rl2 reproduce --seeds 2 --episodes 2".into(),
         progress: false,
     };
@@ -113,7 +116,8 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         assert!(table.contains(row), "table lacks {row}:\n{table}");
     }
     if solve {
-        assert!(table.contains("| MISOCP |"), "{table}");
+        let row = table.lines().find(|l| l.contains("| MISOCP |")).expect("MISOCP row");
+        assert!(row.contains("not solved") || row.contains("AC re-check"), "{row}");
     }
     assert!(table.contains("rl2 reproduce --seeds 2 --episodes 2"));
     let csv = fs::read_to_string(out.join("table3.csv")).unwrap();

@@ -164,15 +164,24 @@ fn fixed_row(sys: &str, name: &str, m: &DayMetrics) -> TableRow {
 
 fn misocp_row(scenario: &Arc<Scenario>, day: crate::env::Day, cfg: &ReproduceConfig) -> serde_json::Value {
     let dir = cfg.out_dir.join("misocp");
-    match baseline::solve_and_evaluate(scenario.clone(), day, &dir, cfg.misocp_time_limit_s) {
-        Ok(v) => serde_json::to_value(v).unwrap_or(serde_json::Value::Null),
+    let mut opts = baseline::RunOptions::default();
+    opts.solver.time_limit_s = cfg.misocp_time_limit_s;
+    match baseline::run_day(scenario.clone(), day, &dir, &opts) {
+        Ok(outcome) if outcome.is_optimal() => outcome.summary_json(),
+        Ok(outcome) => {
+            let mut v = outcome.summary_json();
+            let status = v["status"].as_str().unwrap_or("unknown").to_string();
+            v["error"] = serde_json::json!(format!("the solver ended with status {status}, not an optimum"));
+            v
+        }
         Err(e) => serde_json::json!({ "status": "not solved", "error": e.to_string() }),
     }
 }
 
 fn misocp_table_row(sys: &str, m: &serde_json::Value) -> TableRow {
     let num = |k: &str| m.get(k).and_then(serde_json::Value::as_f64);
-    match num("ac_cost_k") {
+    let optimal = m.get("optimal").and_then(serde_json::Value::as_bool) == Some(true);
+    match num("ac_cost_k").filter(|_| optimal) {
         Some(ac) => TableRow {
             system: sys.into(),
             design: "MISOCP".into(),
