@@ -49,7 +49,7 @@ pub struct StepResult {
 }
 
 impl AdnEnv {
-    /// One step with an action in [−1, 1]^n (see [`mapping`](super::mapping)).
+    /// One step with an action in [−1, 1]^n (see [`mapping`](crate::env::mapping)).
     pub fn step(&mut self, action: &[f64]) -> &StepResult {
         if !self.done {
             let mut req = std::mem::take(&mut self.request);
