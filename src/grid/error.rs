@@ -79,7 +79,8 @@ impl fmt::Display for GridError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         use GridError::*;
         match self {
-            Io { path, source } => write!(f, "cannot read case file {}: {source}", path.display()),
+            // The cause follows via `source()` (the CLI prints the chain).
+            Io { path, .. } => write!(f, "cannot read case file {}", path.display()),
             MissingMatrix { file, line, name } => write!(
                 f,
                 "{file}:{line}: no `mpc.{name} = ...` found in the file (reached line {line}); \

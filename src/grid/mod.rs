@@ -1,9 +1,9 @@
 //! The distribution network and its AC power flow.
 //!
-//! * `case.rs` lexes MATPOWER case files (format 2); `network.rs` turns the matrices into
-//!   a [`Network`] (MW, MVAr, per-unit impedances on `base_mva`, [`BusId`] as written in
-//!   the case, [`BusIdx`] for arrays) and checks it (one slack, known buses, every bus
-//!   reached from the slack).
+//! * `case.rs` lexes MATPOWER case files (format 2); `import.rs` turns the matrices
+//!   into a [`Network`] (`network.rs`: MW, MVAr, per-unit impedances on `base_mva`,
+//!   [`BusId`] as written in the case, [`BusIdx`] for arrays) and checks it (one slack,
+//!   known buses, every bus reached from the slack).
 //! * `ybus.rs` builds the bus admittance matrix Y (π branch model with tap ratio, phase
 //!   shift and line charging; bus shunts), sparse, once per network.
 //! * [`PowerFlow`] (`newton.rs`) solves the polar Newton–Raphson power flow: unknowns
@@ -18,6 +18,7 @@
 mod case;
 mod error;
 mod flows;
+mod import;
 mod jacobian;
 mod lu;
 mod network;

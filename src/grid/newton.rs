@@ -88,6 +88,9 @@ pub struct PowerFlow {
     q_spec: Vec<f64>,
     vm: Vec<f64>,
     va: Vec<f64>,
+    /// cos θ, sin θ and the rectangular voltages e = |V| cos θ, f = |V| sin θ.
+    cos_va: Vec<f64>,
+    sin_va: Vec<f64>,
     e: Vec<f64>,
     f: Vec<f64>,
     p_calc: Vec<f64>,
@@ -123,7 +126,7 @@ impl PowerFlow {
         options: PfOptions,
         solver: Option<LinearSolver>,
     ) -> Result<Self, GridError> {
-        validate(net)?;
+        super::network::validate(net)?;
         let n = net.buses.len();
         let branch_y = branch_admittances(net);
         let ybus = Ybus::build(net, &branch_y);
@@ -162,10 +165,11 @@ impl PowerFlow {
         if !has_gen_v[slack] {
             vm_flat[slack] = net.buses[slack].vm_pu;
         }
-        let free = Unknowns {
-            theta: net.buses.iter().map(|b| b.kind != BusKind::Slack).collect(),
-            vm: net.buses.iter().map(|b| b.kind == BusKind::Pq).collect(),
-        };
+        let free = Unknowns::new(
+            net.buses.iter().map(|b| b.kind != BusKind::Slack).collect(),
+            net.buses.iter().map(|b| b.kind == BusKind::Pq).collect(),
+            &ybus,
+        );
         let nnz = ybus.col.len();
         let mut pf = PowerFlow {
             options,
@@ -184,6 +188,8 @@ impl PowerFlow {
             q_spec: vec![0.0; n],
             vm: vec![0.0; n],
             va: vec![0.0; n],
+            cos_va: vec![0.0; n],
+            sin_va: vec![0.0; n],
             e: vec![0.0; n],
             f: vec![0.0; n],
             p_calc: vec![0.0; n],
@@ -240,9 +246,13 @@ impl PowerFlow {
             self.q_spec[i] =
                 (self.case_qg_mvar[i] + self.gen_q_mvar[i] - self.demand_q_mvar[i]) * inv_base;
         }
+        for i in 0..self.vm.len() {
+            let (s, c) = self.va[i].sin_cos();
+            (self.cos_va[i], self.sin_va[i]) = (c, s);
+            (self.e[i], self.f[i]) = (self.vm[i] * c, self.vm[i] * s);
+        }
         let mut iterations = 0;
         loop {
-            jacobian::rectangular(&self.vm, &self.va, &mut self.e, &mut self.f);
             let worst = jacobian::mismatch(
                 &self.ybus,
                 &self.e,
@@ -267,6 +277,8 @@ impl PowerFlow {
             jacobian::fill(
                 &self.ybus,
                 &self.vm,
+                &self.cos_va,
+                &self.sin_va,
                 &self.e,
                 &self.f,
                 &self.p_calc,
@@ -285,9 +297,19 @@ impl PowerFlow {
             if solved.is_err() {
                 return Err(self.fail(iterations, worst));
             }
+            // θ ← θ + Δθ, |V| ← |V| + Δ|V|; cos θ, sin θ rotated by the step.
             for i in 0..self.vm.len() {
-                self.va[i] += self.rhs[2 * i];
+                let d = self.rhs[2 * i];
+                self.va[i] += d;
                 self.vm[i] += self.rhs[2 * i + 1];
+                if d != 0.0 {
+                    let (sd, cd) = jacobian::step_sin_cos(d);
+                    let (c, s) = (self.cos_va[i], self.sin_va[i]);
+                    self.cos_va[i] = c * cd - s * sd;
+                    self.sin_va[i] = s * cd + c * sd;
+                }
+                self.e[i] = self.vm[i] * self.cos_va[i];
+                self.f[i] = self.vm[i] * self.sin_va[i];
             }
         }
     }
@@ -352,60 +374,4 @@ impl PowerFlow {
     pub fn is_solved(&self) -> bool {
         self.solved
     }
-}
-
-/// Checks what a `Network` built in code could get wrong (the reader checks its own).
-fn validate(net: &Network) -> Result<(), GridError> {
-    let n = net.buses.len();
-    let bad = |m: String| Err(GridError::InvalidNetwork(format!("{}: {m}", net.name)));
-    if n == 0 {
-        return bad("no buses".into());
-    }
-    if !(net.base_mva.is_finite() && net.base_mva > 0.0) {
-        return bad(format!("base_mva = {} must be positive", net.base_mva));
-    }
-    if net.slack.0 >= n || net.buses[net.slack.0].kind != BusKind::Slack {
-        return bad(format!(
-            "slack index {} is not a bus of kind Slack",
-            net.slack.0
-        ));
-    }
-    if net
-        .buses
-        .iter()
-        .filter(|b| b.kind == BusKind::Slack)
-        .count()
-        != 1
-    {
-        return bad("exactly one slack bus is needed".into());
-    }
-    for (k, br) in net.branches.iter().enumerate() {
-        if br.from.0 >= n || br.to.0 >= n || br.from == br.to {
-            return bad(format!(
-                "branch {k} connects bus indices {} and {}",
-                br.from.0, br.to.0
-            ));
-        }
-        if br.in_service && (br.r_pu == 0.0 && br.x_pu == 0.0 || br.tap_ratio <= 0.0) {
-            return bad(format!(
-                "branch {k} has zero impedance or a non-positive tap ratio"
-            ));
-        }
-    }
-    for g in &net.gens {
-        if g.bus.0 >= n {
-            return bad(format!(
-                "a generator sits at bus index {} (only {n} buses)",
-                g.bus.0
-            ));
-        }
-    }
-    let reach = super::network::reachable_from(n, &net.branches, net.slack.0);
-    if let Some(i) = reach.iter().position(|&r| !r) {
-        return bad(format!(
-            "bus {} is cut off from the slack bus",
-            net.buses[i].id
-        ));
-    }
-    Ok(())
 }
