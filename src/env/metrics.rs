@@ -69,6 +69,17 @@ pub struct DayMetrics {
     pub pf_failures: u32,
 }
 
+/// The safety figures of one converged step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct StepSafety {
+    pub vvr: f64,
+    pub bvr: f64,
+    pub voltage_violations: u32,
+    pub branch_violations: u32,
+    pub min_vm_pu: f64,
+    pub max_vm_pu: f64,
+}
+
 /// Accumulates [`DayMetrics`] step by step without allocating.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct MetricsAcc {
@@ -93,7 +104,7 @@ impl MetricsAcc {
         };
     }
 
-    /// Records a converged step; returns the step's (VVR, BVR).
+    /// Records a converged step; returns the step's figures.
     #[allow(clippy::too_many_arguments)]
     pub fn record(
         &mut self,
@@ -104,7 +115,7 @@ impl MetricsAcc {
         v_min_pu: f64,
         v_max_pu: f64,
         s_max_mva: f64,
-    ) -> (f64, f64) {
+    ) -> StepSafety {
         let nv = voltage_violations(vm_pu, v_min_pu, v_max_pu);
         let nb = branch_violations(s_mva, s_max_mva);
         let step_vvr = if vm_pu.is_empty() {
@@ -122,17 +133,31 @@ impl MetricsAcc {
         self.bvr_sum += step_bvr;
         self.voltage_violations += nv;
         self.branch_violations += nb;
+        let (mut lo, mut hi) = ((f64::INFINITY, 0), (f64::NEG_INFINITY, 0));
         for (i, &v) in vm_pu.iter().enumerate() {
-            if v < self.min_vm.0 {
-                self.min_vm = (v, i, step);
+            if v < lo.0 {
+                lo = (v, i);
             }
-            if v > self.max_vm.0 {
-                self.max_vm = (v, i, step);
+            if v > hi.0 {
+                hi = (v, i);
             }
+        }
+        if lo.0 < self.min_vm.0 {
+            self.min_vm = (lo.0, lo.1, step);
+        }
+        if hi.0 > self.max_vm.0 {
+            self.max_vm = (hi.0, hi.1, step);
         }
         self.converged_steps += 1;
         self.steps += 1;
-        (step_vvr, step_bvr)
+        StepSafety {
+            vvr: step_vvr,
+            bvr: step_bvr,
+            voltage_violations: nv,
+            branch_violations: nb,
+            min_vm_pu: lo.0,
+            max_vm_pu: hi.0,
+        }
     }
 
     /// Records a step whose power flow failed (cost only: there are no voltages).
@@ -189,7 +214,7 @@ mod tests {
     fn day_aggregates() {
         let mut acc = MetricsAcc::default();
         acc.reset();
-        let (v0, b0) = acc.record(
+        let f0 = acc.record(
             0,
             1.5,
             &[1.0, 0.94, 0.96, 0.93],
@@ -198,7 +223,11 @@ mod tests {
             1.05,
             5.0,
         );
-        assert_eq!((v0, b0), (0.5, 0.5));
+        assert_eq!(
+            (f0.vvr, f0.bvr, f0.voltage_violations, f0.branch_violations),
+            (0.5, 0.5, 2, 1)
+        );
+        assert_eq!((f0.min_vm_pu, f0.max_vm_pu), (0.93, 1.0));
         acc.record(
             1,
             0.5,

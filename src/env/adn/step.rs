@@ -8,7 +8,6 @@ use crate::grid::{GridError, Start};
 
 use super::super::cost::{step_cost, StepCost};
 use super::super::mapping::{DeviceState, Setpoints};
-use super::super::metrics::{branch_violations, voltage_violations};
 use super::AdnEnv;
 
 /// What a step did. Vectors are sized once; a step overwrites them.
@@ -133,7 +132,7 @@ impl AdnEnv {
                 r.voltage_penalty = self.penalty.voltage_sum(&self.vm_pu) / n_bus;
                 r.branch_penalty = self.penalty.branch_sum(&self.s_mva) / n_br;
                 r.final_reward = scn.beta_r * r.reward - r.voltage_penalty - r.branch_penalty;
-                let (vvr, bvr) = self.metrics.record(
+                let f = self.metrics.record(
                     t,
                     r.cost_k,
                     &self.vm_pu,
@@ -142,12 +141,12 @@ impl AdnEnv {
                     scn.v_max_pu,
                     scn.s_max_mva,
                 );
-                r.vvr = vvr;
-                r.bvr = bvr;
-                r.voltage_violations = voltage_violations(&self.vm_pu, scn.v_min_pu, scn.v_max_pu);
-                r.branch_violations = branch_violations(&self.s_mva, scn.s_max_mva);
-                r.min_vm_pu = self.vm_pu.iter().copied().fold(f64::INFINITY, f64::min);
-                r.max_vm_pu = self.vm_pu.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                r.vvr = f.vvr;
+                r.bvr = f.bvr;
+                r.voltage_violations = f.voltage_violations;
+                r.branch_violations = f.branch_violations;
+                r.min_vm_pu = f.min_vm_pu;
+                r.max_vm_pu = f.max_vm_pu;
                 // SOC (eq. 15).
                 for (k, b) in scn.devices.batteries.iter().enumerate() {
                     self.soc[k] = b.next_soc_frac(self.soc[k], r.setpoints.bess_p_mw[k], dt_h);
