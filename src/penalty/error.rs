@@ -140,6 +140,9 @@ impl FormulaError {
                 "the formula needs {stack} intermediate values; at most {} are allowed",
                 super::program::MAX_STACK
             ),
+            K::UnexpectedChar('=') => {
+                "unexpected `=`: there are no assignments; to compare, write `==`".into()
+            }
             K::UnexpectedChar(c) => format!("unexpected character `{c}`"),
             K::BadNumber(t) => format!("`{t}` is not a valid finite number"),
             K::UnknownName { name, known, hint } => {

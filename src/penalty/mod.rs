@@ -73,8 +73,8 @@ pub use error::{FormulaError, FormulaErrorKind, PenaltyError, Span};
 pub use parser::parse;
 pub use program::{Program, LANES, MAX_STACK};
 pub use verify::{
-    verify, verify_with, Check, CheckOutcome, CheckStatus, PenaltyReport, VerificationReport,
-    VerifyOptions,
+    format_value, verify, verify_with, Check, CheckOutcome, CheckStatus, PenaltyReport,
+    VerificationReport, VerifyOptions,
 };
 
 /// Longest formula text accepted, in bytes.

@@ -53,6 +53,7 @@ pub fn parse(formula: &str, kind: PenaltyKind, limits: &Limits) -> Result<Expr, 
         kind,
         limits,
         end: formula.len(),
+        open_parens: 0,
     };
     let result = p.expr_bp(0).and_then(|e| match p.peek() {
         None => Ok(e),
@@ -77,6 +78,8 @@ struct Parser<'a> {
     kind: PenaltyKind,
     limits: &'a Limits,
     end: usize,
+    /// Parentheses (and argument lists) open at the current position.
+    open_parens: usize,
 }
 
 /// An infix operator as the parser sees it.
@@ -246,7 +249,9 @@ impl Parser<'_> {
             Tok::Plus => self.expr_bp(NEG_BP),
             Tok::Bang => self.not(min_bp, t),
             Tok::LParen => {
+                self.open_parens += 1;
                 let inner = self.expr_bp(0)?;
+                self.open_parens -= 1;
                 match self.next() {
                     Some(Token {
                         tok: Tok::RParen, ..
@@ -262,7 +267,7 @@ impl Parser<'_> {
                 }
             }
             Tok::Ident(name) => self.name(name, t.span, min_bp),
-            Tok::RParen => Err((K::UnopenedParen, t.span)),
+            Tok::RParen if self.open_parens == 0 => Err((K::UnopenedParen, t.span)),
             other => Err((
                 K::UnexpectedToken {
                     found: other.text(),
@@ -402,15 +407,22 @@ impl Parser<'_> {
     /// from the name to the closing parenthesis.
     fn args(&mut self, name_span: Span) -> PResult<(Vec<Expr>, Span)> {
         let open = self.next().map_or(name_span, |t| t.span);
-        let mut args = Vec::new();
         if let Some(Token {
             tok: Tok::RParen,
             span,
         }) = self.peek().cloned()
         {
             self.pos += 1;
-            return Ok((args, Span::new(name_span.start, span.end)));
+            return Ok((Vec::new(), Span::new(name_span.start, span.end)));
         }
+        self.open_parens += 1;
+        let r = self.arg_list(name_span, open);
+        self.open_parens -= 1;
+        r
+    }
+
+    fn arg_list(&mut self, name_span: Span, open: Span) -> PResult<(Vec<Expr>, Span)> {
+        let mut args = Vec::new();
         loop {
             args.push(self.expr_bp(0)?);
             match self.next() {

@@ -33,11 +33,20 @@ enum Op {
     BinC(BinOp, f64),
     /// `c op top`.
     CBin(BinOp, f64),
+    /// Push `x op c`, and push `c op x` (the variable fused with its operator).
+    VarBinC(BinOp, f64),
+    VarCBin(BinOp, f64),
     /// `top * top` (`x ** 2`), `top * top * top` (`x ** 3`), as [`super::ast::pow`] does.
     Square,
     Cube,
     /// `c a b` → `select(c, a, b)`.
     Select,
+    /// Before the code of `a` in `if(c, a, b)`, with `c` on top: when no lane takes `a`
+    /// (every `c` is 0), push a placeholder and skip the next `n` instructions.
+    SkipThen(usize),
+    /// Before the code of `b`, with `c` under `a`: when no lane takes `b` (no `c` is 0),
+    /// push a placeholder and skip. A placeholder is never selected.
+    SkipElse(usize),
 }
 
 impl PartialEq for Op {
@@ -47,11 +56,13 @@ impl PartialEq for Op {
         use Op::*;
         match (self, other) {
             (Const(a), Const(b)) => a.to_bits() == b.to_bits(),
-            (BinC(o, a), BinC(p, b)) | (CBin(o, a), CBin(p, b)) => {
-                o == p && a.to_bits() == b.to_bits()
-            }
+            (BinC(o, a), BinC(p, b))
+            | (CBin(o, a), CBin(p, b))
+            | (VarBinC(o, a), VarBinC(p, b))
+            | (VarCBin(o, a), VarCBin(p, b)) => o == p && a.to_bits() == b.to_bits(),
             (Un(a), Un(b)) => a == b,
             (Bin(a), Bin(b)) => a == b,
+            (SkipThen(a), SkipThen(b)) | (SkipElse(a), SkipElse(b)) => a == b,
             (Var, Var) | (Square, Square) | (Cube, Cube) | (Select, Select) => true,
             _ => false,
         }
@@ -122,12 +133,11 @@ impl Program {
 
     /// The penalty at one input.
     pub fn eval(&self, x: f64) -> f64 {
-        let r = match self.max_stack {
-            0..=8 => run::<1, 8>(&self.ops, &[x]),
-            9..=32 => run::<1, 32>(&self.ops, &[x]),
-            _ => run::<1, MAX_STACK>(&self.ops, &[x]),
-        };
-        r[0]
+        match self.max_stack {
+            0..=8 => eval_one::<8>(&self.ops, x),
+            9..=32 => eval_one::<32>(&self.ops, x),
+            _ => eval_one::<MAX_STACK>(&self.ops, x),
+        }
     }
 
     /// `Σ eval(x)` over `xs`, added in the order of `xs` (bit-identical to a loop of
@@ -141,13 +151,22 @@ impl Program {
     }
 }
 
+fn eval_one<const N: usize>(ops: &[Op], x: f64) -> f64 {
+    let mut stack = [[0.0; 1]; N];
+    run(ops, &[x], &mut stack);
+    stack[0][0]
+}
+
 fn sum_blocks<const N: usize>(ops: &[Op], xs: &[f64]) -> f64 {
     let mut total = 0.0;
+    // One stack for all blocks: zeroing it per block would cost as much as a short program.
+    let mut stack = [[0.0; LANES]; N];
     let mut chunks = xs.chunks_exact(LANES);
     for chunk in chunks.by_ref() {
         let mut block = [0.0; LANES];
         block.copy_from_slice(chunk);
-        for r in run::<LANES, N>(ops, &block) {
+        run(ops, &block, &mut stack);
+        for r in stack[0] {
             total += r;
         }
     }
@@ -156,52 +175,53 @@ fn sum_blocks<const N: usize>(ops: &[Op], xs: &[f64]) -> f64 {
         // Pad with a real input so that the unused lanes compute something ordinary.
         let mut block = [first; LANES];
         block[..rest.len()].copy_from_slice(rest);
-        for r in &run::<LANES, N>(ops, &block)[..rest.len()] {
+        run(ops, &block, &mut stack);
+        for r in &stack[0][..rest.len()] {
             total += r;
         }
     }
     total
 }
 
-#[inline(always)]
-fn zip<const L: usize>(a: &mut [f64; L], b: &[f64; L], f: impl Fn(f64, f64) -> f64) {
-    for i in 0..L {
-        a[i] = f(a[i], b[i]);
-    }
+/// Runs `$body` with `$f` bound to the scalar function of the binary operator `$op`, so
+/// that the match on the operator is outside the lane loop in `$body`.
+macro_rules! with_binop {
+    ($op:expr, $f:ident => $body:expr) => {
+        with_binop!(@arms $op, $f, $body; Add, Sub, Mul, Div, Pow, Lt, Le, Gt, Ge, Eq, Ne, And, Or, Min, Max)
+    };
+    (@arms $op:expr, $f:ident, $body:expr; $($o:ident),*) => {
+        match $op {
+            $(BinOp::$o => {
+                let $f = |x: f64, y: f64| apply_binary(BinOp::$o, x, y);
+                $body
+            })*
+        }
+    };
 }
 
-#[inline(always)]
-fn map<const L: usize>(a: &mut [f64; L], f: impl Fn(f64) -> f64) {
-    for x in a.iter_mut() {
-        *x = f(*x);
-    }
-}
-
-/// `a[i] = a[i] op b[i]`, with the operator's match hoisted out of the lane loop.
-#[inline(always)]
-fn bin_lanes<const L: usize>(op: BinOp, a: &mut [f64; L], b: &[f64; L]) {
-    use BinOp as B;
-    macro_rules! arms {
-        ($($o:ident),*) => { match op { $(B::$o => zip(a, b, |x, y| apply_binary(B::$o, x, y)),)* } };
-    }
-    arms!(Add, Sub, Mul, Div, Pow, Lt, Le, Gt, Ge, Eq, Ne, And, Or, Min, Max)
-}
-
-#[inline(always)]
-fn un_lanes<const L: usize>(op: UnOp, a: &mut [f64; L]) {
-    use UnOp as U;
-    macro_rules! arms {
-        ($($o:ident),*) => { match op { $(U::$o => map(a, |x| apply_unary(U::$o, x)),)* } };
-    }
-    arms!(Neg, Not, Abs, Exp, Ln, Log10, Sqrt)
+/// The same for unary operators.
+macro_rules! with_unop {
+    ($op:expr, $f:ident => $body:expr) => {
+        with_unop!(@arms $op, $f, $body; Neg, Not, Abs, Exp, Ln, Log10, Sqrt)
+    };
+    (@arms $op:expr, $f:ident, $body:expr; $($o:ident),*) => {
+        match $op {
+            $(UnOp::$o => {
+                let $f = |x: f64| apply_unary(UnOp::$o, x);
+                $body
+            })*
+        }
+    };
 }
 
 /// Runs `ops` on `L` inputs at once with a stack of `N` slots (N ≥ the program's depth,
-/// which the compiler computed, so no index below is out of range).
-fn run<const L: usize, const N: usize>(ops: &[Op], x: &[f64; L]) -> [f64; L] {
-    let mut stack = [[0.0f64; L]; N];
+/// which the compiler computed, so no index below is out of range). The result is left in
+/// `stack[0]`. Every instruction works in place on the stack: no block is copied.
+fn run<const L: usize, const N: usize>(ops: &[Op], x: &[f64; L], stack: &mut [[f64; L]; N]) {
     let mut sp = 0usize;
-    for op in ops {
+    let mut pc = 0usize;
+    while let Some(op) = ops.get(pc) {
+        pc += 1;
         match *op {
             Op::Var => {
                 stack[sp] = *x;
@@ -211,18 +231,34 @@ fn run<const L: usize, const N: usize>(ops: &[Op], x: &[f64; L]) -> [f64; L] {
                 stack[sp] = [c; L];
                 sp += 1;
             }
-            Op::Un(u) => un_lanes(u, &mut stack[sp - 1]),
-            Op::Square => map(&mut stack[sp - 1], |a| a * a),
-            Op::Cube => map(&mut stack[sp - 1], |a| a * a * a),
-            Op::BinC(b, c) => bin_lanes(b, &mut stack[sp - 1], &[c; L]),
+            Op::Un(u) => {
+                let t = &mut stack[sp - 1];
+                with_unop!(u, f => t.iter_mut().for_each(|a| *a = f(*a)))
+            }
+            Op::Square => stack[sp - 1].iter_mut().for_each(|a| *a = *a * *a),
+            Op::Cube => stack[sp - 1].iter_mut().for_each(|a| *a = *a * *a * *a),
+            Op::VarBinC(b, c) => {
+                let t = &mut stack[sp];
+                with_binop!(b, f => for i in 0..L { t[i] = f(x[i], c) });
+                sp += 1;
+            }
+            Op::VarCBin(b, c) => {
+                let t = &mut stack[sp];
+                with_binop!(b, f => for i in 0..L { t[i] = f(c, x[i]) });
+                sp += 1;
+            }
+            Op::BinC(b, c) => {
+                let t = &mut stack[sp - 1];
+                with_binop!(b, f => t.iter_mut().for_each(|a| *a = f(*a, c)))
+            }
             Op::CBin(b, c) => {
-                let mut lhs = [c; L];
-                bin_lanes(b, &mut lhs, &stack[sp - 1]);
-                stack[sp - 1] = lhs;
+                let t = &mut stack[sp - 1];
+                with_binop!(b, f => t.iter_mut().for_each(|a| *a = f(c, *a)))
             }
             Op::Bin(b) => {
                 let (lo, hi) = stack.split_at_mut(sp - 1);
-                bin_lanes(b, &mut lo[sp - 2], &hi[0]);
+                let (a, r) = (&mut lo[sp - 2], &hi[0]);
+                with_binop!(b, f => for i in 0..L { a[i] = f(a[i], r[i]) });
                 sp -= 1;
             }
             Op::Select => {
@@ -233,9 +269,20 @@ fn run<const L: usize, const N: usize>(ops: &[Op], x: &[f64; L]) -> [f64; L] {
                 }
                 sp -= 2;
             }
+            Op::SkipThen(n) => {
+                if stack[sp - 1].iter().all(|&c| c == 0.0) {
+                    sp += 1;
+                    pc += n;
+                }
+            }
+            Op::SkipElse(n) => {
+                if stack[sp - 2].iter().all(|&c| c != 0.0) {
+                    sp += 1;
+                    pc += n;
+                }
+            }
         }
     }
-    stack[0]
 }
 
 struct Compiler {
@@ -247,7 +294,7 @@ struct Compiler {
 impl Compiler {
     fn push(&mut self, op: Op) {
         match op {
-            Op::Var | Op::Const(_) => self.sp += 1,
+            Op::Var | Op::Const(_) | Op::VarBinC(..) | Op::VarCBin(..) => self.sp += 1,
             Op::Bin(_) => self.sp -= 1,
             Op::Select => self.sp -= 2,
             _ => {}
@@ -337,6 +384,16 @@ impl Compiler {
             (Some(x), Some(y)) => return Some(apply_binary(op, x, y)),
             (None, Some(y)) if op == BinOp::Pow && y == 2.0 => self.push(Op::Square),
             (None, Some(y)) if op == BinOp::Pow && y == 3.0 => self.push(Op::Cube),
+            (None, Some(y)) if self.ops.last() == Some(&Op::Var) => {
+                self.ops.pop();
+                self.sp -= 1;
+                self.push(Op::VarBinC(op, y));
+            }
+            (Some(x), None) if self.ops.last() == Some(&Op::Var) => {
+                self.ops.pop();
+                self.sp -= 1;
+                self.push(Op::VarCBin(op, x));
+            }
             (None, Some(y)) => self.push(Op::BinC(op, y)),
             (Some(x), None) => self.push(Op::CBin(op, x)),
             (None, None) => self.push(Op::Bin(op)),
@@ -351,13 +408,26 @@ impl Compiler {
             Some(x) if x != 0.0 => self.emit(a),
             Some(_) => self.emit(b),
             None => {
-                let ca = self.emit(a);
-                self.materialise(ca);
-                let cb = self.emit(b);
-                self.materialise(cb);
+                self.branch(a, Op::SkipThen);
+                self.branch(b, Op::SkipElse);
                 self.push(Op::Select);
                 None
             }
+        }
+    }
+
+    /// Emits one branch of a conditional, preceded by a skip over it when it is longer than
+    /// the skip test is worth. The branch pushes one value whether it runs or is skipped.
+    fn branch(&mut self, e: &Expr, skip: fn(usize) -> Op) {
+        let at = self.ops.len();
+        self.ops.push(skip(0));
+        let c = self.emit(e);
+        self.materialise(c);
+        let n = self.ops.len() - at - 1;
+        if n <= 2 {
+            self.ops.remove(at);
+        } else {
+            self.ops[at] = skip(n);
         }
     }
 }

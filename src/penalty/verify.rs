@@ -212,11 +212,30 @@ fn at(kind: PenaltyKind, x: f64) -> String {
     }
 }
 
-fn value(y: f64) -> String {
+/// A penalty value for people and models: plain decimals for ordinary magnitudes,
+/// scientific notation for tiny and huge ones.
+pub fn format_value(y: f64) -> String {
     if y.is_nan() {
-        "NaN (not a number)".into()
+        "NaN".into()
+    } else if y.is_infinite() {
+        if y > 0.0 {
+            "inf".into()
+        } else {
+            "-inf".into()
+        }
+    } else if y == 0.0 {
+        "0".into()
+    } else if (1e-3..1e6).contains(&y.abs()) {
+        // Six significant digits, trailing zeros dropped.
+        let decimals = (5 - y.abs().log10().floor() as i32).clamp(0, 8) as usize;
+        let s = format!("{y:.decimals$}");
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
     } else {
-        format!("{y:.6e}")
+        format!("{y:.4e}")
     }
 }
 
@@ -239,7 +258,12 @@ fn verify_penalty(
             return skipped(
                 kind,
                 formula,
-                format!("{}:\n{}", e.message(), e.caret_lines()),
+                format!(
+                    "column {}: {}\n{}",
+                    e.column(),
+                    e.message(),
+                    e.caret_lines()
+                ),
             )
         }
         Err(e) => return skipped(kind, formula, e.to_string()),
@@ -281,23 +305,48 @@ fn outcome(check: Check, failure: Option<String>) -> CheckOutcome {
 }
 
 fn check_finite(kind: PenaltyKind, g: &Grid) -> CheckOutcome {
-    let bad: Vec<usize> = (0..g.xs.len())
-        .filter(|&i| !(g.ys[i].is_finite() && g.ys[i] >= 0.0))
-        .collect();
-    let failure = (!bad.is_empty()).then(|| {
-        let examples: Vec<String> =
-            bad.iter().take(3).map(|&i| format!("{}({:.4}) = {}", name(kind), g.xs[i], value(g.ys[i]))).collect();
-        let (first, last) = (g.xs[bad[0]], g.xs[bad[bad.len() - 1]]);
+    // Group the faults by kind, so that the model learns where each one happens.
+    type Fault = (&'static str, fn(f64) -> bool);
+    let groups: [Fault; 3] = [
+        ("undefined (NaN)", f64::is_nan),
+        ("infinite", f64::is_infinite),
+        ("negative", |y: f64| y.is_finite() && y < 0.0),
+    ];
+    let mut parts = Vec::new();
+    for (what, test) in groups {
+        let bad: Vec<usize> = (0..g.xs.len()).filter(|&i| test(g.ys[i])).collect();
+        let (Some(&first), Some(&last)) = (bad.first(), bad.last()) else {
+            continue;
+        };
+        let place = if bad.len() == 1 {
+            format!("at {}", at(kind, g.xs[first]))
+        } else {
+            format!(
+                "at {} test inputs from {} to {}",
+                bad.len(),
+                at(kind, g.xs[first]),
+                at(kind, g.xs[last])
+            )
+        };
+        let example = bad
+            .iter()
+            .find(|&&i| g.ys[i].is_finite())
+            .map_or(String::new(), |&i| {
+                format!(
+                    " (e.g. {}({:.4}) = {})",
+                    name(kind),
+                    g.xs[i],
+                    format_value(g.ys[i])
+                )
+            });
+        parts.push(format!("{what} {place}{example}"));
+    }
+    let failure = (!parts.is_empty()).then(|| {
         format!(
-            "the penalty must be a finite number >= 0 at every input, but it is not at {} of {} test inputs \
-             between {} and {}, e.g. {}. Guard ln, log, sqrt, division and fractional powers so that their \
-             argument stays valid (for example ln(1 + max(0, ...)) or max(0, ...)), and do not subtract a \
-             constant that makes the result negative.",
-            bad.len(),
-            g.xs.len(),
-            at(kind, first),
-            at(kind, last),
-            examples.join(", ")
+            "the penalty must be a finite number >= 0 at every input, but it is {}. Guard ln, log, sqrt, \
+             division and fractional powers so that their argument stays valid (for example use \
+             ln(1 + max(0, ...)) or max(0, ...)), and do not subtract a constant that makes the result negative.",
+            parts.join("; ")
         )
     });
     outcome(Check::FiniteNonNegative, failure)
@@ -353,10 +402,10 @@ fn check_grows(kind: PenaltyKind, g: &Grid, limits: &Limits) -> CheckOutcome {
                  penalised less",
                 name(kind),
                 g.xs[w[0]],
-                value(g.ys[w[0]]),
+                format_value(g.ys[w[0]]),
                 name(kind),
                 g.xs[w[1]],
-                value(g.ys[w[1]])
+                format_value(g.ys[w[1]])
             ));
         }
         let outside_max = walk
@@ -370,8 +419,8 @@ fn check_grows(kind: PenaltyKind, g: &Grid, limits: &Limits) -> CheckOutcome {
             problems.push(format!(
                 "it never becomes larger {words} than it is inside the band: at most {} outside, but {} \
                  inside; a violation must be penalised more than any safe operating point",
-                value(outside_max),
-                value(inside_max)
+                format_value(outside_max),
+                format_value(inside_max)
             ));
         }
     }
@@ -434,10 +483,10 @@ fn check_inside(
             "inside the band the penalty reaches {} (at {}), which is {:.3} times its value {} at the moderate \
              violation {}; it should be at most {} times as large, so that safe operation is barely penalised \
              compared with a violation: make the penalty (close to) zero inside the band, or much steeper outside",
-            value(y_in),
+            format_value(y_in),
             at(kind, x_in),
             ratio,
-            value(y_mod),
+            format_value(y_mod),
             at(kind, x_mod),
             o.max_inside_ratio
         )
