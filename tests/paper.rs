@@ -24,7 +24,9 @@ fn assert_well_formed_xml(text: &str) {
         for (i, _) in between.match_indices('&') {
             let tail = &between[i..];
             assert!(
-                ["&amp;", "&lt;", "&gt;", "&quot;", "&apos;"].iter().any(|e| tail.starts_with(e)),
+                ["&amp;", "&lt;", "&gt;", "&quot;", "&apos;"]
+                    .iter()
+                    .any(|e| tail.starts_with(e)),
                 "unescaped & in text: {tail:.40}"
             );
         }
@@ -41,8 +43,16 @@ fn assert_well_formed_xml(text: &str) {
         }
         let self_closing = tag.ends_with('/');
         let body = tag.trim_end_matches('/');
-        let name = body.split_whitespace().next().expect("empty tag").to_string();
-        assert_eq!(body.matches('"').count() % 2, 0, "unbalanced quotes in <{body}>");
+        let name = body
+            .split_whitespace()
+            .next()
+            .expect("empty tag")
+            .to_string();
+        assert_eq!(
+            body.matches('"').count() % 2,
+            0,
+            "unbalanced quotes in <{body}>"
+        );
         if !self_closing {
             stack.push(name);
         }
@@ -112,12 +122,24 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     assert!(outcome.designs.iter().all(|d| d.seeds.len() == 2));
 
     let table = fs::read_to_string(out.join("table3.md")).unwrap();
-    for row in ["| Init. |", "| Mid. |", "| Fin. |", "| idle policy |", "| rule policy |"] {
+    for row in [
+        "| Init. |",
+        "| Mid. |",
+        "| Fin. |",
+        "| idle policy |",
+        "| rule policy |",
+    ] {
         assert!(table.contains(row), "table lacks {row}:\n{table}");
     }
     if solve {
-        let row = table.lines().find(|l| l.contains("| MISOCP |")).expect("MISOCP row");
-        assert!(row.contains("not solved") || row.contains("AC re-check"), "{row}");
+        let row = table
+            .lines()
+            .find(|l| l.contains("| MISOCP |"))
+            .expect("MISOCP row");
+        assert!(
+            row.contains("not solved") || row.contains("AC re-check"),
+            "{row}"
+        );
     }
     assert!(table.contains("rl2 reproduce --seeds 2 --episodes 2"));
     let csv = fs::read_to_string(out.join("table3.csv")).unwrap();
@@ -128,7 +150,9 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     let names = series_names(&training);
     // Two panels (cost, VVR), one series per design in each.
     assert_eq!(names.len(), 6, "{names:?}");
-    assert!(names.iter().any(|n| n.starts_with("Init.")) && names.iter().any(|n| n.starts_with("Fin.")));
+    assert!(
+        names.iter().any(|n| n.starts_with("Init.")) && names.iter().any(|n| n.starts_with("Fin."))
+    );
     assert!(training.contains("episode") && training.contains("(k)"));
 
     let validation = fs::read_to_string(out.join("validation.svg")).unwrap();
@@ -140,7 +164,10 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     let rounds = series_names(&penalties);
     assert_eq!(rounds.len(), 6, "{rounds:?}");
     assert!(rounds[0].starts_with("round 1 ("));
-    assert!(penalties.contains(r#"class="shade""#), "allowed band not shaded");
+    assert!(
+        penalties.contains(r#"class="shade""#),
+        "allowed band not shaded"
+    );
 
     let results: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();

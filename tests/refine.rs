@@ -58,7 +58,10 @@ fn two_rounds_write_every_file() {
     let run: serde_json::Value = serde_json::from_slice(&read(&out.join("run.json"))).unwrap();
     assert_eq!(run["seed"], 7);
     assert_eq!(run["rl2_version"], rl2::VERSION);
-    assert!(run["designer"].as_str().unwrap().contains("offline designer (no language model)"));
+    assert!(run["designer"]
+        .as_str()
+        .unwrap()
+        .contains("offline designer (no language model)"));
     let round: serde_json::Value =
         serde_json::from_slice(&read(&out.join("round-02/round.json"))).unwrap();
     for key in ["seed", "scenario", "rl2_version", "design", "test", "label"] {
@@ -69,12 +72,20 @@ fn two_rounds_write_every_file() {
     let dialogue = String::from_utf8(read(&out.join("dialogue.jsonl"))).unwrap();
     let roles: Vec<String> = dialogue
         .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["role"].as_str().unwrap().to_string())
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["role"]
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
         .collect();
     assert_eq!(roles.first().map(String::as_str), Some("system"));
     assert_eq!(roles.iter().filter(|r| *r == "assistant").count(), 2);
     let summary = fs::read_to_string(out.join("summary.md")).unwrap();
-    assert!(summary.contains("| 1 |") && summary.contains("| 2 |"), "{summary}");
+    assert!(
+        summary.contains("| 1 |") && summary.contains("| 2 |"),
+        "{summary}"
+    );
     assert!(summary.contains("penalties.svg"));
 }
 
@@ -89,13 +100,21 @@ fn resume_after_an_interruption_keeps_finished_rounds_byte_identical() {
         other => panic!("expected a stop after round 1, got {other:?}"),
     }
     assert!(!out.join("round-02").exists());
-    let files = ["round-01/design.json", "round-01/test.json", "round-01/round.json", "run.json"];
+    let files = [
+        "round-01/design.json",
+        "round-01/test.json",
+        "round-01/round.json",
+        "run.json",
+    ];
     let before: Vec<Vec<u8>> = files.iter().map(|f| read(&out.join(f))).collect();
     let dialogue_before = read(&out.join("dialogue.jsonl"));
 
     // Starting again without --resume refuses to overwrite the run.
     cfg.stop_after_round = None;
-    assert!(matches!(refine::run(&cfg, &mut OfflineDesigner::new()), Err(RefineError::Resume(_))));
+    assert!(matches!(
+        refine::run(&cfg, &mut OfflineDesigner::new()),
+        Err(RefineError::Resume(_))
+    ));
 
     cfg.resume = true;
     let outcome = refine::run(&cfg, &mut OfflineDesigner::new()).unwrap();
@@ -104,14 +123,19 @@ fn resume_after_an_interruption_keeps_finished_rounds_byte_identical() {
         assert_eq!(&read(&out.join(f)), b, "{f} changed on resume");
     }
     let dialogue_after = read(&out.join("dialogue.jsonl"));
-    assert!(dialogue_after.starts_with(&dialogue_before), "round-1 dialogue rewritten");
+    assert!(
+        dialogue_after.starts_with(&dialogue_before),
+        "round-1 dialogue rewritten"
+    );
     assert!(out.join("round-02/round.json").is_file());
 
     // The resumed round 2 is the round 2 of an uninterrupted run.
     let straight = dir.path().join("straight");
     refine::run(&config(&straight, 2), &mut OfflineDesigner::new()).unwrap();
-    let a: serde_json::Value = serde_json::from_slice(&read(&out.join("round-02/round.json"))).unwrap();
-    let b: serde_json::Value = serde_json::from_slice(&read(&straight.join("round-02/round.json"))).unwrap();
+    let a: serde_json::Value =
+        serde_json::from_slice(&read(&out.join("round-02/round.json"))).unwrap();
+    let b: serde_json::Value =
+        serde_json::from_slice(&read(&straight.join("round-02/round.json"))).unwrap();
     assert_eq!(a["design"], b["design"]);
     assert_eq!(a["test"], b["test"]);
 }

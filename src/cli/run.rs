@@ -77,22 +77,22 @@ pub struct Args {
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct LlmArgs {
     /// Chat endpoint base URL (or RL2_LLM_BASE_URL), e.g. https://api.openai.com/v1.
-    #[arg(long)]
+    #[arg(long = "llm-base-url")]
     pub base_url: Option<String>,
     /// Model name (or RL2_LLM_MODEL), e.g. qwen-max.
-    #[arg(long)]
+    #[arg(long = "llm-model")]
     pub model: Option<String>,
     /// Sampling temperature (Table I: 0.8).
-    #[arg(long)]
+    #[arg(long = "llm-temperature")]
     pub temperature: Option<f64>,
     /// Nucleus sampling top-p (Table I: 0.8).
-    #[arg(long)]
+    #[arg(long = "llm-top-p")]
     pub top_p: Option<f64>,
     /// Largest answer in tokens.
-    #[arg(long)]
+    #[arg(long = "llm-max-tokens")]
     pub max_tokens: Option<u32>,
     /// Seconds to wait for one model answer.
-    #[arg(long)]
+    #[arg(long = "llm-timeout")]
     pub timeout: Option<f64>,
 }
 

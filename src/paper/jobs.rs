@@ -69,7 +69,8 @@ pub fn run_all(
     let penalties: Vec<Arc<dyn SafetyPenalty>> = picked
         .iter()
         .map(|(_, r)| {
-            CompiledDesign::compile(&r.design, limits).map(|c| Arc::new(c) as Arc<dyn SafetyPenalty>)
+            CompiledDesign::compile(&r.design, limits)
+                .map(|c| Arc::new(c) as Arc<dyn SafetyPenalty>)
         })
         .collect::<Result<_, _>>()?;
     let queue: VecDeque<Job> = (0..picked.len())

@@ -114,12 +114,18 @@ pub fn reproduce(cfg: &ReproduceConfig) -> Result<ReproduceOutcome, RefineError>
     }
     rows.push(fixed_row(&sys, "idle policy", &idle));
     rows.push(fixed_row(&sys, "rule policy", &rule));
-    let title = format!("Table III — test results on {} ({}), typical day {}", sys, scenario.name, day);
+    let title = format!(
+        "Table III — test results on {} ({}), typical day {}",
+        sys, scenario.name, day
+    );
     write_atomic(
         &cfg.out_dir.join("table3.md"),
         report::markdown(&title, &rows, &cfg.command).as_bytes(),
     )?;
-    write_atomic(&cfg.out_dir.join("table3.csv"), report::csv(&rows, &cfg.command).as_bytes())?;
+    write_atomic(
+        &cfg.out_dir.join("table3.csv"),
+        report::csv(&rows, &cfg.command).as_bytes(),
+    )?;
     write_figures(cfg, &sys, &designs, &rounds, &limits)?;
 
     let outcome = ReproduceOutcome {
@@ -162,7 +168,11 @@ fn fixed_row(sys: &str, name: &str, m: &DayMetrics) -> TableRow {
     }
 }
 
-fn misocp_row(scenario: &Arc<Scenario>, day: crate::env::Day, cfg: &ReproduceConfig) -> serde_json::Value {
+fn misocp_row(
+    scenario: &Arc<Scenario>,
+    day: crate::env::Day,
+    cfg: &ReproduceConfig,
+) -> serde_json::Value {
     let dir = cfg.out_dir.join("misocp");
     let mut opts = baseline::RunOptions::default();
     opts.solver.time_limit_s = cfg.misocp_time_limit_s;
@@ -171,7 +181,9 @@ fn misocp_row(scenario: &Arc<Scenario>, day: crate::env::Day, cfg: &ReproduceCon
         Ok(outcome) => {
             let mut v = outcome.summary_json();
             let status = v["status"].as_str().unwrap_or("unknown").to_string();
-            v["error"] = serde_json::json!(format!("the solver ended with status {status}, not an optimum"));
+            v["error"] = serde_json::json!(format!(
+                "the solver ended with status {status}, not an optimum"
+            ));
             v
         }
         Err(e) => serde_json::json!({ "status": "not solved", "error": e.to_string() }),
@@ -219,7 +231,12 @@ fn write_figures(
     let series = |f: fn(&SeedRun) -> &Vec<f64>| -> Vec<(String, Vec<Vec<f64>>)> {
         designs
             .iter()
-            .map(|d| (d.name.clone(), d.seeds.iter().map(|s| f(s).clone()).collect()))
+            .map(|d| {
+                (
+                    d.name.clone(),
+                    d.seeds.iter().map(|s| f(s).clone()).collect(),
+                )
+            })
             .collect()
     };
     let cost = report::training_chart(
@@ -236,7 +253,10 @@ fn write_figures(
         &series(|s| &s.episode_vvr),
         smooth,
     );
-    write_atomic(&cfg.out_dir.join("training.svg"), report::render(&[cost, vvr]).as_bytes())?;
+    write_atomic(
+        &cfg.out_dir.join("training.svg"),
+        report::render(&[cost, vvr]).as_bytes(),
+    )?;
 
     let vcost = report::training_chart(
         &format!("Validation days on {sys}: operating cost"),

@@ -4,8 +4,14 @@ use std::path::PathBuf;
 /// What can stop an RL2 run. The lower layers' errors are kept as sources.
 #[derive(Debug)]
 pub enum RefineError {
-    Io { path: PathBuf, source: std::io::Error },
-    Json { path: PathBuf, message: String },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    Json {
+        path: PathBuf,
+        message: String,
+    },
     Env(crate::env::EnvError),
     Penalty(crate::penalty::PenaltyError),
     Llm(crate::llm::LlmError),
@@ -13,7 +19,9 @@ pub enum RefineError {
     /// `--resume` of a directory whose run.json does not match, or is missing.
     Resume(String),
     /// The run was asked to stop after a number of rounds (used to test resume).
-    Stopped { after_round: usize },
+    Stopped {
+        after_round: usize,
+    },
 }
 
 impl fmt::Display for RefineError {

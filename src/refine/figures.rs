@@ -25,8 +25,16 @@ pub fn penalty_figure(rounds: &[RoundRecord], limits: &Limits) -> Result<String,
     let mut s_curves = Vec::new();
     for r in rounds {
         let label = format!("round {} ({})", r.round, r.label);
-        let v = Program::compile(&r.design.voltage_penalty.formula, PenaltyKind::Voltage, limits)?;
-        let s = Program::compile(&r.design.branch_penalty.formula, PenaltyKind::Branch, limits)?;
+        let v = Program::compile(
+            &r.design.voltage_penalty.formula,
+            PenaltyKind::Voltage,
+            limits,
+        )?;
+        let s = Program::compile(
+            &r.design.branch_penalty.formula,
+            PenaltyKind::Branch,
+            limits,
+        )?;
         v_curves.push(PenaltyCurve {
             label: label.clone(),
             points: sample(&v, 0.85, 1.15),
@@ -54,7 +62,10 @@ pub fn penalty_figure(rounds: &[RoundRecord], limits: &Limits) -> Result<String,
         "β_brch·C_brch(S)",
         &s_curves,
         None,
-        Some((limits.s_max_mva, format!("S_max = {} MVA", limits.s_max_mva))),
+        Some((
+            limits.s_max_mva,
+            format!("S_max = {} MVA", limits.s_max_mva),
+        )),
     );
     Ok(report::render(&[v_chart, s_chart]))
 }

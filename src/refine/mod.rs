@@ -27,7 +27,7 @@ mod rounds;
 mod summary;
 
 pub use error::RefineError;
-pub use record::{RoundRecord, RunRecord, ValidationSummary};
 pub use figures::penalty_figure;
+pub use record::{RoundRecord, RunRecord, ValidationSummary};
 pub use rounds::{run, scenario_facts, RunConfig, RunOutcome, DEFAULT_REQUEST};
 pub use summary::{best_round, summary_markdown, summary_table};

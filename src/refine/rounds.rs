@@ -102,7 +102,10 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
     }
 
     for k in first..=cfg.rounds {
-        say(cfg, &format!("round {k}/{}: designing ({})", cfg.rounds, designer.label()));
+        say(
+            cfg,
+            &format!("round {k}/{}: designing ({})", cfg.rounds, designer.label()),
+        );
         let before = dialogue.len();
         let design = llm::design_verified(
             designer,
@@ -127,7 +130,13 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
         )?;
 
         let penalty: Arc<dyn SafetyPenalty> = Arc::new(CompiledDesign::compile(&design, &limits)?);
-        say(cfg, &format!("round {k}/{}: training SAC for {} episodes (seed {})", cfg.rounds, cfg.episodes, cfg.seed));
+        say(
+            cfg,
+            &format!(
+                "round {k}/{}: training SAC for {} episodes (seed {})",
+                cfg.rounds, cfg.episodes, cfg.seed
+            ),
+        );
         let started = Instant::now();
         let train_cfg = TrainConfig {
             episodes: cfg.episodes,
@@ -173,7 +182,12 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
             cfg,
             &format!(
                 "round {k}/{}: cost {:.3} k, VVR {:.2e}, violations {} (V) + {} (branch) → {}",
-                cfg.rounds, test.cost_k, test.vvr_mean, test.voltage_violations, test.branch_violations, rec.label
+                cfg.rounds,
+                test.cost_k,
+                test.vvr_mean,
+                test.voltage_violations,
+                test.branch_violations,
+                rec.label
             ),
         );
         write_json(

@@ -38,7 +38,15 @@ pub fn summary_table(rounds: &[RoundRecord]) -> String {
     let _ = writeln!(
         out,
         "{:>5}  {:<34} {:<28} {:>9} {:>9} {:>9} {:>6} {:>6}  {:<5}",
-        "round", "voltage penalty", "branch penalty", "cost (k)", "VVR", "BVR", "V.vio", "B.vio", "label"
+        "round",
+        "voltage penalty",
+        "branch penalty",
+        "cost (k)",
+        "VVR",
+        "BVR",
+        "V.vio",
+        "B.vio",
+        "label"
     );
     for r in rounds {
         let _ = writeln!(

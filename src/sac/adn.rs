@@ -86,7 +86,11 @@ impl Environment for AdnTask<'_> {
 }
 
 /// Trains SAC on `env` (its scenario and penalty design, eq. 24).
-pub fn train(env: &mut AdnEnv, sac: &SacConfig, cfg: &TrainConfig) -> Result<TrainOutcome, SacError> {
+pub fn train(
+    env: &mut AdnEnv,
+    sac: &SacConfig,
+    cfg: &TrainConfig,
+) -> Result<TrainOutcome, SacError> {
     let mut task = AdnTask::new(env);
     super::train(&mut task, sac, cfg)
 }

@@ -36,8 +36,8 @@
 //! One update, in paper order ([`SacAgent::update`]): targets `y` → both critic steps →
 //! (every second update) actor step and α step → soft target update.
 
-pub mod adn;
 mod actor;
+pub mod adn;
 mod agent;
 mod checkpoint;
 mod critic;
