@@ -108,6 +108,31 @@ fn gradients_of_matrix_products() {
     check("linear", vec![a.clone(), b, bias.clone()], |g, v| {
         g.linear(v[0], v[1], v[2])
     });
+    // Fused linear + ReLU, with a bias that keeps every pre-activation ≥ 0.05 away from
+    // the kink (more than any perturbation h moves it).
+    let w = uniform(&mut rng, 3, 5, -1.0, 1.0);
+    let pre = Matrix::from_fn(4, 5, |i, j| (0..3).map(|k| a.get(i, k) * w.get(k, j)).sum());
+    let shift = Matrix::from_fn(1, 5, |_, j| {
+        let c = (0..4)
+            .map(|i| pre.get(i, j))
+            .fold(f32::INFINITY, |m, v| m.min(v.abs()));
+        if c < 0.1 {
+            0.3
+        } else {
+            0.0
+        }
+    });
+    for i in 0..4 {
+        for j in 0..5 {
+            assert!(
+                (pre.get(i, j) + shift.get(0, j)).abs() > 0.05,
+                "test inputs too close to the ReLU kink"
+            );
+        }
+    }
+    check("linear_relu", vec![a.clone(), w, shift], |g, v| {
+        g.linear_relu(v[0], v[1], v[2])
+    });
     let x = uniform(&mut rng, 4, 5, -1.0, 1.0);
     check("add_bias", vec![x, bias], |g, v| g.add_bias(v[0], v[1]));
 }

@@ -25,6 +25,7 @@ pub(crate) struct BackCtx<'x> {
     pub grads: &'x mut [Matrix],
     pub grad_set: &'x mut [bool],
     pub node: usize,
+    pub scratch: &'x mut Matrix,
 }
 
 /// The gradient buffer of input `v`, shaped, and whether it is fresh (then the caller
@@ -63,6 +64,32 @@ fn col_sums(db: &mut Matrix, fresh: bool, g: &Matrix) {
     }
 }
 
+/// `∂x = ḡ Wᵀ`, `∂W = xᵀ ḡ`, `∂b = 1ᵀ ḡ` of `x W + 1 b`.
+#[allow(clippy::too_many_arguments)]
+fn linear_back(
+    grads: &mut [Matrix],
+    grad_set: &mut [bool],
+    needs_grad: &[bool],
+    [x, w, b]: [Var; 3],
+    xv: &Matrix,
+    wv: &Matrix,
+    b_shape: (usize, usize),
+    g: &Matrix,
+) {
+    if needs_grad[w.index()] {
+        let (gw, fresh) = slot(grads, grad_set, wv.shape(), w);
+        gemm(gw, !fresh, xv, true, g, false, 1.0);
+    }
+    if needs_grad[b.index()] {
+        let (gb, fresh) = slot(grads, grad_set, b_shape, b);
+        col_sums(gb, fresh, g);
+    }
+    if needs_grad[x.index()] {
+        let (gx, fresh) = slot(grads, grad_set, xv.shape(), x);
+        gemm(gx, !fresh, g, false, wv, true, 1.0);
+    }
+}
+
 /// Accumulate the gradients of node `ctx.node`'s inputs from its gradient `g`.
 pub(crate) fn backward_op(ctx: BackCtx<'_>, g: &Matrix) {
     let BackCtx {
@@ -73,34 +100,35 @@ pub(crate) fn backward_op(ctx: BackCtx<'_>, g: &Matrix) {
         grads,
         grad_set,
         node,
+        scratch,
     } = ctx;
     let val = |v: Var| value_of(ops, values, store, v.index());
     let wants = |v: Var| needs_grad[v.index()];
     let gs = g.as_slice();
-    // Element-wise ops with one input: ∂x = ḡ ⊙ f'(x, y).
-    let mut unary = |x: Var, d: &dyn Fn(f32, f32) -> f32| {
-        if wants(x) {
-            let (xs, ys) = (val(x).as_slice(), values[node].as_slice());
-            let (gx, fresh) = slot(grads, grad_set, val(x).shape(), x);
-            let src = gs
-                .iter()
-                .zip(xs)
-                .zip(ys)
-                .map(|((&gi, &xi), &yi)| gi * d(xi, yi));
-            write(gx.as_mut_slice(), fresh, src);
-        }
-    };
+    // Element-wise ops with one input: ∂x = ḡ ⊙ f'(x, y). A macro, not a closure, so
+    // that each derivative is inlined into its own loop.
+    macro_rules! unary {
+        ($x:expr, |$xi:pat_param, $yi:pat_param| $d:expr) => {{
+            let x: Var = $x;
+            if wants(x) {
+                let (xs, ys) = (val(x).as_slice(), values[node].as_slice());
+                let (gx, fresh) = slot(grads, grad_set, val(x).shape(), x);
+                let src = gs.iter().zip(xs).zip(ys).map(|((&gi, &$xi), &$yi)| gi * $d);
+                write(gx.as_mut_slice(), fresh, src);
+            }
+        }};
+    }
     match ops[node] {
         Op::Input | Op::Param(_) => {}
-        Op::Relu(x) => unary(x, &|_, y| if y > 0.0 { 1.0 } else { 0.0 }),
-        Op::Tanh(x) => unary(x, &|_, y| 1.0 - y * y),
-        Op::Exp(x) => unary(x, &|_, y| y),
-        Op::Log(x) => unary(x, &|x, _| 1.0 / x),
-        Op::Softplus(x) => unary(x, &|x, _| sigmoid(x)),
-        Op::Clamp(x, lo, hi) => unary(x, &|x, _| if (lo..=hi).contains(&x) { 1.0 } else { 0.0 }),
-        Op::Square(x) => unary(x, &|x, _| 2.0 * x),
-        Op::Scale(x, c) => unary(x, &|_, _| c),
-        Op::AddScalar(x) => unary(x, &|_, _| 1.0),
+        Op::Relu(x) => unary!(x, |_, y| if y > 0.0 { 1.0 } else { 0.0 }),
+        Op::Tanh(x) => unary!(x, |_, y| 1.0 - y * y),
+        Op::Exp(x) => unary!(x, |_, y| y),
+        Op::Log(x) => unary!(x, |x, _| 1.0 / x),
+        Op::Softplus(x) => unary!(x, |x, _| sigmoid(x)),
+        Op::Clamp(x, lo, hi) => unary!(x, |x, _| if (lo..=hi).contains(&x) { 1.0 } else { 0.0 }),
+        Op::Square(x) => unary!(x, |x, _| 2.0 * x),
+        Op::Scale(x, c) => unary!(x, |_, _| c),
+        Op::AddScalar(x) => unary!(x, |_, _| 1.0),
         Op::MatMul(a, b) => {
             if wants(a) {
                 let (ga, fresh) = slot(grads, grad_set, val(a).shape(), a);
@@ -112,18 +140,36 @@ pub(crate) fn backward_op(ctx: BackCtx<'_>, g: &Matrix) {
             }
         }
         Op::Linear(x, w, b) => {
-            if wants(w) {
-                let (gw, fresh) = slot(grads, grad_set, val(w).shape(), w);
-                gemm(gw, !fresh, val(x), true, g, false, 1.0);
+            let (xv, wv) = (val(x), val(w));
+            linear_back(
+                grads,
+                grad_set,
+                needs_grad,
+                [x, w, b],
+                xv,
+                wv,
+                val(b).shape(),
+                g,
+            );
+        }
+        Op::LinearRelu(x, w, b) => {
+            // Through the ReLU first: ḡ_z = ḡ ⊙ [y > 0], into the tape's scratch.
+            scratch.resize(g.rows(), g.cols());
+            let ys = values[node].as_slice();
+            for ((z, &gi), &yi) in scratch.as_mut_slice().iter_mut().zip(gs).zip(ys) {
+                *z = if yi > 0.0 { gi } else { 0.0 };
             }
-            if wants(b) {
-                let (gb, fresh) = slot(grads, grad_set, val(b).shape(), b);
-                col_sums(gb, fresh, g);
-            }
-            if wants(x) {
-                let (gx, fresh) = slot(grads, grad_set, val(x).shape(), x);
-                gemm(gx, !fresh, g, false, val(w), true, 1.0);
-            }
+            let (xv, wv) = (val(x), val(w));
+            linear_back(
+                grads,
+                grad_set,
+                needs_grad,
+                [x, w, b],
+                xv,
+                wv,
+                val(b).shape(),
+                scratch,
+            );
         }
         Op::AddBias(x, b) => {
             if wants(x) {

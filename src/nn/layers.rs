@@ -9,6 +9,7 @@ use std::cell::RefCell;
 use rand::Rng;
 
 use super::matrix::{gemm, row_affine, Matrix};
+use super::ops::bias_act;
 use super::tape::{Graph, Var};
 
 /// Index of a parameter tensor in a [`ParamStore`].
@@ -228,13 +229,15 @@ impl Mlp {
         for (k, l) in self.layers.iter().enumerate() {
             let w = g.param(l.weight, trainable);
             let b = g.param(l.bias, trainable);
-            h = g.linear(h, w, b);
-            if k + 1 < self.layers.len() {
-                h = match self.activation {
-                    Activation::Relu => g.relu(h),
-                    Activation::Tanh => g.tanh(h),
-                };
-            }
+            let hidden = k + 1 < self.layers.len();
+            h = match (hidden, self.activation) {
+                (true, Activation::Relu) => g.linear_relu(h, w, b),
+                (true, Activation::Tanh) => {
+                    let z = g.linear(h, w, b);
+                    g.tanh(z)
+                }
+                (false, _) => g.linear(h, w, b),
+            };
         }
         h
     }
@@ -252,16 +255,12 @@ impl Mlp {
         for (k, l) in self.layers.iter().enumerate() {
             let input = if k == 0 { x } else { &*cur };
             next.resize(rows, l.fan_out);
+            gemm(next, false, input, false, store.value(l.weight), false, 1.0);
+            let hidden = k + 1 < self.layers.len();
             let bias = store.value(l.bias).as_slice();
-            for i in 0..rows {
-                next.row_mut(i).copy_from_slice(bias);
-            }
-            gemm(next, true, input, false, store.value(l.weight), false, 1.0);
-            if k + 1 < self.layers.len() {
-                let act = self.activation;
-                next.as_mut_slice()
-                    .iter_mut()
-                    .for_each(|v| *v = act.apply(*v));
+            bias_act(next, bias, hidden && self.activation == Activation::Relu);
+            if hidden && self.activation == Activation::Tanh {
+                next.as_mut_slice().iter_mut().for_each(|v| *v = v.tanh());
             }
             std::mem::swap(&mut cur, &mut next);
         }

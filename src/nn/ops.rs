@@ -8,6 +8,7 @@
 //! | --- | --- | --- |
 //! | matmul | `A B` | `ḡ Bᵀ`, `Aᵀ ḡ` |
 //! | linear | `X W + 1 b` | `ḡ Wᵀ`, `Xᵀ ḡ`, `1ᵀ ḡ` |
+//! | linear_relu | `relu(X W + 1 b)` | as linear, with `ḡ ⊙ [y > 0]` for `ḡ` |
 //! | relu | `max(x, 0)` | `ḡ [y > 0]` |
 //! | tanh | `tanh x` | `ḡ (1 − y²)` |
 //! | exp, log | | `ḡ y`, `ḡ / x` |
@@ -79,13 +80,28 @@ impl Graph<'_> {
         v
     }
 
-    /// `X[m×k] W[k×n] + 1 b[1×n]` in one node (the bias is written first, the GEMM adds).
+    /// `X[m×k] W[k×n] + 1 b[1×n]` in one node.
     pub fn linear(&mut self, x: Var, w: Var, b: Var) -> Var {
+        self.affine(x, w, b, false)
+    }
+
+    /// `relu(X W + 1 b)` in one node: one GEMM and one pass for bias and ReLU (the
+    /// hidden layer of every SAC network).
+    pub fn linear_relu(&mut self, x: Var, w: Var, b: Var) -> Var {
+        self.affine(x, w, b, true)
+    }
+
+    fn affine(&mut self, x: Var, w: Var, b: Var, relu: bool) -> Var {
         let ((m, k), (k2, n)) = (self.shape(x), self.shape(w));
         assert_eq!(k, k2, "linear: x {m}×{k}, W {k2}×{n}");
         assert_eq!(self.shape(b), (1, n), "linear: bias must be 1×{n}");
         let ng = self.needs_grad(x) || self.needs_grad(w) || self.needs_grad(b);
-        let v = self.push(Op::Linear(x, w, b), m, n, ng);
+        let op = if relu {
+            Op::LinearRelu(x, w, b)
+        } else {
+            Op::Linear(x, w, b)
+        };
+        let v = self.push(op, m, n, ng);
         let t = &mut *self.tape;
         let (lo, hi) = t.values.split_at_mut(v.index());
         let (xs, ws, bs) = (
@@ -94,10 +110,8 @@ impl Graph<'_> {
             value_of(&t.ops, lo, self.store, b.index()),
         );
         let out = &mut hi[0];
-        for i in 0..m {
-            out.row_mut(i).copy_from_slice(bs.as_slice());
-        }
-        gemm(out, true, xs, false, ws, false, 1.0);
+        gemm(out, false, xs, false, ws, false, 1.0);
+        bias_act(out, bs.as_slice(), relu);
         v
     }
 
@@ -261,6 +275,21 @@ impl Graph<'_> {
             out.as_mut_slice()[i] = xs.row(i).iter().sum();
         }
         v
+    }
+}
+
+/// `y ← y + 1 b`, then `max(y, 0)` when `relu`: one pass over the GEMM's output.
+pub(crate) fn bias_act(y: &mut Matrix, b: &[f32], relu: bool) {
+    for i in 0..y.rows() {
+        let row = y.row_mut(i);
+        if relu {
+            row.iter_mut().zip(b).for_each(|(v, &c)| {
+                let z = *v + c;
+                *v = if z > 0.0 { z } else { 0.0 };
+            });
+        } else {
+            row.iter_mut().zip(b).for_each(|(v, &c)| *v += c);
+        }
     }
 }
 

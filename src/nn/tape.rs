@@ -41,6 +41,8 @@ pub(crate) enum Op {
     MatMul(Var, Var),
     /// `x W + 1 b`, fused (bias broadcast over rows).
     Linear(Var, Var, Var),
+    /// `relu(x W + 1 b)`, fused.
+    LinearRelu(Var, Var, Var),
     AddBias(Var, Var),
     Add(Var, Var),
     Sub(Var, Var),
@@ -78,6 +80,8 @@ pub struct Tape {
     pub(crate) grad_set: Vec<bool>,
     /// Node of each parameter in the current recording, `u32::MAX` when absent.
     param_node: Vec<u32>,
+    /// Temporary of the backward pass (the masked gradient of a fused ReLU layer).
+    scratch: Matrix,
 }
 
 impl Tape {
@@ -248,6 +252,7 @@ impl<'a> Graph<'a> {
                 grads: lower,
                 grad_set: &mut t.grad_set[..k],
                 node: k,
+                scratch: &mut t.scratch,
             };
             backward::backward_op(ctx, &upper[0]);
         }

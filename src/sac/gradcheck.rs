@@ -100,48 +100,67 @@ fn actor_loss_gradient_matches_finite_differences_and_freezes_the_critics() {
     // α = 0: the loss is −min Q(s, ã) alone, so only ∂Q/∂a through the frozen critics
     // carries gradient to θ; α = 0.5: both terms of eq. (28).
     for alpha in [0.0, 0.5] {
-        let mut tape = Tape::new();
-        let mut lp = Matrix::default();
-        actor_loss(
-            &mut tape,
-            &agent.store,
-            a,
-            c,
-            &batch.obs,
-            &noise,
-            alpha,
-            &mut lp,
-        );
-        for critic in c {
-            for &p in critic.params() {
-                assert!(
-                    tape.param_grad(p).is_none(),
-                    "frozen critic parameter {} got a gradient",
-                    agent.store.name(p)
-                );
+        for parallel in [false, true] {
+            let mut work = UpdateWork {
+                actor_noise: noise.clone(),
+                ..UpdateWork::default()
+            };
+            let loss = actor_loss(&mut work, &agent.store, a, c, &batch.obs, alpha, parallel);
+            for lane in &work.lanes {
+                for critic in c {
+                    for &p in critic.params() {
+                        assert!(
+                            lane.tape.param_grad(p).is_none(),
+                            "frozen critic parameter {} got a gradient",
+                            agent.store.name(p)
+                        );
+                    }
+                }
             }
+            let mut fd_work = UpdateWork {
+                actor_noise: noise.clone(),
+                ..UpdateWork::default()
+            };
+            let mut fd =
+                |s: &ParamStore| actor_loss(&mut fd_work, s, a, c, &batch.obs, alpha, parallel);
+            // The split loss equals the direct formula mean(α log π − min Q).
+            assert_eq!(loss, fd(&agent.store));
+            let direct = direct_actor_loss(&agent.store, a, c, &batch.obs, &noise, alpha);
+            assert!(
+                (loss - direct).abs() < 1e-5,
+                "split loss {loss} vs single-tape loss {direct}"
+            );
+            check(
+                &format!("actor loss, α = {alpha}, parallel {parallel}"),
+                &agent.store,
+                a.params(),
+                &work.actor_tape,
+                fd,
+            );
         }
-        let mut fd_tape = Tape::new();
-        let mut scratch = Matrix::default();
-        check(
-            &format!("actor loss, α = {alpha}"),
-            &agent.store,
-            a.params(),
-            &tape,
-            |s| {
-                actor_loss(
-                    &mut fd_tape,
-                    s,
-                    a,
-                    c,
-                    &batch.obs,
-                    &noise,
-                    alpha,
-                    &mut scratch,
-                )
-            },
-        );
     }
+}
+
+/// Eq. (28) on one tape, as the reference for the split computation.
+fn direct_actor_loss(
+    store: &ParamStore,
+    actor: &Actor,
+    critics: &[Critic; 2],
+    obs: &Matrix,
+    noise: &Matrix,
+    alpha: f32,
+) -> f32 {
+    let mut tape = Tape::new();
+    let mut g = tape.record(store);
+    let s = g.input(obs);
+    let (a, lp) = actor.sample(&mut g, s, noise, true);
+    let q1 = critics[0].q(&mut g, s, a, false);
+    let q2 = critics[1].q(&mut g, s, a, false);
+    let q = g.min(q1, q2);
+    let weighted = g.scale(lp, alpha);
+    let d = g.sub(weighted, q);
+    let loss = g.mean(d);
+    g.scalar(loss)
 }
 
 #[test]

@@ -38,6 +38,10 @@ pub(crate) struct CriticLane {
     tape: Tape,
     work: MlpWork,
     q_next: Matrix,
+    /// The actor step: `Q_i(s, ã)`, a seed of ones, and `∂Q_i/∂ã` row by row.
+    q_cur: Matrix,
+    ones: Matrix,
+    dq_da: Matrix,
 }
 
 /// Everything an update writes besides the agent's state: reused across updates.
@@ -54,6 +58,7 @@ pub(crate) struct UpdateWork {
     next_obs_action: Matrix,
     y: Matrix,
     log_prob: Matrix,
+    dq_da: Matrix,
 }
 
 fn fill_normal(m: &mut Matrix, rows: usize, cols: usize, rng: &mut StdRng) {
@@ -100,31 +105,93 @@ pub(crate) fn critic_loss(
     g.scalar(loss)
 }
 
+/// Lane `i` of the actor step: `Q_i(s, ã)` with the critic frozen, and `∂Q_i/∂ã`
+/// row by row (seed 1 on every row: the rows of an MLP are independent, so row `r` of
+/// the vector–Jacobian product is the gradient of `Q_i(s_r, ã_r)` alone).
+fn lane_q_grad(
+    lane: &mut CriticLane,
+    store: &ParamStore,
+    critic: &Critic,
+    obs: &Matrix,
+    action: &Matrix,
+) {
+    let mut g = lane.tape.record(store);
+    let s = g.input(obs);
+    let a = g.input_with_grad(action);
+    let q = critic.q(&mut g, s, a, false);
+    lane.q_cur.copy_from(g.value(q));
+    lane.ones.resize(obs.rows(), 1);
+    lane.ones.fill(1.0);
+    g.backward_with(q, &lane.ones);
+    match lane.tape.grad(a) {
+        Some(d) => lane.dq_da.copy_from(d),
+        None => lane.dq_da.fill(0.0), // unreachable: a reaches q through the first layer
+    }
+}
+
 /// `L(θ) = mean [α log π(ã|s) − min_i Q_φi(s, ã)]` (eq. 28), `ã` from noise `ξ`, the
-/// critics frozen. Writes `log π(ã|s)` to `log_prob` (for the α loss).
+/// critics frozen, `ξ = work.actor_noise`; gradients end on `work.actor_tape`,
+/// `log π(ã|s)` in `work.log_prob`.
+///
+/// Split over three tapes so that the critics run in parallel: the actor tape records
+/// `ã` and `log π`; each critic lane computes `Q_i` and `∂Q_i/∂ã`; the min picks, row by
+/// row, the lane whose gradient counts (ties to critic 1, as in `Graph::min`), giving the
+/// constant `G = ∂L/∂ã|_Q = −[picked] ∂Q_i/∂ã / B`. The actor tape then back-propagates
+/// `mean(α log π) + Σ ã ⊙ G`, whose gradient in θ is exactly `∂L/∂θ`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn actor_loss(
-    tape: &mut Tape,
+    work: &mut UpdateWork,
     store: &ParamStore,
     actor: &Actor,
     critics: &[Critic; 2],
     obs: &Matrix,
-    noise: &Matrix,
     alpha: f32,
-    log_prob: &mut Matrix,
+    parallel: bool,
 ) -> f32 {
-    let mut g = tape.record(store);
+    let UpdateWork {
+        actor_tape,
+        lanes,
+        log_prob,
+        dq_da,
+        actor_noise: noise,
+        ..
+    } = work;
+    let mut g = actor_tape.record(store);
     let s = g.input(obs);
     let (a, lp) = actor.sample(&mut g, s, noise, true);
-    let q1 = critics[0].q(&mut g, s, a, false);
-    let q2 = critics[1].q(&mut g, s, a, false);
-    let q = g.min(q1, q2);
-    let weighted = g.scale(lp, alpha);
-    let d = g.sub(weighted, q);
-    let loss = g.mean(d);
-    g.backward(loss);
+    {
+        let a_val = g.value(a);
+        let [l0, l1] = &mut *lanes;
+        both(
+            parallel,
+            || lane_q_grad(l0, store, &critics[0], obs, a_val),
+            || lane_q_grad(l1, store, &critics[1], obs, a_val),
+        );
+    }
+    let (rows, cols) = g.value(a).shape();
+    dq_da.resize(rows, cols);
+    let (q0, q1) = (lanes[0].q_cur.as_slice(), lanes[1].q_cur.as_slice());
+    let mut min_q_sum = 0.0f64;
+    let scale = -1.0 / rows as f32;
+    for r in 0..rows {
+        let pick = if q0[r] <= q1[r] { 0 } else { 1 };
+        min_q_sum += q0[r].min(q1[r]) as f64;
+        let src = lanes[pick].dq_da.row(r);
+        dq_da
+            .row_mut(r)
+            .iter_mut()
+            .zip(src)
+            .for_each(|(d, &v)| *d = scale * v);
+    }
+    let gq = g.input(dq_da);
+    let pull = g.mul(a, gq);
+    let pull = g.sum(pull);
+    let entropy = g.scale(lp, alpha);
+    let entropy = g.mean(entropy);
+    let surrogate = g.add(entropy, pull);
+    g.backward(surrogate);
     log_prob.copy_from(g.value(lp));
-    g.scalar(loss)
+    (g.scalar(entropy) as f64 - min_q_sum / rows as f64) as f32
 }
 
 /// `L(α) = −mean α (log π + H̄)` with `α = exp(log α)` and `log π` a constant.
@@ -257,16 +324,7 @@ impl SacAgent {
         // Eqs. (28), (29): the delayed actor step (and α), against the updated critics.
         let (mut actor_l, mut alpha_l) = (None, None);
         if actor_step {
-            let l = actor_loss(
-                &mut w.actor_tape,
-                store,
-                actor,
-                critics,
-                &batch.obs,
-                &w.actor_noise,
-                alpha,
-                &mut w.log_prob,
-            );
+            let l = actor_loss(w, store, actor, critics, &batch.obs, alpha, config.parallel);
             actor_opt.step(store, &w.actor_tape, lr);
             actor_l = Some(l as f64);
             if config.auto_alpha {
