@@ -343,3 +343,80 @@ fn tanh_gaussian_log_prob_matches_the_closed_form_and_integrates_to_one() {
         );
     }
 }
+
+mod alloc_count {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    /// Counts allocations made on the current thread (other tests run on other threads).
+    pub struct Counting;
+
+    thread_local! {
+        pub static ALLOCS: Cell<u64> = const { Cell::new(0) };
+    }
+
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            ALLOCS.with(|c| c.set(c.get() + 1));
+            unsafe { System.alloc(layout) }
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            unsafe { System.dealloc(ptr, layout) }
+        }
+        unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+            ALLOCS.with(|c| c.set(c.get() + 1));
+            unsafe { System.realloc(ptr, layout, new_size) }
+        }
+    }
+
+    #[global_allocator]
+    static GLOBAL: Counting = Counting;
+
+    pub fn count() -> u64 {
+        ALLOCS.with(|c| c.get())
+    }
+}
+
+#[test]
+fn a_warmed_up_update_and_inference_allocate_nothing() {
+    use rl2::sac::{Batch, ReplayBuffer};
+    let cfg = SacConfig {
+        parallel: false,
+        auto_alpha: true,
+        ..tiny_sac()
+    };
+    let mut rng = StdRng::seed_from_u64(1);
+    let mut agent = SacAgent::new(2, 1, &cfg, &mut rng).unwrap();
+    let mut buf = ReplayBuffer::new(64, 2, 1);
+    for k in 0..64 {
+        let x = k as f32 / 64.0;
+        buf.push(&[x, -x], &[x - 0.5], -(x as f64), &[x, x], k % 7 == 0);
+    }
+    let mut batch = Batch::default();
+    let mut act = [0.0f32];
+    // Warm-up: two updates (one with an actor step, one without) size every buffer.
+    for _ in 0..2 {
+        buf.sample(&mut rng, cfg.batch_size, &mut batch);
+        agent.update(&batch, &mut rng, 1e-3);
+        agent.act_deterministic(&[0.1, 0.2], &mut act);
+        agent.act(&[0.1, 0.2], &mut rng, &mut act);
+    }
+    let probe = alloc_count::count();
+    std::hint::black_box(vec![0u8; 16]);
+    assert!(
+        alloc_count::count() > probe,
+        "the counting allocator is not in place"
+    );
+    let before = alloc_count::count();
+    for _ in 0..4 {
+        buf.sample(&mut rng, cfg.batch_size, &mut batch);
+        agent.update(&batch, &mut rng, 1e-3);
+        agent.act_deterministic(&[0.1, 0.2], &mut act);
+        agent.act(&[0.1, 0.2], &mut rng, &mut act);
+    }
+    assert_eq!(
+        alloc_count::count() - before,
+        0,
+        "allocations in warmed-up updates"
+    );
+}

@@ -224,20 +224,27 @@ impl<'a> Graph<'a> {
     /// Reverse pass from a 1×1 `loss` (seed gradient 1).
     pub fn backward(&mut self, loss: Var) {
         assert_eq!(self.shape(loss), (1, 1), "backward: the loss must be 1×1");
-        self.backward_with(loss, &Matrix::from_vec(1, 1, vec![1.0]));
+        self.backward_from(loss, |g| g.fill(1.0));
     }
 
     /// Reverse pass from `root` with seed gradient `seed` (a vector–Jacobian product).
     /// Gradients of all nodes up to `root` are reset first.
     pub fn backward_with(&mut self, root: Var, seed: &Matrix) {
         assert_eq!(self.shape(root), seed.shape(), "backward_with: seed shape");
+        self.backward_from(root, |g| g.as_mut_slice().copy_from_slice(seed.as_slice()));
+    }
+
+    /// The reverse pass, the seed written into the root's (recycled) gradient buffer.
+    fn backward_from(&mut self, root: Var, seed: impl FnOnce(&mut Matrix)) {
+        let (rows, cols) = self.shape(root);
         let t = &mut *self.tape;
         let r = root.index();
         t.grad_set[..=r].fill(false);
         if !t.needs_grad[r] {
             return;
         }
-        t.grads[r].copy_from(seed);
+        t.grads[r].resize(rows, cols);
+        seed(&mut t.grads[r]);
         t.grad_set[r] = true;
         for k in (0..=r).rev() {
             if !t.needs_grad[k] || !t.grad_set[k] {
