@@ -41,6 +41,8 @@ pub(crate) enum Op {
     MatMul(Var, Var),
     /// `x W + 1 b`, fused (bias broadcast over rows).
     Linear(Var, Var, Var),
+    /// `relu(x W + 1 b)`, fused.
+    LinearRelu(Var, Var, Var),
     AddBias(Var, Var),
     Add(Var, Var),
     Sub(Var, Var),
@@ -78,6 +80,8 @@ pub struct Tape {
     pub(crate) grad_set: Vec<bool>,
     /// Node of each parameter in the current recording, `u32::MAX` when absent.
     param_node: Vec<u32>,
+    /// Temporary of the backward pass (the masked gradient of a fused ReLU layer).
+    scratch: Matrix,
 }
 
 impl Tape {
@@ -220,20 +224,27 @@ impl<'a> Graph<'a> {
     /// Reverse pass from a 1×1 `loss` (seed gradient 1).
     pub fn backward(&mut self, loss: Var) {
         assert_eq!(self.shape(loss), (1, 1), "backward: the loss must be 1×1");
-        self.backward_with(loss, &Matrix::from_vec(1, 1, vec![1.0]));
+        self.backward_from(loss, |g| g.fill(1.0));
     }
 
     /// Reverse pass from `root` with seed gradient `seed` (a vector–Jacobian product).
     /// Gradients of all nodes up to `root` are reset first.
     pub fn backward_with(&mut self, root: Var, seed: &Matrix) {
         assert_eq!(self.shape(root), seed.shape(), "backward_with: seed shape");
+        self.backward_from(root, |g| g.as_mut_slice().copy_from_slice(seed.as_slice()));
+    }
+
+    /// The reverse pass, the seed written into the root's (recycled) gradient buffer.
+    fn backward_from(&mut self, root: Var, seed: impl FnOnce(&mut Matrix)) {
+        let (rows, cols) = self.shape(root);
         let t = &mut *self.tape;
         let r = root.index();
         t.grad_set[..=r].fill(false);
         if !t.needs_grad[r] {
             return;
         }
-        t.grads[r].copy_from(seed);
+        t.grads[r].resize(rows, cols);
+        seed(&mut t.grads[r]);
         t.grad_set[r] = true;
         for k in (0..=r).rev() {
             if !t.needs_grad[k] || !t.grad_set[k] {
@@ -248,6 +259,7 @@ impl<'a> Graph<'a> {
                 grads: lower,
                 grad_set: &mut t.grad_set[..k],
                 node: k,
+                scratch: &mut t.scratch,
             };
             backward::backward_op(ctx, &upper[0]);
         }
