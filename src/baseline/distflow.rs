@@ -7,26 +7,29 @@
 //! P_ij − r l_ij/B + p_gen,j − p_load,j − g_j v_j = Σ_k P_jk         active balance, eq. (1)
 //! Q_ij − x l_ij/B + q_gen,j − q_load,j + b_j v_j = Σ_k Q_jk         reactive balance, eq. (2)
 //! P_ij² + Q_ij² ≤ l_ij v_i                                          cone (relaxed l v = P² + Q²)
-//! P_ij² + Q_ij² ≤ S²,  Pr_ij² + Qr_ij² ≤ S²                          eq. (17) at both ends
-//! Pr_ij = P_ij − r l_ij/B,  Qr_ij = Q_ij − x l_ij/B                  receiving-end flow
+//! P_ij² + Q_ij² ≤ S_max²                                            eq. (17), sending end
 //! V_min² ≤ v_j ≤ V_max²,  v_slack = V_slack²                        eq. (16)
 //! ```
 //!
 //! `v` is the squared voltage (pu²) and `l` the squared current scaled by B² (so the
-//! cone reads `P² + Q² ≤ l·v` in MW and MVAr). Devices (eqs. 9–15): DG P and Q in their
-//! ranges with ramps `|p_t − p_{t−1}| ≤ R` (p_{−1} = `p_initial_mw`); PV `P = P_av` and
-//! the inverter circle `P² + Q² ≤ S_pv²`; BESS `p = p_dis − p_ch` with a binary `u`
-//! (`p_dis ≤ P_max u`, `p_ch ≤ −P_min (1 − u)`) and
+//! cone reads `P² + Q² ≤ l·v` in MW and MVAr). Loads are `P_base · f_t`, `Q_base · f_t`.
+//! Devices (eqs. 9–15): DG P and Q in their ranges with ramps `|p_t − p_{t−1}| ≤ R`
+//! (p_{−1} = `p_initial_mw`); PV `P = P_av` and the inverter circle `P² + Q² ≤ S_pv²`;
+//! BESS `p = p_dis − p_ch` with a binary `u` (`p_dis ≤ P_max u`, `p_ch ≤ −P_min (1 − u)`,
+//! no simultaneous charge and discharge) and
 //! `soc_t = soc_{t−1} − p_dis Δt/(η E) + η p_ch Δt/E` in `[SOC_min, SOC_max]`. The grid
 //! exchange is `P_0 = p_buy − p_sell` with a binary (`p_buy ≤ M z`, `p_sell ≤ M(1 − z)`).
 //! Objective, eqs. (5)–(8), in k: `Σ_t Δt (Σ ρ_DG p_dg + Σ(ρ_dis p_dis + ρ_ch p_ch)
 //! + ρ_buy p_buy − ρ_sell p_sell)`. No end-of-day SOC target: the env has none either.
+//!
+//! The capacity is imposed at the sending end, as eq. (17) is written; the receiving end
+//! carries less by the branch losses when power flows away from the slack, more only when
+//! it flows back towards it, and the AC re-check counts any violation either way.
 
 use super::input::DayData;
 use super::model::{Problem, Sense, VarId, VarInfo, VarType};
+use super::tree::{device_tags, Tree};
 use super::BaselineError;
-
-const INF: f64 = f64::INFINITY;
 
 /// The variables of one step, by role (indices in scenario / case order).
 #[derive(Clone, Debug, Default)]
@@ -37,8 +40,6 @@ pub struct StepVars {
     pub l: Vec<VarId>,
     pub p: Vec<VarId>,
     pub q: Vec<VarId>,
-    pub pr: Vec<VarId>,
-    pub qr: Vec<VarId>,
     pub dg_p: Vec<VarId>,
     pub dg_q: Vec<VarId>,
     pub pv_p: Vec<VarId>,
@@ -47,20 +48,10 @@ pub struct StepVars {
     pub bess_ch: Vec<VarId>,
     pub bess_u: Vec<VarId>,
     pub bess_soc: Vec<VarId>,
-    pub p_buy: Option<VarId>,
-    pub p_sell: Option<VarId>,
-    pub q_grid: Option<VarId>,
-}
-
-/// A branch oriented away from the slack: `parent → child`, per unit.
-#[derive(Clone, Debug, PartialEq)]
-pub struct TreeBranch {
-    pub parent: usize,
-    pub child: usize,
-    pub r_pu: f64,
-    pub x_pu: f64,
-    /// Index into `DayData::branches`.
-    pub data_index: usize,
+    pub p_buy: VarId,
+    pub p_sell: VarId,
+    pub u_buy: VarId,
+    pub q_grid: VarId,
 }
 
 /// The DistFlow MISOCP of one day: the solver-neutral problem plus what it takes to
@@ -69,358 +60,285 @@ pub struct TreeBranch {
 pub struct MisocpModel {
     pub problem: Problem,
     pub data: DayData,
-    pub tree: Vec<TreeBranch>,
+    pub tree: Tree,
     pub steps: Vec<StepVars>,
 }
 
-/// Orients the in-service branches away from the slack; a mesh or an island is refused.
-fn orient(d: &DayData) -> Result<Vec<TreeBranch>, BaselineError> {
-    let n = d.buses.len();
-    let id = |i: usize| d.buses[i].id;
-    if d.branches.len() + 1 != n {
-        return Err(BaselineError::Unsupported(format!(
-            "{} in-service branches for {n} buses: the branch flow model needs a radial feeder (n − 1 branches)",
-            d.branches.len()
-        )));
-    }
-    let mut adj: Vec<Vec<usize>> = vec![Vec::new(); n];
-    for (k, b) in d.branches.iter().enumerate() {
-        if b.from >= n || b.to >= n || b.from == b.to {
-            return Err(BaselineError::Unsupported(format!(
-                "branch {k} joins bus indices {} and {}",
-                b.from, b.to
-            )));
-        }
-        adj[b.from].push(k);
-        adj[b.to].push(k);
-    }
-    let mut seen = vec![false; n];
-    seen[d.slack] = true;
-    let mut queue = std::collections::VecDeque::from([d.slack]);
-    let mut tree = Vec::with_capacity(n.saturating_sub(1));
-    while let Some(i) = queue.pop_front() {
-        for &k in &adj[i] {
-            let b = &d.branches[k];
-            let j = if b.from == i { b.to } else { b.from };
-            if seen[j] {
-                continue;
-            }
-            seen[j] = true;
-            tree.push(TreeBranch {
-                parent: i,
-                child: j,
-                r_pu: b.r_pu,
-                x_pu: b.x_pu,
-                data_index: k,
-            });
-            queue.push_back(j);
-        }
-    }
-    if let Some(j) = seen.iter().position(|s| !s) {
-        return Err(BaselineError::Unsupported(format!(
-            "bus {} is not connected to the slack bus {}",
-            id(j),
-            id(d.slack)
-        )));
-    }
-    Ok(tree)
-}
-
-/// Device tags for names: `18` for the only DG at bus 18, `18_n1` when two share a bus.
-fn tags(buses: impl Iterator<Item = usize> + Clone, d: &DayData) -> Vec<String> {
-    let all: Vec<usize> = buses.collect();
-    all.iter()
-        .enumerate()
-        .map(|(k, &b)| {
-            let shared = all.iter().filter(|&&o| o == b).count() > 1;
-            if shared {
-                format!("{}_n{k}", d.buses[b].id)
-            } else {
-                d.buses[b].id.to_string()
-            }
-        })
-        .collect()
+struct Builder<'a> {
+    pb: Problem,
+    d: &'a DayData,
+    tree: &'a Tree,
+    dg_tag: Vec<String>,
+    pv_tag: Vec<String>,
+    bess_tag: Vec<String>,
+    /// Bus susceptance with line charging lumped as b/2 at both ends, MVAr at 1 pu.
+    bs_mvar: Vec<f64>,
+    /// Bound on |P_0| for the exchange binary.
+    big_m: f64,
 }
 
 /// Builds the model of `data`'s day and checks it against the writers' rules.
 pub fn build_from_data(data: DayData) -> Result<MisocpModel, BaselineError> {
     let d = &data;
-    let tree = orient(d)?;
-    let (n, t_max) = (d.buses.len(), d.steps);
-    for (what, len) in [
+    let tree = Tree::orient(d)?;
+    let t_max = d.steps;
+    let series = [
         ("load factors", d.load_factor.len()),
         ("buy prices", d.buy_price_per_kwh.len()),
         ("sell prices", d.sell_price_per_kwh.len()),
-    ] {
+    ];
+    for (what, len) in series.into_iter().chain(
+        d.pvs
+            .iter()
+            .map(|pv| ("PV availabilities", pv.p_available_mw.len())),
+    ) {
         if len < t_max {
             return Err(BaselineError::InvalidModel(format!(
                 "{len} {what} for {t_max} steps"
             )));
         }
     }
-    if let Some(pv) = d.pvs.iter().find(|pv| pv.p_available_mw.len() < t_max) {
-        return Err(BaselineError::InvalidModel(format!(
-            "PV at bus {}: {} steps of availability for {t_max}",
-            d.buses[pv.bus].id,
-            pv.p_available_mw.len()
-        )));
-    }
-    let base = d.base_mva;
-    let s2 = d.s_max_mva * d.s_max_mva;
-    // Line charging as shunts of b/2 at both ends (MVAr at 1 pu).
     let mut bs_mvar: Vec<f64> = d.buses.iter().map(|b| b.bs_mvar).collect();
     for b in &d.branches {
-        bs_mvar[b.from] += b.b_pu * base / 2.0;
-        bs_mvar[b.to] += b.b_pu * base / 2.0;
+        bs_mvar[b.from] += b.b_pu * d.base_mva / 2.0;
+        bs_mvar[b.to] += b.b_pu * d.base_mva / 2.0;
     }
-    let slack_children = tree.iter().filter(|b| b.parent == d.slack).count() as f64;
+    // |P_0| is at most what the slack's branches carry plus the slack bus's own load.
+    let slack = &d.buses[d.slack];
     let max_f = d.load_factor.iter().fold(0.0_f64, |m, f| m.max(f.abs()));
-    // Big-M of the exchange binary: |P_0| is at most what the slack's branches carry plus
-    // the slack bus's own load.
-    let big_m = slack_children * d.s_max_mva
-        + d.buses[d.slack].pd_mw.abs() * max_f
-        + d.buses[d.slack].gs_mw.abs()
+    let big_m = tree.children[d.slack].len() as f64 * d.s_max_mva
+        + slack.pd_mw.abs() * max_f
+        + slack.gs_mw.abs()
         + 1.0;
-    let dg_tag = tags(d.dgs.iter().map(|x| x.bus), d);
-    let pv_tag = tags(d.pvs.iter().map(|x| x.bus), d);
-    let bess_tag = tags(d.batteries.iter().map(|x| x.bus), d);
-    let bus_id = |i: usize| d.buses[i].id;
-    let mut parent_of: Vec<Option<usize>> = vec![None; n];
-    let mut children: Vec<Vec<usize>> = vec![Vec::new(); n];
-    for (k, b) in tree.iter().enumerate() {
-        parent_of[b.child] = Some(k);
-        children[b.parent].push(k);
-    }
-    let br_name = |b: &TreeBranch| format!("{}_{}", bus_id(b.parent), bus_id(b.child));
-
-    let mut pb = Problem::new(
-        &format!("rl2_distflow_{}_{}", d.case_name, d.day)
-            .replace(|c: char| !c.is_ascii_alphanumeric(), "_"),
-    );
-    let mut steps = Vec::with_capacity(t_max);
+    let name = format!("rl2_distflow_{}_{}", d.case_name, d.day)
+        .replace(|c: char| !c.is_ascii_alphanumeric(), "_");
+    let buses = |v: Vec<usize>| device_tags(&v, d);
+    let mut b = Builder {
+        pb: Problem::new(&name),
+        d,
+        tree: &tree,
+        dg_tag: buses(d.dgs.iter().map(|x| x.bus).collect()),
+        pv_tag: buses(d.pvs.iter().map(|x| x.bus).collect()),
+        bess_tag: buses(d.batteries.iter().map(|x| x.bus).collect()),
+        bs_mvar,
+        big_m,
+    };
+    let mut steps: Vec<StepVars> = Vec::with_capacity(t_max);
     for t in 0..t_max {
+        let sv = b.vars(t)?;
+        b.rows(t, &sv, steps.last());
+        steps.push(sv);
+    }
+    let problem = b.pb;
+    problem.validate()?;
+    Ok(MisocpModel {
+        problem,
+        data,
+        tree,
+        steps,
+    })
+}
+
+impl Builder<'_> {
+    fn var(
+        &mut self,
+        name: String,
+        lb: f64,
+        ub: f64,
+        obj: f64,
+        info: VarInfo,
+    ) -> Result<VarId, BaselineError> {
+        self.pb
+            .add_var(name, lb, ub, VarType::Continuous, obj, info)
+    }
+
+    fn binary(&mut self, name: String, info: VarInfo) -> Result<VarId, BaselineError> {
+        self.pb.add_var(name, 0.0, 1.0, VarType::Binary, 0.0, info)
+    }
+
+    fn vars(&mut self, t: usize) -> Result<StepVars, BaselineError> {
+        let d = self.d;
         let s = format!("t{t:03}");
+        let id = |i: usize| d.buses[i].id;
         let info = |quantity, unit| VarInfo {
             quantity,
             unit,
             step: Some(t),
             ..VarInfo::default()
         };
-        let bus_info = |quantity, unit, i: usize| VarInfo {
-            bus: Some(bus_id(i)),
+        let at_bus = |quantity, unit, i: usize| VarInfo {
+            bus: Some(id(i)),
             ..info(quantity, unit)
         };
-        let br_info = |quantity, unit, b: &TreeBranch| VarInfo {
-            branch: Some((bus_id(b.parent), bus_id(b.child))),
-            ..info(quantity, unit)
-        };
-        let dev_info = |quantity, unit, kind: &str, k: usize, i: usize| VarInfo {
+        let device = |quantity, unit, kind: &str, k: usize, i: usize| VarInfo {
             device: Some(format!("{kind}{k}")),
-            ..bus_info(quantity, unit, i)
+            ..at_bus(quantity, unit, i)
         };
-        let c = VarType::Continuous;
         let mut sv = StepVars::default();
-        for i in 0..n {
-            let (lb, ub) = if i == d.slack {
-                (d.slack_vm_pu.powi(2), d.slack_vm_pu.powi(2))
+        for i in 0..d.buses.len() {
+            let (lo, hi) = if i == d.slack {
+                (d.slack_vm_pu, d.slack_vm_pu)
             } else {
-                (d.v_min_pu.powi(2), d.v_max_pu.powi(2))
+                (d.v_min_pu, d.v_max_pu)
             };
-            sv.v.push(pb.add_var(
-                format!("v_{}_{s}", bus_id(i)),
-                lb,
-                ub,
-                c,
+            sv.v.push(self.var(
+                format!("v_{}_{s}", id(i)),
+                lo * lo,
+                hi * hi,
                 0.0,
-                bus_info("bus_v_sq", "pu^2", i),
+                at_bus("bus_v_sq", "pu^2", i),
             )?);
         }
-        let l_max = s2 / d.v_min_pu.min(d.slack_vm_pu).powi(2);
-        for b in &tree {
-            let nm = br_name(b);
-            sv.l.push(pb.add_var(
+        // l·v_i = P² + Q² ≤ S² at the optimum, and v_i ≥ V_min²: l ≤ S²/V_min².
+        let sm = d.s_max_mva;
+        let l_max = sm * sm / d.v_min_pu.min(d.slack_vm_pu).powi(2);
+        for br in &self.tree.branches {
+            let nm = format!("{}_{}", id(br.parent), id(br.child));
+            let on = |quantity, unit| VarInfo {
+                branch: Some((id(br.parent), id(br.child))),
+                ..info(quantity, unit)
+            };
+            sv.l.push(self.var(
                 format!("l_{nm}_{s}"),
                 0.0,
                 l_max,
-                c,
                 0.0,
-                br_info("branch_l", "MVA^2/pu^2", b),
+                on("branch_l", "MVA^2/pu^2"),
             )?);
-            let sm = d.s_max_mva;
-            sv.p.push(pb.add_var(
-                format!("p_br_{nm}_{s}"),
-                -sm,
-                sm,
-                c,
-                0.0,
-                br_info("branch_p_send", "MW", b),
-            )?);
-            sv.q.push(pb.add_var(
+            sv.p.push(self.var(format!("p_br_{nm}_{s}"), -sm, sm, 0.0, on("branch_p", "MW"))?);
+            sv.q.push(self.var(
                 format!("q_br_{nm}_{s}"),
                 -sm,
                 sm,
-                c,
                 0.0,
-                br_info("branch_q_send", "MVAr", b),
-            )?);
-            sv.pr.push(pb.add_var(
-                format!("pr_br_{nm}_{s}"),
-                -sm,
-                sm,
-                c,
-                0.0,
-                br_info("branch_p_recv", "MW", b),
-            )?);
-            sv.qr.push(pb.add_var(
-                format!("qr_br_{nm}_{s}"),
-                -sm,
-                sm,
-                c,
-                0.0,
-                br_info("branch_q_recv", "MVAr", b),
+                on("branch_q", "MVAr"),
             )?);
         }
         for (k, g) in d.dgs.iter().enumerate() {
-            let (tag, cost) = (&dg_tag[k], g.cost_per_kwh * d.dt_h);
-            sv.dg_p.push(pb.add_var(
-                format!("p_dg_{tag}_{s}"),
+            let tag = &self.dg_tag[k];
+            let (cost, pq) = (
+                g.cost_per_kwh * d.dt_h,
+                (format!("p_dg_{tag}_{s}"), format!("q_dg_{tag}_{s}")),
+            );
+            sv.dg_p.push(self.var(
+                pq.0,
                 g.p_min_mw,
                 g.p_max_mw,
-                c,
                 cost,
-                dev_info("dg_p", "MW", "dg", k, g.bus),
+                device("dg_p", "MW", "dg", k, g.bus),
             )?);
-            sv.dg_q.push(pb.add_var(
-                format!("q_dg_{tag}_{s}"),
+            sv.dg_q.push(self.var(
+                pq.1,
                 g.q_min_mvar,
                 g.q_max_mvar,
-                c,
                 0.0,
-                dev_info("dg_q", "MVAr", "dg", k, g.bus),
+                device("dg_q", "MVAr", "dg", k, g.bus),
             )?);
         }
         for (k, pv) in d.pvs.iter().enumerate() {
-            let (tag, sm) = (&pv_tag[k], pv.s_max_mva);
-            let p_av = pv.p_available_mw[t].clamp(0.0, sm);
-            sv.pv_p.push(pb.add_var(
-                format!("p_pv_{tag}_{s}"),
-                p_av,
-                p_av,
-                c,
-                0.0,
-                dev_info("pv_p", "MW", "pv", k, pv.bus),
-            )?);
-            sv.pv_q.push(pb.add_var(
-                format!("q_pv_{tag}_{s}"),
-                -sm,
-                sm,
-                c,
-                0.0,
-                dev_info("pv_q", "MVAr", "pv", k, pv.bus),
-            )?);
+            let (tag, sp) = (&self.pv_tag[k], pv.s_max_mva);
+            let p_av = pv.p_available_mw[t].clamp(0.0, sp);
+            let pq = (format!("p_pv_{tag}_{s}"), format!("q_pv_{tag}_{s}"));
+            sv.pv_p
+                .push(self.var(pq.0, p_av, p_av, 0.0, device("pv_p", "MW", "pv", k, pv.bus))?);
+            sv.pv_q
+                .push(self.var(pq.1, -sp, sp, 0.0, device("pv_q", "MVAr", "pv", k, pv.bus))?);
         }
         for (k, bt) in d.batteries.iter().enumerate() {
-            let tag = &bess_tag[k];
-            let dev = |q, u| dev_info(q, u, "bess", k, bt.bus);
-            sv.bess_dis.push(pb.add_var(
+            let tag = self.bess_tag[k].clone();
+            let dev = |q, u| device(q, u, "bess", k, bt.bus);
+            let (dis_cost, ch_cost) = (
+                bt.cost_discharge_per_kwh * d.dt_h,
+                bt.cost_charge_per_kwh * d.dt_h,
+            );
+            sv.bess_dis.push(self.var(
                 format!("p_dis_{tag}_{s}"),
                 0.0,
                 bt.p_max_mw.max(0.0),
-                c,
-                bt.cost_discharge_per_kwh * d.dt_h,
+                dis_cost,
                 dev("bess_p_dis", "MW"),
             )?);
-            sv.bess_ch.push(pb.add_var(
+            sv.bess_ch.push(self.var(
                 format!("p_ch_{tag}_{s}"),
                 0.0,
                 (-bt.p_min_mw).max(0.0),
-                c,
-                bt.cost_charge_per_kwh * d.dt_h,
+                ch_cost,
                 dev("bess_p_ch", "MW"),
             )?);
-            sv.bess_u.push(pb.add_var(
+            sv.bess_u.push(self.binary(
                 format!("u_dis_{tag}_{s}"),
-                0.0,
-                1.0,
-                VarType::Binary,
-                0.0,
                 dev("bess_u_dis", "1 = may discharge, 0 = may charge"),
             )?);
-            sv.bess_soc.push(pb.add_var(
+            sv.bess_soc.push(self.var(
                 format!("soc_{tag}_{s}"),
                 bt.soc_min_frac,
                 bt.soc_max_frac,
-                c,
                 0.0,
-                dev("bess_soc", "fraction of energy_mwh"),
+                dev("bess_soc", "fraction"),
             )?);
         }
-        let (buy, sell) = (
+        let (buy, sell, m) = (
             d.buy_price_per_kwh[t] * d.dt_h,
             d.sell_price_per_kwh[t] * d.dt_h,
+            self.big_m,
         );
-        let p_buy = pb.add_var(
-            format!("p_buy_{s}"),
-            0.0,
-            big_m,
-            c,
-            buy,
-            info("grid_p_buy", "MW"),
-        )?;
-        let p_sell = pb.add_var(
+        sv.p_buy = self.var(format!("p_buy_{s}"), 0.0, m, buy, info("grid_p_buy", "MW"))?;
+        sv.p_sell = self.var(
             format!("p_sell_{s}"),
             0.0,
-            big_m,
-            c,
+            m,
             -sell,
             info("grid_p_sell", "MW"),
         )?;
-        let z = pb.add_var(
+        sv.u_buy = self.binary(
             format!("u_buy_{s}"),
-            0.0,
-            1.0,
-            VarType::Binary,
-            0.0,
             info("grid_u_buy", "1 = may buy, 0 = may sell"),
         )?;
-        let q_grid = pb.add_var(
+        let inf = f64::INFINITY;
+        sv.q_grid = self.var(
             format!("q_grid_{s}"),
-            -INF,
-            INF,
-            c,
+            -inf,
+            inf,
             0.0,
             info("grid_q", "MVAr"),
         )?;
-        (sv.p_buy, sv.p_sell, sv.q_grid) = (Some(p_buy), Some(p_sell), Some(q_grid));
+        Ok(sv)
+    }
 
+    fn rows(&mut self, t: usize, sv: &StepVars, prev: Option<&StepVars>) {
+        let (d, tree, pb) = (self.d, self.tree, &mut self.pb);
+        let s = format!("t{t:03}");
+        let id = |i: usize| d.buses[i].id;
+        let base = d.base_mva;
         // Exchange binary, eq. (8).
+        let m = self.big_m;
         pb.add_row(
             format!("buy_on_{s}"),
-            vec![(p_buy, 1.0), (z, -big_m)],
+            vec![(sv.p_buy, 1.0), (sv.u_buy, -m)],
             Sense::Le,
             0.0,
         );
         pb.add_row(
             format!("sell_on_{s}"),
-            vec![(p_sell, 1.0), (z, big_m)],
+            vec![(sv.p_sell, 1.0), (sv.u_buy, m)],
             Sense::Le,
-            big_m,
+            m,
         );
         // Power balance at every bus, eqs. (1)–(2).
         let f = d.load_factor[t];
-        for j in 0..n {
+        for j in 0..d.buses.len() {
             let mut p_terms = vec![(sv.v[j], -d.buses[j].gs_mw)];
-            let mut q_terms = vec![(sv.v[j], bs_mvar[j])];
+            let mut q_terms = vec![(sv.v[j], self.bs_mvar[j])];
             if j == d.slack {
-                p_terms.extend([(p_buy, 1.0), (p_sell, -1.0)]);
-                q_terms.push((q_grid, 1.0));
+                p_terms.extend([(sv.p_buy, 1.0), (sv.p_sell, -1.0)]);
+                q_terms.push((sv.q_grid, 1.0));
             }
-            if let Some(k) = parent_of[j] {
-                let b = &tree[k];
-                p_terms.extend([(sv.p[k], 1.0), (sv.l[k], -b.r_pu / base)]);
-                q_terms.extend([(sv.q[k], 1.0), (sv.l[k], -b.x_pu / base)]);
+            if let Some(k) = tree.parent_of[j] {
+                let br = &tree.branches[k];
+                p_terms.extend([(sv.p[k], 1.0), (sv.l[k], -br.r_pu / base)]);
+                q_terms.extend([(sv.q[k], 1.0), (sv.l[k], -br.x_pu / base)]);
             }
-            for &k in &children[j] {
+            for &k in &tree.children[j] {
                 p_terms.push((sv.p[k], -1.0));
                 q_terms.push((sv.q[k], -1.0));
             }
@@ -435,45 +353,33 @@ pub fn build_from_data(data: DayData) -> Result<MisocpModel, BaselineError> {
             for k in (0..d.batteries.len()).filter(|&k| d.batteries[k].bus == j) {
                 p_terms.extend([(sv.bess_dis[k], 1.0), (sv.bess_ch[k], -1.0)]);
             }
-            let id = bus_id(j);
             pb.add_row(
-                format!("bal_p_{id}_{s}"),
+                format!("bal_p_{}_{s}", id(j)),
                 p_terms,
                 Sense::Eq,
                 d.buses[j].pd_mw * f,
             );
             pb.add_row(
-                format!("bal_q_{id}_{s}"),
+                format!("bal_q_{}_{s}", id(j)),
                 q_terms,
                 Sense::Eq,
                 d.buses[j].qd_mvar * f,
             );
         }
-        // Branches: voltage drop, receiving end, cone, capacity at both ends (eq. 17).
-        for (k, b) in tree.iter().enumerate() {
-            let nm = br_name(b);
-            let z2 = (b.r_pu * b.r_pu + b.x_pu * b.x_pu) / (base * base);
+        // Branches: voltage drop, cone, capacity (eq. 17).
+        let s2 = d.s_max_mva * d.s_max_mva;
+        for (k, br) in tree.branches.iter().enumerate() {
+            let nm = format!("{}_{}", id(br.parent), id(br.child));
+            let z2 = (br.r_pu * br.r_pu + br.x_pu * br.x_pu) / (base * base);
+            let (p, q, l, vi, vj) = (sv.p[k], sv.q[k], sv.l[k], sv.v[br.parent], sv.v[br.child]);
             let drop = vec![
-                (sv.v[b.child], 1.0),
-                (sv.v[b.parent], -1.0),
-                (sv.p[k], 2.0 * b.r_pu / base),
-                (sv.q[k], 2.0 * b.x_pu / base),
-                (sv.l[k], -z2),
+                (vj, 1.0),
+                (vi, -1.0),
+                (p, 2.0 * br.r_pu / base),
+                (q, 2.0 * br.x_pu / base),
+                (l, -z2),
             ];
             pb.add_row(format!("vdrop_{nm}_{s}"), drop, Sense::Eq, 0.0);
-            pb.add_row(
-                format!("recv_p_{nm}_{s}"),
-                vec![(sv.pr[k], 1.0), (sv.p[k], -1.0), (sv.l[k], b.r_pu / base)],
-                Sense::Eq,
-                0.0,
-            );
-            pb.add_row(
-                format!("recv_q_{nm}_{s}"),
-                vec![(sv.qr[k], 1.0), (sv.q[k], -1.0), (sv.l[k], b.x_pu / base)],
-                Sense::Eq,
-                0.0,
-            );
-            let (p, q, l, vi) = (sv.p[k], sv.q[k], sv.l[k], sv.v[b.parent]);
             pb.add_quad_row(
                 format!("cone_{nm}_{s}"),
                 vec![],
@@ -481,47 +387,38 @@ pub fn build_from_data(data: DayData) -> Result<MisocpModel, BaselineError> {
                 0.0,
             );
             pb.add_quad_row(
-                format!("cap_s_{nm}_{s}"),
+                format!("cap_{nm}_{s}"),
                 vec![],
                 vec![(p, p, 1.0), (q, q, 1.0)],
-                s2,
-            );
-            let (pr, qr) = (sv.pr[k], sv.qr[k]);
-            pb.add_quad_row(
-                format!("cap_r_{nm}_{s}"),
-                vec![],
-                vec![(pr, pr, 1.0), (qr, qr, 1.0)],
                 s2,
             );
         }
         // DG ramps, eq. (11); the first step ramps from p_initial_mw.
         for (k, g) in d.dgs.iter().enumerate() {
-            let tag = &dg_tag[k];
-            let (mut terms, prev_rhs) = (
-                vec![(sv.dg_p[k], 1.0)],
-                if t == 0 { g.p_initial_mw } else { 0.0 },
-            );
-            if t > 0 {
-                terms.push((steps_prev(&steps).dg_p[k], -1.0));
-            }
+            let tag = &self.dg_tag[k];
+            let (terms, p_prev) = match prev {
+                Some(pv) => (vec![(sv.dg_p[k], 1.0), (pv.dg_p[k], -1.0)], 0.0),
+                None => (vec![(sv.dg_p[k], 1.0)], g.p_initial_mw),
+            };
             pb.add_row(
                 format!("ramp_up_dg_{tag}_{s}"),
                 terms.clone(),
                 Sense::Le,
-                prev_rhs + g.ramp_mw_per_step,
+                p_prev + g.ramp_mw_per_step,
             );
             pb.add_row(
                 format!("ramp_dn_dg_{tag}_{s}"),
                 terms,
                 Sense::Ge,
-                prev_rhs - g.ramp_mw_per_step,
+                p_prev - g.ramp_mw_per_step,
             );
         }
         // PV inverter circle, eq. (12).
         for (k, pv) in d.pvs.iter().enumerate() {
             let (p, q) = (sv.pv_p[k], sv.pv_q[k]);
+            let name = format!("circle_pv_{}_{s}", self.pv_tag[k]);
             pb.add_quad_row(
-                format!("circle_pv_{}_{s}", pv_tag[k]),
+                name,
                 vec![],
                 vec![(p, p, 1.0), (q, q, 1.0)],
                 pv.s_max_mva.powi(2),
@@ -529,7 +426,7 @@ pub fn build_from_data(data: DayData) -> Result<MisocpModel, BaselineError> {
         }
         // BESS: no simultaneous charge and discharge; SOC dynamics, eq. (15).
         for (k, bt) in d.batteries.iter().enumerate() {
-            let tag = &bess_tag[k];
+            let tag = &self.bess_tag[k];
             let (dis, ch, u, soc) = (sv.bess_dis[k], sv.bess_ch[k], sv.bess_u[k], sv.bess_soc[k]);
             let ch_max = (-bt.p_min_mw).max(0.0);
             pb.add_row(
@@ -550,26 +447,16 @@ pub fn build_from_data(data: DayData) -> Result<MisocpModel, BaselineError> {
                 (dis, d.dt_h / (bt.efficiency * e)),
                 (ch, -bt.efficiency * d.dt_h / e),
             ];
-            let rhs = if t == 0 { bt.soc_initial_frac } else { 0.0 };
-            if t > 0 {
-                terms.push((steps_prev(&steps).bess_soc[k], -1.0));
-            }
-            pb.add_row(format!("soc_dyn_{tag}_{s}"), terms, Sense::Eq, rhs);
+            let soc_before = match prev {
+                Some(pv) => {
+                    terms.push((pv.bess_soc[k], -1.0));
+                    0.0
+                }
+                None => bt.soc_initial_frac,
+            };
+            pb.add_row(format!("soc_dyn_{tag}_{s}"), terms, Sense::Eq, soc_before);
         }
-        steps.push(sv);
     }
-    pb.validate()?;
-    Ok(MisocpModel {
-        problem: pb,
-        data,
-        tree,
-        steps,
-    })
-}
-
-fn steps_prev(steps: &[StepVars]) -> &StepVars {
-    // Called only for t > 0, after step t − 1 was pushed.
-    &steps[steps.len() - 1]
 }
 
 #[cfg(test)]

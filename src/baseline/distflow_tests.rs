@@ -80,17 +80,17 @@ pub(crate) fn tiny_day() -> DayData {
 fn tiny_model_has_every_variable_and_row_named_as_documented() {
     let m = build_from_data(tiny_day()).unwrap();
     let p = &m.problem;
-    // Per step: 3 v, 2 branches × 5, DG 2, PV 2, BESS 4, grid 4.
-    assert_eq!(p.vars().len(), 4 * 25);
+    // Per step: 3 v, 2 branches × 3, DG 2, PV 2, BESS 4, grid 4.
+    assert_eq!(p.vars().len(), 4 * 21);
     assert_eq!(p.n_binaries(), 4 * 2);
     // Branch 2-3 was given as 3→2: oriented away from the slack.
-    assert_eq!(m.tree[1].parent, 1);
-    assert_eq!(m.tree[1].child, 2);
+    assert_eq!(m.tree.branches[1].parent, 1);
+    assert_eq!(m.tree.branches[1].child, 2);
     for name in [
         "v_1_t000",
         "l_2_3_t003",
         "p_br_1_2_t001",
-        "qr_br_2_3_t002",
+        "q_br_2_3_t002",
         "p_dg_3_t002",
         "q_pv_2_t000",
         "p_dis_3_t001",
@@ -109,12 +109,12 @@ fn tiny_model_has_every_variable_and_row_named_as_documented() {
     assert_eq!(p.var(m.steps[2].pv_p[0]).lb, 0.9);
     // Costs in k: DG 0.55 per kWh for 0.25 h; selling earns.
     assert!((p.var(m.steps[0].dg_p[0]).obj - 0.1375).abs() < 1e-15);
-    assert!((p.var(m.steps[1].p_sell.unwrap()).obj + 0.125).abs() < 1e-15);
+    assert!((p.var(m.steps[1].p_sell).obj + 0.125).abs() < 1e-15);
     let mut lp = Vec::new();
     m.write_lp(&mut lp).unwrap();
     let lp = String::from_utf8(lp).unwrap();
     assert!(lp.contains(" cone_1_2_t000: [ p_br_1_2_t000 ^2 + q_br_1_2_t000 ^2 - l_1_2_t000 * v_1_t000 ] <= 0\n"), "{lp}");
-    assert!(lp.contains(" cap_s_2_3_t001: [ p_br_2_3_t001 ^2 + q_br_2_3_t001 ^2 ] <= 25\n"));
+    assert!(lp.contains(" cap_2_3_t001: [ p_br_2_3_t001 ^2 + q_br_2_3_t001 ^2 ] <= 25\n"));
     assert!(lp.contains(" circle_pv_2_t002: [ p_pv_2_t002 ^2 + q_pv_2_t002 ^2 ] <= 1\n"));
     assert!(lp.contains(" ramp_up_dg_3_t000: + 1 p_dg_3_t000 <= 0.2\n"));
     assert!(lp.contains(" ramp_dn_dg_3_t001: + 1 p_dg_3_t001 - 1 p_dg_3_t000 >= -0.2\n"));
@@ -205,7 +205,7 @@ fn two_bus_optimum_matches_the_exact_branch_flow() {
     }
     let s = &m.steps[0];
     assert!((x[s.p[0].0] - p).abs() < 1e-6, "P01 {} vs {p}", x[s.p[0].0]);
-    assert!((x[s.p_buy.unwrap().0] - p).abs() < 1e-6);
+    assert!((x[s.p_buy.0] - p).abs() < 1e-6);
     let v2 = 1.0 - 2.0 * (0.01 * p + 0.02 * q) / 10.0 + 0.0005 * (p * p + q * q) / 100.0;
     assert!(
         (x[s.v[1].0] - v2).abs() < 1e-6,
@@ -250,10 +250,10 @@ fn tiny_day_solves_alike_from_lp_and_mps_with_devices_respected() {
                 dis.min(ch) < 1e-9,
                 "charge {ch} and discharge {dis} at once"
             );
-            let (buy, sell) = (x[s.p_buy.unwrap().0], x[s.p_sell.unwrap().0]);
+            let (buy, sell) = (x[s.p_buy.0], x[s.p_sell.0]);
             assert!(buy.min(sell) < 1e-9);
-            for k in 0..m.tree.len() {
-                let gap = x[s.l[k].0] * x[s.v[m.tree[k].parent].0]
+            for k in 0..m.tree.branches.len() {
+                let gap = x[s.l[k].0] * x[s.v[m.tree.branches[k].parent].0]
                     - x[s.p[k].0].powi(2)
                     - x[s.q[k].0].powi(2);
                 assert!(gap.abs() < 1e-5, "cone gap {gap}");
@@ -276,5 +276,17 @@ fn tiny_day_solves_alike_from_lp_and_mps_with_devices_respected() {
     assert!(!names.iter().any(|n| n.ends_with(".tmp")), "{names:?}");
     let side: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(&files.sidecar).unwrap()).unwrap();
-    assert_eq!(side["n_variables"], 100);
+    assert_eq!(side["n_variables"], 84);
+}
+
+#[test]
+#[ignore]
+fn experiment_export() {
+    let steps: usize = std::env::var("EXP_STEPS").unwrap().parse().unwrap();
+    let sc = crate::env::Scenario::load(std::path::Path::new("cases/ieee33")).unwrap();
+    let mut d = DayData::from_scenario(&sc, sc.test_day()).unwrap();
+    d.steps = steps;
+    let m = build_from_data(d).unwrap();
+    m.export(std::path::Path::new("/tmp/exp"), &format!("s{steps}"))
+        .unwrap();
 }

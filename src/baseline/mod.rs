@@ -19,8 +19,9 @@ pub mod run;
 pub mod schedule;
 pub mod scip;
 pub mod solution;
+pub mod tree;
 
-pub use distflow::{build_from_data, MisocpModel, StepVars, TreeBranch};
+pub use distflow::{build_from_data, MisocpModel, StepVars};
 pub use error::BaselineError;
 pub use evaluate::{evaluate, Evaluation};
 pub use export::{write_atomic, ExportedFiles};
@@ -36,3 +37,4 @@ pub use scip::{
     SolverRun,
 };
 pub use solution::{read_solution, SolValue, Solution, SolutionFormat};
+pub use tree::{Tree, TreeBranch};

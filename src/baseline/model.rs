@@ -19,7 +19,7 @@ use serde::Serialize;
 use super::BaselineError;
 
 /// Index of a variable in its [`Problem`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct VarId(pub usize);
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]

@@ -85,11 +85,10 @@ pub fn schedule(model: &MisocpModel, sol: &Solution) -> Result<Schedule, Baselin
             pv_q_mvar: val(&s.pv_q),
         });
         out.soc_frac.push(val(&s.bess_soc));
-        let get = |id: Option<super::VarId>| id.map_or(0.0, |k| x[k.0]);
-        out.p0_mw.push(get(s.p_buy) - get(s.p_sell));
+        out.p0_mw.push(x[s.p_buy.0] - x[s.p_sell.0]);
         out.vm_pu
             .push(s.v.iter().map(|k| x[k.0].max(0.0).sqrt()).collect());
-        for (k, b) in model.tree.iter().enumerate() {
+        for (k, b) in model.tree.branches.iter().enumerate() {
             let lv = x[s.l[k].0] * x[s.v[b.parent].0];
             let gap = lv - x[s.p[k].0].powi(2) - x[s.q[k].0].powi(2);
             if first || gap > out.cone_gap.max_gap {

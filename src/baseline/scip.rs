@@ -87,7 +87,16 @@ pub struct SolverOptions {
     pub choice: SolverChoice,
     /// Interpreter for pyscipopt: `$RL2_PYTHON`, else `python3`.
     pub python: String,
+    /// SCIP parameters set before solving (name as in SCIP's settings, value as written
+    /// in a `.set` file). The default turns off OBBT, see [`DEFAULT_PARAMS`].
+    pub params: Vec<(String, String)>,
 }
+
+/// SCIP's optimization-based bound tightening solves two LPs per variable of a
+/// nonlinear row at the root; on the day model (thousands of cone variables) that alone
+/// took over 95 % of a 600 s run without reaching optimality, while the same model
+/// without it solves to optimality in a few minutes (measured with SCIP 10.0.2).
+pub const DEFAULT_PARAMS: &[(&str, &str)] = &[("propagating/obbt/freq", "-1")];
 
 impl Default for SolverOptions {
     fn default() -> Self {
@@ -95,6 +104,10 @@ impl Default for SolverOptions {
             time_limit_s: 600.0,
             choice: SolverChoice::Auto,
             python: std::env::var("RL2_PYTHON").unwrap_or_else(|_| "python3".into()),
+            params: DEFAULT_PARAMS
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect(),
         }
     }
 }
@@ -247,6 +260,20 @@ fn log_errors(log: &Path) -> String {
     format!("{} (log: {})", lines.join(" | ").trim(), log.display())
 }
 
+/// A parameter value as pyscipopt's `setParam` wants it: a number or boolean when it
+/// reads as one, else the string.
+fn param_value(v: &str) -> serde_json::Value {
+    match v {
+        "true" | "TRUE" => serde_json::Value::Bool(true),
+        "false" | "FALSE" => serde_json::Value::Bool(false),
+        _ => v
+            .parse::<i64>()
+            .map(serde_json::Value::from)
+            .or_else(|_| v.parse::<f64>().map(serde_json::Value::from))
+            .unwrap_or_else(|_| serde_json::Value::from(v)),
+    }
+}
+
 #[derive(serde::Deserialize)]
 struct RunnerResult {
     error: Option<String>,
@@ -281,6 +308,12 @@ fn run_pyscipopt(
         .arg(&sol_tmp)
         .arg(&result)
         .arg(opts.time_limit_s.to_string());
+    let params: serde_json::Map<String, serde_json::Value> = opts
+        .params
+        .iter()
+        .map(|(k, v)| (k.clone(), param_value(v)))
+        .collect();
+    cmd.arg(serde_json::Value::Object(params).to_string());
     let start = Instant::now();
     let Some(child) = spawn(cmd, &log)? else {
         return Ok(Err(format!("`{}` (not found)", opts.python)));
@@ -306,13 +339,17 @@ fn run_pyscipopt(
                 opts.python
             )));
         }
-        Some(_) => {
-            let message = format!(
-                "{} reading {}: {}",
+        Some("read") => {
+            let (m, p, log) = (
                 r.message.unwrap_or_default(),
                 problem.display(),
-                log_errors(&log)
+                log_errors(&log),
             );
+            let message = format!("{m} reading {p}: {log}");
+            return Err(BaselineError::SolverFailed { solver, message });
+        }
+        Some(_) => {
+            let message = r.message.unwrap_or_default();
             return Err(BaselineError::SolverFailed { solver, message });
         }
         None => {}
@@ -354,6 +391,11 @@ fn run_shell(
     let quoted = |p: &Path| format!("\"{}\"", p.display());
     cmd.arg("-c")
         .arg(format!("set limits time {}", opts.time_limit_s));
+    for (name, value) in &opts.params {
+        // The shell's `set` takes the parameter path with spaces: `set limits time 60`.
+        cmd.arg("-c")
+            .arg(format!("set {} {value}", name.replace('/', " ")));
+    }
     cmd.arg("-c").arg(format!("read {}", quoted(problem)));
     cmd.arg("-c").arg("optimize");
     cmd.arg("-c")

@@ -33,6 +33,10 @@ pub struct Args {
     /// `auto` (pyscipopt, else a `scip` shell), `pyscipopt`, or a path to a SCIP shell.
     #[arg(long, default_value = "auto")]
     pub solver: String,
+    /// A SCIP parameter, NAME=VALUE (repeatable), set after rl2's defaults (which turn
+    /// OBBT off: `propagating/obbt/freq=-1`).
+    #[arg(long = "scip-param", value_name = "NAME=VALUE")]
+    pub scip_params: Vec<String>,
     /// Also write the model in CBF (for MOSEK; SCIP cannot read CBF).
     #[arg(long)]
     pub cbf: bool,

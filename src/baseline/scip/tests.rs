@@ -217,3 +217,23 @@ fn statuses_parse_from_both_vocabularies() {
         "\"timelimit\""
     );
 }
+
+#[test]
+fn a_bad_parameter_is_named() {
+    if !have_solver() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = write(dir.path(), "s.lp", &small(), true);
+    let mut opts = SolverOptions {
+        choice: SolverChoice::PySciOpt,
+        ..Default::default()
+    };
+    opts.params.push(("limits/nosuchlimit".into(), "3".into()));
+    let e = solve(&path, &opts).unwrap_err().to_string();
+    assert!(e.contains("limits/nosuchlimit"), "{e}");
+    assert_eq!(param_value("-1"), serde_json::json!(-1));
+    assert_eq!(param_value("0.5"), serde_json::json!(0.5));
+    assert_eq!(param_value("true"), serde_json::json!(true));
+    assert_eq!(param_value("c"), serde_json::json!("c"));
+}
