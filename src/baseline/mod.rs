@@ -15,6 +15,7 @@ pub mod input;
 pub mod lp;
 pub mod model;
 pub mod mps;
+mod rows;
 pub mod run;
 pub mod schedule;
 pub mod scip;

@@ -4,6 +4,7 @@ use std::os::unix::fs::PermissionsExt;
 use super::*;
 use crate::baseline::lp::tests::small;
 use crate::baseline::model::Problem;
+use crate::baseline::solution::read_solution;
 
 /// The small model's optimum: pf = 0.5 (need), l = pf² + qf² = 0.34, u = 0.
 const SMALL_OPT: f64 = 0.5034;
