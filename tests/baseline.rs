@@ -210,20 +210,45 @@ fn ieee33_test_day_solves_to_optimality_from_lp_and_mps() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().to_str().unwrap();
 
-    // 1. The command line, from the LP file.
-    let run = rl2(&[
-        "baseline",
-        "--case",
-        case_dir().to_str().unwrap(),
-        "--day",
-        "2016-02-04",
-        "--out",
-        out,
-        "--solve",
-        "--format",
-        "lp",
-        "--json",
-    ]);
+    // 1. The command line, from the LP file, in a child process; meanwhile 2. the
+    //    library, from its own export's MPS file (the two solves use both cores).
+    let case = case_dir();
+    let cli = Command::new(env!("CARGO_BIN_EXE_rl2"))
+        .args([
+            "baseline",
+            "--case",
+            case.to_str().unwrap(),
+            "--day",
+            "2016-02-04",
+            "--out",
+            out,
+        ])
+        .args([
+            "--solve",
+            "--format",
+            "lp",
+            "--time-limit",
+            "1200",
+            "--json",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let model = build(&sc, day).unwrap();
+    let own = tempfile::tempdir().unwrap();
+    let files = model.export(own.path(), "day").unwrap();
+    let opts = SolverOptions {
+        time_limit_s: 1200.0,
+        choice: SolverChoice::PySciOpt,
+        ..SolverOptions::default()
+    };
+    let mps_run = solve(&files.mps, &opts).unwrap();
+    eprintln!(
+        "MPS: {} {:?} in {:.1} s",
+        mps_run.status, mps_run.objective, mps_run.solve_time_s
+    );
+    let run = cli.wait_with_output().unwrap();
     let summary: serde_json::Value = serde_json::from_slice(&run.stdout)
         .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&run.stderr)));
     eprintln!("LP: {summary}");
@@ -233,26 +258,18 @@ fn ieee33_test_day_solves_to_optimality_from_lp_and_mps() {
         String::from_utf8_lossy(&run.stderr)
     );
     assert_eq!(summary["status"], "optimal");
-    let obj_lp = summary["objective_k"].as_f64().unwrap();
-
-    // 2. The library, from the MPS file: the same optimum.
-    let model = build(&sc, day).unwrap();
-    let mps = PathBuf::from(summary["files"]["mps"].as_str().unwrap());
-    let opts = SolverOptions {
-        time_limit_s: 1200.0,
-        choice: SolverChoice::PySciOpt,
-        ..SolverOptions::default()
-    };
-    let mps_run = solve(&mps, &opts).unwrap();
-    eprintln!(
-        "MPS: {} {:?} in {:.1} s",
-        mps_run.status, mps_run.objective, mps_run.solve_time_s
-    );
     assert_eq!(mps_run.status, SolveStatus::Optimal);
+    let obj_lp = summary["objective_k"].as_f64().unwrap();
     let obj_mps = mps_run.objective.unwrap();
     assert!(
         (obj_lp - obj_mps).abs() <= 1e-6 * obj_lp.abs().max(1.0),
         "LP {obj_lp} vs MPS {obj_mps}"
+    );
+    // The CLI's model is the library's: same files byte for byte.
+    let cli_lp = fs::read(summary["files"]["lp"].as_str().unwrap()).unwrap();
+    assert!(
+        cli_lp == fs::read(&files.lp).unwrap(),
+        "the CLI exported another model"
     );
 
     // 3. The imported schedule meets every device constraint, checked against the

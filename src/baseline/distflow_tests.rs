@@ -278,15 +278,3 @@ fn tiny_day_solves_alike_from_lp_and_mps_with_devices_respected() {
         serde_json::from_str(&fs::read_to_string(&files.sidecar).unwrap()).unwrap();
     assert_eq!(side["n_variables"], 84);
 }
-
-#[test]
-#[ignore]
-fn experiment_export() {
-    let steps: usize = std::env::var("EXP_STEPS").unwrap().parse().unwrap();
-    let sc = crate::env::Scenario::load(std::path::Path::new("cases/ieee33")).unwrap();
-    let mut d = DayData::from_scenario(&sc, sc.test_day()).unwrap();
-    d.steps = steps;
-    let m = build_from_data(d).unwrap();
-    m.export(std::path::Path::new("/tmp/exp"), &format!("s{steps}"))
-        .unwrap();
-}

@@ -91,11 +91,16 @@ pub struct SolverOptions {
     pub params: Vec<(String, String)>,
 }
 
-/// SCIP's optimization-based bound tightening solves two LPs per variable of a
-/// nonlinear row at the root; on the day model (thousands of cone variables) that alone
-/// took over 95 % of a 600 s run without reaching optimality, while the same model
-/// without it solves to optimality in a few minutes (measured with SCIP 10.0.2).
-pub const DEFAULT_PARAMS: &[(&str, &str)] = &[("propagating/obbt/freq", "-1")];
+/// rl2's SCIP settings, measured on the 33-bus day (SCIP 10.0.2): optimization-based
+/// bound tightening solves two LPs per variable of a nonlinear row at the root, which on
+/// the day model (thousands of cone variables) took over 95 % of a 600 s run that ended
+/// without an optimum; without it the day solves to optimality. The feasibility pump
+/// then spent about a quarter of the remaining CPU time and found only a solution 13 %
+/// above the optimum (the optimum comes from the NLP and relaxation heuristics).
+pub const DEFAULT_PARAMS: &[(&str, &str)] = &[
+    ("propagating/obbt/freq", "-1"),
+    ("heuristics/feaspump/freq", "-1"),
+];
 
 impl Default for SolverOptions {
     fn default() -> Self {

@@ -34,7 +34,8 @@ pub struct Args {
     #[arg(long, default_value = "auto")]
     pub solver: String,
     /// A SCIP parameter, NAME=VALUE (repeatable), set after rl2's defaults (which turn
-    /// OBBT off: `propagating/obbt/freq=-1`).
+    /// OBBT and the feasibility pump off: `propagating/obbt/freq=-1`,
+    /// `heuristics/feaspump/freq=-1`).
     #[arg(long = "scip-param", value_name = "NAME=VALUE")]
     pub scip_params: Vec<String>,
     /// Also write the model in CBF (for MOSEK; SCIP cannot read CBF).
