@@ -15,12 +15,14 @@ pub mod input;
 pub mod lp;
 pub mod model;
 pub mod mps;
+mod rows;
 pub mod run;
 pub mod schedule;
 pub mod scip;
 pub mod solution;
+pub mod tree;
 
-pub use distflow::{build_from_data, MisocpModel, StepVars, TreeBranch};
+pub use distflow::{build_from_data, MisocpModel, StepVars};
 pub use error::BaselineError;
 pub use evaluate::{evaluate, Evaluation};
 pub use export::{write_atomic, ExportedFiles};
@@ -36,3 +38,4 @@ pub use scip::{
     SolverRun,
 };
 pub use solution::{read_solution, SolValue, Solution, SolutionFormat};
+pub use tree::{Tree, TreeBranch};

@@ -18,7 +18,6 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use super::solution::read_solution;
 use super::BaselineError;
 
 const RUNNER: &str = include_str!("scip_run.py");
@@ -87,7 +86,21 @@ pub struct SolverOptions {
     pub choice: SolverChoice,
     /// Interpreter for pyscipopt: `$RL2_PYTHON`, else `python3`.
     pub python: String,
+    /// SCIP parameters set before solving (name as in SCIP's settings, value as written
+    /// in a `.set` file). The default turns off OBBT, see [`DEFAULT_PARAMS`].
+    pub params: Vec<(String, String)>,
 }
+
+/// rl2's SCIP settings, measured on the 33-bus day (SCIP 10.0.2): optimization-based
+/// bound tightening solves two LPs per variable of a nonlinear row at the root, which on
+/// the day model (thousands of cone variables) took over 95 % of a 600 s run that ended
+/// without an optimum; without it the day solves to optimality. The feasibility pump
+/// then spent about a quarter of the remaining CPU time and found only a solution 13 %
+/// above the optimum (the optimum comes from the NLP and relaxation heuristics).
+pub const DEFAULT_PARAMS: &[(&str, &str)] = &[
+    ("propagating/obbt/freq", "-1"),
+    ("heuristics/feaspump/freq", "-1"),
+];
 
 impl Default for SolverOptions {
     fn default() -> Self {
@@ -95,6 +108,10 @@ impl Default for SolverOptions {
             time_limit_s: 600.0,
             choice: SolverChoice::Auto,
             python: std::env::var("RL2_PYTHON").unwrap_or_else(|_| "python3".into()),
+            params: DEFAULT_PARAMS
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect(),
         }
     }
 }
@@ -247,6 +264,20 @@ fn log_errors(log: &Path) -> String {
     format!("{} (log: {})", lines.join(" | ").trim(), log.display())
 }
 
+/// A parameter value as pyscipopt's `setParam` wants it: a number or boolean when it
+/// reads as one, else the string.
+fn param_value(v: &str) -> serde_json::Value {
+    match v {
+        "true" | "TRUE" => serde_json::Value::Bool(true),
+        "false" | "FALSE" => serde_json::Value::Bool(false),
+        _ => v
+            .parse::<i64>()
+            .map(serde_json::Value::from)
+            .or_else(|_| v.parse::<f64>().map(serde_json::Value::from))
+            .unwrap_or_else(|_| serde_json::Value::from(v)),
+    }
+}
+
 #[derive(serde::Deserialize)]
 struct RunnerResult {
     error: Option<String>,
@@ -281,6 +312,12 @@ fn run_pyscipopt(
         .arg(&sol_tmp)
         .arg(&result)
         .arg(opts.time_limit_s.to_string());
+    let params: serde_json::Map<String, serde_json::Value> = opts
+        .params
+        .iter()
+        .map(|(k, v)| (k.clone(), param_value(v)))
+        .collect();
+    cmd.arg(serde_json::Value::Object(params).to_string());
     let start = Instant::now();
     let Some(child) = spawn(cmd, &log)? else {
         return Ok(Err(format!("`{}` (not found)", opts.python)));
@@ -306,13 +343,17 @@ fn run_pyscipopt(
                 opts.python
             )));
         }
-        Some(_) => {
-            let message = format!(
-                "{} reading {}: {}",
+        Some("read") => {
+            let (m, p, log) = (
                 r.message.unwrap_or_default(),
                 problem.display(),
-                log_errors(&log)
+                log_errors(&log),
             );
+            let message = format!("{m} reading {p}: {log}");
+            return Err(BaselineError::SolverFailed { solver, message });
+        }
+        Some(_) => {
+            let message = r.message.unwrap_or_default();
             return Err(BaselineError::SolverFailed { solver, message });
         }
         None => {}
@@ -338,72 +379,8 @@ fn run_pyscipopt(
     }))
 }
 
-/// `Ok(Err(tried))` when the executable does not exist.
-fn run_shell(
-    problem: &Path,
-    exe: &Path,
-    opts: &SolverOptions,
-) -> Result<Result<SolverRun, String>, BaselineError> {
-    let (sol, sol_tmp, log) = (
-        with_suffix(problem, ".sol"),
-        with_suffix(problem, ".sol.tmp"),
-        with_suffix(problem, ".log"),
-    );
-    let _ = fs::remove_file(&sol_tmp);
-    let mut cmd = Command::new(exe);
-    let quoted = |p: &Path| format!("\"{}\"", p.display());
-    cmd.arg("-c")
-        .arg(format!("set limits time {}", opts.time_limit_s));
-    cmd.arg("-c").arg(format!("read {}", quoted(problem)));
-    cmd.arg("-c").arg("optimize");
-    cmd.arg("-c")
-        .arg(format!("write solution {}", quoted(&sol_tmp)));
-    cmd.arg("-c").arg("quit");
-    let start = Instant::now();
-    let Some(child) = spawn(cmd, &log)? else {
-        return Ok(Err(format!("`{}` on the PATH (not found)", exe.display())));
-    };
-    let solver = format!("SCIP shell ({})", exe.display());
-    wait(child, opts, &solver)?;
-    let wall_time_s = start.elapsed().as_secs_f64();
-    // The shell exits 0 whatever happened: no solution file means it never got that far.
-    let text = fs::read_to_string(&sol_tmp).map_err(|_| BaselineError::SolverFailed {
-        solver: solver.clone(),
-        message: format!("no solution file was written: {}", log_errors(&log)),
-    })?;
-    let status_line = text.lines().next().unwrap_or_default();
-    let Some(status) = status_line.strip_prefix("solution status:") else {
-        return Err(BaselineError::SolverFailed {
-            solver,
-            message: format!(
-                "the solution file starts with `{status_line}`, not `solution status:`"
-            ),
-        });
-    };
-    let status = SolveStatus::parse(status);
-    let (objective, solution_path) = match read_solution(&text, &sol.display().to_string()) {
-        Ok(s) => {
-            fs::rename(&sol_tmp, &sol).map_err(|e| BaselineError::io(&sol, e))?;
-            (s.objective, Some(sol))
-        }
-        Err(BaselineError::NoSolution { .. }) => {
-            let _ = fs::remove_file(&sol_tmp);
-            (None, None)
-        }
-        Err(e) => return Err(e),
-    };
-    Ok(Ok(SolverRun {
-        solver,
-        status,
-        objective,
-        dual_bound: None,
-        gap: None,
-        solve_time_s: wall_time_s,
-        wall_time_s,
-        solution_path,
-        log_path: log,
-    }))
-}
+mod shell;
+use shell::run_shell;
 
 #[cfg(test)]
 mod tests;

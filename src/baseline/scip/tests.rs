@@ -4,6 +4,7 @@ use std::os::unix::fs::PermissionsExt;
 use super::*;
 use crate::baseline::lp::tests::small;
 use crate::baseline::model::Problem;
+use crate::baseline::solution::read_solution;
 
 /// The small model's optimum: pf = 0.5 (need), l = pf² + qf² = 0.34, u = 0.
 const SMALL_OPT: f64 = 0.5034;
@@ -216,4 +217,24 @@ fn statuses_parse_from_both_vocabularies() {
         serde_json::to_string(&SolveStatus::TimeLimit).unwrap(),
         "\"timelimit\""
     );
+}
+
+#[test]
+fn a_bad_parameter_is_named() {
+    if !have_solver() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = write(dir.path(), "s.lp", &small(), true);
+    let mut opts = SolverOptions {
+        choice: SolverChoice::PySciOpt,
+        ..Default::default()
+    };
+    opts.params.push(("limits/nosuchlimit".into(), "3".into()));
+    let e = solve(&path, &opts).unwrap_err().to_string();
+    assert!(e.contains("limits/nosuchlimit"), "{e}");
+    assert_eq!(param_value("-1"), serde_json::json!(-1));
+    assert_eq!(param_value("0.5"), serde_json::json!(0.5));
+    assert_eq!(param_value("true"), serde_json::json!(true));
+    assert_eq!(param_value("c"), serde_json::json!("c"));
 }
