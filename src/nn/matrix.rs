@@ -184,18 +184,56 @@ pub fn gemm(
 
 /// `y[1×n] ← b + x[1×k] · W[k×n]` for one row, as `k` contiguous axpys over the rows of
 /// a row-major `W`: the inference path for one observation, with no GEMM call overhead.
+///
+/// This crate is compiled for baseline x86-64 (SSE2), so the loop is also compiled for
+/// AVX2 and for AVX-512 and the widest the CPU has is picked at run time (as faer does
+/// for its kernels). Every version does the same multiplies and adds in the same order
+/// per output element (no FMA contraction), so their results are bit-identical.
+///
+/// # Panics
+/// On lengths that do not match `W`.
 pub fn row_affine(y: &mut [f32], x: &[f32], w: &Matrix, b: &[f32]) {
-    debug_assert_eq!(x.len(), w.rows());
-    debug_assert_eq!(y.len(), w.cols());
+    assert!(
+        x.len() == w.rows() && y.len() == w.cols() && b.len() == w.cols(),
+        "row_affine: shapes"
+    );
     y.copy_from_slice(b);
-    for (i, &xi) in x.iter().enumerate() {
-        if xi == 0.0 {
-            continue; // ReLU zeros: half the hidden inputs, skipped for free.
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked just above).
+            return unsafe { axpy_rows_avx512(y, x, w) };
         }
-        for (yj, &wij) in y.iter_mut().zip(w.row(i)) {
-            *yj += xi * wij;
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { axpy_rows_avx2(y, x, w) };
         }
     }
+    axpy_rows(y, x, w);
+}
+
+#[inline(always)]
+fn axpy_rows(y: &mut [f32], x: &[f32], w: &Matrix) {
+    for (i, &xi) in x.iter().enumerate() {
+        if xi == 0.0 {
+            continue; // ReLU zeros: about half the hidden inputs, skipped for free.
+        }
+        for (yj, &wij) in y.iter_mut().zip(w.row(i)) {
+            *yj += xi * wij; // no FMA: all versions round identically
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn axpy_rows_avx2(y: &mut [f32], x: &[f32], w: &Matrix) {
+    axpy_rows(y, x, w);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn axpy_rows_avx512(y: &mut [f32], x: &[f32], w: &Matrix) {
+    axpy_rows(y, x, w);
 }
 
 #[cfg(test)]
@@ -246,6 +284,20 @@ mod tests {
         for j in 0..3 {
             assert!((y[j] - (want.get(0, j) + b[j])).abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn dispatched_row_kernel_is_bit_identical_to_the_baseline() {
+        let w = Matrix::from_fn(37, 53, |i, j| ((i * 53 + j) as f32 * 0.731).sin());
+        let x: Vec<f32> = (0..37)
+            .map(|i| if i % 3 == 0 { 0.0 } else { (i as f32).cos() })
+            .collect();
+        let b: Vec<f32> = (0..53).map(|j| j as f32 * 0.01).collect();
+        let mut fast = vec![0.0; 53];
+        row_affine(&mut fast, &x, &w, &b);
+        let mut base = b.clone();
+        axpy_rows(&mut base, &x, &w);
+        assert_eq!(fast, base);
     }
 
     #[test]
