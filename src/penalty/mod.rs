@@ -32,7 +32,7 @@
 //! unary minus on its left). So `-2**2` = −4, `2**3**2` = 512, `2**-1` = 0.5. The binding
 //! powers are tabled in [`parser`].
 //!
-//! NaN is sticky (see [`ast`]): an operator or function whose operand is NaN gives NaN —
+//! NaN is sticky (see [`eval`]): an operator or function whose operand is NaN gives NaN —
 //! comparisons and `min`/`max` included — so an undefined point of a formula shows up in
 //! verification. Only the untaken branch of a conditional and the side of `and`/`or` that
 //! Python would skip are discarded.
@@ -61,9 +61,11 @@
 pub mod ast;
 mod design;
 mod error;
+pub mod eval;
 mod lexer;
 pub mod parser;
 mod program;
+mod report;
 mod verify;
 
 use serde::{Deserialize, Serialize};
@@ -72,10 +74,10 @@ pub use design::{extract_design, PenaltyDesign, PenaltySpec};
 pub use error::{FormulaError, FormulaErrorKind, PenaltyError, Span};
 pub use parser::parse;
 pub use program::{Program, LANES, MAX_STACK};
-pub use verify::{
-    format_value, verify, verify_with, Check, CheckOutcome, CheckStatus, PenaltyReport,
-    VerificationReport, VerifyOptions,
+pub use report::{
+    format_value, Check, CheckOutcome, CheckStatus, PenaltyReport, VerificationReport,
 };
+pub use verify::{verify, verify_with, VerifyOptions};
 
 /// Longest formula text accepted, in bytes.
 pub const MAX_FORMULA_BYTES: usize = 4096;
@@ -149,8 +151,8 @@ pub struct Limits {
     pub v_max_pu: f64,
     /// `s_max` in formulas: the branch capacity `S_max^brch`.
     pub s_max_mva: f64,
-    /// More named constants (a scenario's own). A name equal to a built-in one is shadowed
-    /// by the built-in.
+    /// More named constants (a scenario's own). The built-in constants, the variable, the
+    /// function names and the keywords take precedence over an `extra` of the same name.
     pub extra: Vec<(String, f64)>,
 }
 
@@ -232,5 +234,7 @@ impl CompiledDesign {
     }
 }
 
+#[cfg(test)]
+mod proptests;
 #[cfg(test)]
 mod tests;

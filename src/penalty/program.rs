@@ -2,7 +2,8 @@
 //!
 //! Compilation walks the tree once: constant subtrees are folded (with the same scalar
 //! functions the tree walker uses, so folding never changes a result), a constant operand
-//! becomes an immediate of its operator (`v - 0.95` is one instruction), `x ** 2` and
+//! becomes an immediate of its operator, fused with the variable when that is the other
+//! operand (`v - 0.95` is one instruction), `x ** 2` and
 //! `x ** 3` become multiplications, and n-ary `min`/`max` become chains of binary ones so
 //! that the stack stays shallow. The maximum stack depth is known after compilation.
 //!
@@ -10,17 +11,23 @@
 //! a const parameter chosen from the program's depth. [`Program::sum`] runs the program on
 //! blocks of [`LANES`] inputs at once (every instruction loops over the lanes), which spreads
 //! the cost of decoding an instruction over the block and lets the arithmetic vectorise.
-//! Both branches of a conditional are evaluated and one is selected per lane; the other
-//! branch's value (NaN included) is discarded.
+//! A conditional `if(c, a, b)` selects per lane; a branch that no lane of the block takes is
+//! skipped (a placeholder stands in for it and is never selected), and a branch that some
+//! lanes take is evaluated for all of them and its value discarded where it is not taken,
+//! NaN included. For a single input this is ordinary short-circuit evaluation.
 
-use super::ast::{apply_binary, apply_unary, select, BinOp, Expr, Func, UnOp};
+use super::ast::{BinOp, Expr, Func, UnOp};
 use super::error::{FormulaError, FormulaErrorKind, Span};
+use super::eval::{apply_binary, apply_unary};
 use super::{parser, Limits, PenaltyKind};
+
+mod run;
+use run::{eval_one, flatten, sum_blocks, Flat};
 
 /// The largest stack a program may need (beyond the formula limits in practice).
 pub const MAX_STACK: usize = 256;
 /// Inputs evaluated together by [`Program::sum`].
-pub const LANES: usize = 16;
+pub const LANES: usize = 32;
 
 #[derive(Clone, Copy, Debug)]
 enum Op {
@@ -36,7 +43,7 @@ enum Op {
     /// Push `x op c`, and push `c op x` (the variable fused with its operator).
     VarBinC(BinOp, f64),
     VarCBin(BinOp, f64),
-    /// `top * top` (`x ** 2`), `top * top * top` (`x ** 3`), as [`super::ast::pow`] does.
+    /// `top * top` (`x ** 2`), `top * top * top` (`x ** 3`), as [`super::eval::pow`] does.
     Square,
     Cube,
     /// `c a b` → `select(c, a, b)`.
@@ -70,11 +77,19 @@ impl PartialEq for Op {
 }
 
 /// A compiled penalty formula: `Clone + Send + Sync`; evaluation allocates nothing.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Program {
     ops: Vec<Op>,
+    /// `ops` as the evaluator runs them.
+    code: Vec<Flat>,
     max_stack: usize,
     kind: PenaltyKind,
+}
+
+impl PartialEq for Program {
+    fn eq(&self, other: &Self) -> bool {
+        self.ops == other.ops && self.kind == other.kind
+    }
 }
 
 impl Program {
@@ -112,6 +127,7 @@ impl Program {
             });
         }
         Ok(Program {
+            code: c.ops.iter().map(flatten).collect(),
             ops: c.ops,
             max_stack: c.max_sp,
             kind,
@@ -134,9 +150,9 @@ impl Program {
     /// The penalty at one input.
     pub fn eval(&self, x: f64) -> f64 {
         match self.max_stack {
-            0..=8 => eval_one::<8>(&self.ops, x),
-            9..=32 => eval_one::<32>(&self.ops, x),
-            _ => eval_one::<MAX_STACK>(&self.ops, x),
+            0..=8 => eval_one::<8>(&self.code, x),
+            9..=32 => eval_one::<32>(&self.code, x),
+            _ => eval_one::<MAX_STACK>(&self.code, x),
         }
     }
 
@@ -144,143 +160,9 @@ impl Program {
     /// [`Program::eval`] starting from 0.0).
     pub fn sum(&self, xs: &[f64]) -> f64 {
         match self.max_stack {
-            0..=8 => sum_blocks::<8>(&self.ops, xs),
-            9..=32 => sum_blocks::<32>(&self.ops, xs),
-            _ => sum_blocks::<MAX_STACK>(&self.ops, xs),
-        }
-    }
-}
-
-fn eval_one<const N: usize>(ops: &[Op], x: f64) -> f64 {
-    let mut stack = [[0.0; 1]; N];
-    run(ops, &[x], &mut stack);
-    stack[0][0]
-}
-
-fn sum_blocks<const N: usize>(ops: &[Op], xs: &[f64]) -> f64 {
-    let mut total = 0.0;
-    // One stack for all blocks: zeroing it per block would cost as much as a short program.
-    let mut stack = [[0.0; LANES]; N];
-    let mut chunks = xs.chunks_exact(LANES);
-    for chunk in chunks.by_ref() {
-        let mut block = [0.0; LANES];
-        block.copy_from_slice(chunk);
-        run(ops, &block, &mut stack);
-        for r in stack[0] {
-            total += r;
-        }
-    }
-    let rest = chunks.remainder();
-    if let Some(&first) = rest.first() {
-        // Pad with a real input so that the unused lanes compute something ordinary.
-        let mut block = [first; LANES];
-        block[..rest.len()].copy_from_slice(rest);
-        run(ops, &block, &mut stack);
-        for r in &stack[0][..rest.len()] {
-            total += r;
-        }
-    }
-    total
-}
-
-/// Runs `$body` with `$f` bound to the scalar function of the binary operator `$op`, so
-/// that the match on the operator is outside the lane loop in `$body`.
-macro_rules! with_binop {
-    ($op:expr, $f:ident => $body:expr) => {
-        with_binop!(@arms $op, $f, $body; Add, Sub, Mul, Div, Pow, Lt, Le, Gt, Ge, Eq, Ne, And, Or, Min, Max)
-    };
-    (@arms $op:expr, $f:ident, $body:expr; $($o:ident),*) => {
-        match $op {
-            $(BinOp::$o => {
-                let $f = |x: f64, y: f64| apply_binary(BinOp::$o, x, y);
-                $body
-            })*
-        }
-    };
-}
-
-/// The same for unary operators.
-macro_rules! with_unop {
-    ($op:expr, $f:ident => $body:expr) => {
-        with_unop!(@arms $op, $f, $body; Neg, Not, Abs, Exp, Ln, Log10, Sqrt)
-    };
-    (@arms $op:expr, $f:ident, $body:expr; $($o:ident),*) => {
-        match $op {
-            $(UnOp::$o => {
-                let $f = |x: f64| apply_unary(UnOp::$o, x);
-                $body
-            })*
-        }
-    };
-}
-
-/// Runs `ops` on `L` inputs at once with a stack of `N` slots (N ≥ the program's depth,
-/// which the compiler computed, so no index below is out of range). The result is left in
-/// `stack[0]`. Every instruction works in place on the stack: no block is copied.
-fn run<const L: usize, const N: usize>(ops: &[Op], x: &[f64; L], stack: &mut [[f64; L]; N]) {
-    let mut sp = 0usize;
-    let mut pc = 0usize;
-    while let Some(op) = ops.get(pc) {
-        pc += 1;
-        match *op {
-            Op::Var => {
-                stack[sp] = *x;
-                sp += 1;
-            }
-            Op::Const(c) => {
-                stack[sp] = [c; L];
-                sp += 1;
-            }
-            Op::Un(u) => {
-                let t = &mut stack[sp - 1];
-                with_unop!(u, f => t.iter_mut().for_each(|a| *a = f(*a)))
-            }
-            Op::Square => stack[sp - 1].iter_mut().for_each(|a| *a = *a * *a),
-            Op::Cube => stack[sp - 1].iter_mut().for_each(|a| *a = *a * *a * *a),
-            Op::VarBinC(b, c) => {
-                let t = &mut stack[sp];
-                with_binop!(b, f => for i in 0..L { t[i] = f(x[i], c) });
-                sp += 1;
-            }
-            Op::VarCBin(b, c) => {
-                let t = &mut stack[sp];
-                with_binop!(b, f => for i in 0..L { t[i] = f(c, x[i]) });
-                sp += 1;
-            }
-            Op::BinC(b, c) => {
-                let t = &mut stack[sp - 1];
-                with_binop!(b, f => t.iter_mut().for_each(|a| *a = f(*a, c)))
-            }
-            Op::CBin(b, c) => {
-                let t = &mut stack[sp - 1];
-                with_binop!(b, f => t.iter_mut().for_each(|a| *a = f(c, *a)))
-            }
-            Op::Bin(b) => {
-                let (lo, hi) = stack.split_at_mut(sp - 1);
-                let (a, r) = (&mut lo[sp - 2], &hi[0]);
-                with_binop!(b, f => for i in 0..L { a[i] = f(a[i], r[i]) });
-                sp -= 1;
-            }
-            Op::Select => {
-                let (lo, hi) = stack.split_at_mut(sp - 2);
-                let c = &mut lo[sp - 3];
-                for i in 0..L {
-                    c[i] = select(c[i], hi[0][i], hi[1][i]);
-                }
-                sp -= 2;
-            }
-            Op::SkipThen(n) => {
-                if stack[sp - 1].iter().all(|&c| c == 0.0) {
-                    sp += 1;
-                    pc += n;
-                }
-            }
-            Op::SkipElse(n) => {
-                if stack[sp - 2].iter().all(|&c| c != 0.0) {
-                    sp += 1;
-                    pc += n;
-                }
-            }
+            0..=8 => sum_blocks::<8>(&self.code, xs),
+            9..=32 => sum_blocks::<32>(&self.code, xs),
+            _ => sum_blocks::<MAX_STACK>(&self.code, xs),
         }
     }
 }

@@ -242,7 +242,7 @@ fn sum_equals_a_loop_of_eval() {
         &limits(),
     )
     .unwrap();
-    for n in [0, 1, 15, 16, 17, 69, 100] {
+    for n in [0, 1, 15, 16, 17, 31, 32, 33, 69, 100] {
         let xs: Vec<f64> = (0..n).map(|i| 0.8 + 0.4 * i as f64 / 100.0).collect();
         let looped = xs.iter().fold(0.0, |acc, &x| acc + p.eval(x));
         assert_eq!(p.sum(&xs).to_bits(), looped.to_bits(), "n = {n}");
@@ -256,4 +256,12 @@ fn limits_are_checked() {
     assert!(Limits::new(0.95, 1.05, 0.0).check().is_err());
     assert!(Limits::new(0.95, f64::NAN, 5.0).check().is_err());
     assert_eq!(limits().constant_names(), ["v_min", "v_max", "s_max", "k"]);
+}
+
+#[test]
+fn compiled_designs_are_shareable_between_threads() {
+    fn shareable<T: Clone + Send + Sync + 'static>() {}
+    shareable::<Program>();
+    shareable::<CompiledDesign>();
+    shareable::<PenaltyError>();
 }
