@@ -17,6 +17,7 @@
 //! | [`report`] | Table III and the figures |
 //! | [`cli`] | the command line |
 
+pub mod atomic;
 pub mod baseline;
 pub mod cli;
 pub mod env;

@@ -4,7 +4,7 @@
 //! `--json` the summary as one JSON object; `--csv FILE` writes the per-step trace.
 //! Penalties do not enter here (the final reward is β_r·r): the figures are physical.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use super::CliError;
@@ -56,7 +56,11 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let mut env = AdnEnv::new(Arc::clone(&scenario), Arc::new(NoPenalty))?;
     let (m, rows) = run_day(&mut env, policy.as_mut(), day)?;
     if let Some(path) = &args.csv {
-        write_atomically(path, |w| write_trace_csv(w, &scenario, &rows))?;
+        let mut csv = Vec::new();
+        write_trace_csv(&mut csv, &scenario, &rows)?;
+        crate::atomic::write_file(path, &csv).map_err(|e| {
+            std::io::Error::new(e.kind(), format!("cannot write {}: {e}", path.display()))
+        })?;
     }
     if args.json {
         let mut v = serde_json::to_value(&m)?;
@@ -107,28 +111,4 @@ fn print_summary(s: &Scenario, policy: &str, m: &DayMetrics) {
             m.steps.saturating_sub(1)
         );
     }
-}
-
-/// Writes `path.tmp`, then renames it over `path`.
-fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&mut dyn std::io::Write) -> std::io::Result<()>,
-) -> Result<(), CliError> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    let io = |e: std::io::Error| {
-        CliError::from(std::io::Error::new(
-            e.kind(),
-            format!("cannot write {}: {e}", path.display()),
-        ))
-    };
-    {
-        let file = std::fs::File::create(&tmp).map_err(io)?;
-        let mut w = std::io::BufWriter::new(file);
-        write(&mut w).map_err(io)?;
-        std::io::Write::flush(&mut w).map_err(io)?;
-    }
-    std::fs::rename(&tmp, path).map_err(io)?;
-    Ok(())
 }

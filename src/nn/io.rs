@@ -259,15 +259,6 @@ impl BinReader {
     }
 }
 
-/// Write `bytes` to `path` atomically (`path.tmp`, then rename).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), std::io::Error> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
-}
-
 impl ParamStore {
     /// Section: tensor count, then name and matrix of each.
     pub fn write_to(&self, w: &mut BinWriter) {
@@ -347,7 +338,7 @@ pub fn save_params(path: &Path, store: &ParamStore, optimizers: &[&Adam]) -> Res
     for o in optimizers {
         o.write_to(&mut w);
     }
-    write_atomic(path, &w.finish()).map_err(|source| NnError::Io {
+    crate::atomic::write_file(path, &w.finish()).map_err(|source| NnError::Io {
         path: path.into(),
         source,
     })

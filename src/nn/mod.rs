@@ -30,8 +30,7 @@ mod tape;
 
 pub use adam::{Adam, AdamConfig, ExpDecay};
 pub use io::{
-    load_params, save_params, write_atomic, BinReader, BinWriter, NnError, PARAMS_MAGIC,
-    PARAMS_VERSION,
+    load_params, save_params, BinReader, BinWriter, NnError, PARAMS_MAGIC, PARAMS_VERSION,
 };
 pub use layers::{Activation, Linear, Mlp, MlpWork, ParamId, ParamStore};
 pub use matrix::{gemm, row_affine, Matrix};

@@ -15,33 +15,18 @@
 //! ```
 
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
 use super::RefineError;
 
-/// Writes `bytes` to `path` through a temporary file in the same directory and a
-/// rename, so that a reader (or a resumed run) sees either the old file or the new one,
-/// never half of one.
+/// Writes `bytes` to `path` atomically (see [`crate::atomic`]), naming the file on failure.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RefineError> {
-    let io = |source| RefineError::Io {
+    crate::atomic::write_file(path, bytes).map_err(|source| RefineError::Io {
         path: path.to_path_buf(),
         source,
-    };
-    if let Some(dir) = path.parent() {
-        fs::create_dir_all(dir).map_err(io)?;
-    }
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    {
-        let mut f = fs::File::create(&tmp).map_err(io)?;
-        f.write_all(bytes).map_err(io)?;
-        f.sync_all().map_err(io)?;
-    }
-    fs::rename(&tmp, path).map_err(io)
+    })
 }
 
 /// Pretty JSON with a trailing newline, written atomically.
@@ -113,20 +98,6 @@ impl RunDir {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn atomic_write_replaces_and_leaves_no_temporary() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("a/b.json");
-        write_atomic(&p, b"one").unwrap();
-        write_atomic(&p, b"two").unwrap();
-        assert_eq!(fs::read_to_string(&p).unwrap(), "two");
-        let names: Vec<_> = fs::read_dir(p.parent().unwrap())
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
-        assert_eq!(names.len(), 1, "{names:?}");
-    }
 
     #[test]
     fn round_layout_sorts_and_marks_done() {

@@ -14,7 +14,8 @@
 
 use std::path::Path;
 
-use crate::nn::{write_atomic, Adam, BinReader, BinWriter, ParamStore};
+use crate::atomic::write_file as write_atomic;
+use crate::nn::{Adam, BinReader, BinWriter, ParamStore};
 
 use super::agent::SacAgent;
 use super::replay::ReplayBuffer;

@@ -18,7 +18,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use crate::nn::{write_atomic, ExpDecay};
+use crate::atomic::write_file as write_atomic;
+use crate::nn::ExpDecay;
 
 use super::agent::SacAgent;
 use super::checkpoint::{load_state, save_state, TrainState};
