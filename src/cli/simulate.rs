@@ -59,12 +59,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         write_atomically(path, |w| write_trace_csv(w, &scenario, &rows))?;
     }
     if args.json {
-        let mut v = serde_json::to_value(&m)?;
-        if let Some(obj) = v.as_object_mut() {
-            obj.insert("policy".into(), args.policy.clone().into());
-            obj.insert("scenario".into(), scenario.name.clone().into());
-        }
-        println!("{v}");
+        println!("{}", summary_json(&scenario, &args.policy, &m)?);
     } else {
         print_summary(&scenario, &args.policy, &m);
     }
@@ -76,7 +71,23 @@ fn hhmm(scenario: &Scenario, step: usize) -> String {
     format!("{:02}:{:02}", minute / 60, minute % 60)
 }
 
-fn print_summary(s: &Scenario, policy: &str, m: &DayMetrics) {
+/// The day summary as one JSON object: the `DayMetrics` keys, `policy` and `scenario`
+/// (`rl2 test --json` prints the same object).
+pub(crate) fn summary_json(
+    scenario: &Scenario,
+    policy: &str,
+    m: &DayMetrics,
+) -> Result<serde_json::Value, CliError> {
+    let mut v = serde_json::to_value(m)?;
+    if let Some(obj) = v.as_object_mut() {
+        obj.insert("policy".into(), policy.into());
+        obj.insert("scenario".into(), scenario.name.clone().into());
+    }
+    Ok(v)
+}
+
+/// The day summary in words (`rl2 test` prints the same).
+pub(crate) fn print_summary(s: &Scenario, policy: &str, m: &DayMetrics) {
     println!("{} {} policy {policy}: {} steps", s.name, m.day, m.steps);
     println!("  cost                {:.4} k", m.cost_k);
     println!(

@@ -1,10 +1,118 @@
-//! `rl2 test` (placeholder until its issue lands).
+//! `rl2 test`: the deterministic policy `tanh μ(s)` of a trained agent on a named day.
+//!
+//! Prints the day summary of `rl2 simulate` (or with `--json` the same JSON object, plus
+//! the day's reward sums and where the agent and penalty came from). The penalty design
+//! changes only the final reward r' (eq. 24), never the physical metrics; by default it
+//! is the design recorded beside the checkpoint (train.json, then design.json; for a
+//! round of `rl2 run`, the round's design.json), else the default L2 design of
+//! `rl2 train`.
 
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use super::simulate::{print_summary, summary_json};
+use super::train::{
+    default_design, fail, flat, read_design_file, verified_penalty, DESIGN_FILE, RECORD_FILE,
+};
 use super::CliError;
+use crate::env::{AdnEnv, Scenario};
+use crate::penalty::PenaltyDesign;
+use crate::sac::{self, SacAgent, CHECKPOINT_FILE};
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Scenario directory (holding scenario.json), e.g. cases/ieee33.
+    #[arg(long)]
+    pub case: PathBuf,
+    /// The agent: a checkpoint or agent file, or a `rl2 train --out` directory (its
+    /// checkpoint.rl2).
+    #[arg(long, value_name = "CHECKPOINT|DIR")]
+    pub policy: PathBuf,
+    /// Day to run, YYYY-MM-DD (default: the scenario's test day).
+    #[arg(long)]
+    pub day: Option<String>,
+    /// Penalty design for r' (default: the one recorded beside the checkpoint, else the
+    /// default L2 design).
+    #[arg(long, value_name = "FILE")]
+    pub penalty: Option<PathBuf>,
+    /// Print the summary as one JSON object (the keys of `rl2 simulate --json`, plus
+    /// final_reward, reward, voltage_penalty, branch_penalty, penalty, checkpoint).
+    #[arg(long)]
+    pub json: bool,
+}
 
-pub fn run(_args: &Args) -> Result<(), CliError> {
-    Err(CliError::Usage("`rl2 test` is not built yet".into()))
+/// The checkpoint file named by `--policy`.
+fn checkpoint_path(policy: &Path) -> Result<PathBuf, CliError> {
+    if policy.is_dir() {
+        let c = policy.join(CHECKPOINT_FILE);
+        if !c.is_file() {
+            return Err(fail(format!(
+                "{}: no {CHECKPOINT_FILE} in this directory",
+                policy.display()
+            )));
+        }
+        Ok(c)
+    } else {
+        Ok(policy.to_path_buf())
+    }
+}
+
+/// The design of `--penalty`, else the one recorded beside `checkpoint`, else the default.
+fn design_for(
+    penalty: Option<&Path>,
+    checkpoint: &Path,
+) -> Result<(PenaltyDesign, String), CliError> {
+    if let Some(p) = penalty {
+        return Ok((read_design_file(p)?, p.display().to_string()));
+    }
+    let dir = checkpoint.parent().unwrap_or(Path::new("."));
+    let mut candidates = vec![dir.join(RECORD_FILE), dir.join(DESIGN_FILE)];
+    // `rl2 run` keeps a round's checkpoint in round-NN/train/ and its design in round-NN/.
+    if dir.file_name().is_some_and(|n| n == "train") {
+        if let Some(round) = dir.parent() {
+            candidates.push(round.join(DESIGN_FILE));
+        }
+    }
+    for p in candidates {
+        if p.is_file() {
+            return Ok((read_design_file(&p)?, p.display().to_string()));
+        }
+    }
+    Ok((default_design(), "default L2".into()))
+}
+
+pub fn run(args: &Args) -> Result<(), CliError> {
+    let scenario = Arc::new(Scenario::load(&args.case)?);
+    let day = match &args.day {
+        Some(d) => scenario.day(d)?,
+        None => scenario.test_day(),
+    };
+    let checkpoint = checkpoint_path(&args.policy)?;
+    let agent = SacAgent::load(&checkpoint).map_err(flat)?;
+    let (design, source) = design_for(args.penalty.as_deref(), &checkpoint)?;
+    let penalty = verified_penalty(&design, &source, &scenario)?;
+    let mut env = AdnEnv::new(Arc::clone(&scenario), Arc::new(penalty))?;
+    sac::adn::check_agent(&agent, &env)
+        .map_err(|e| fail(format!("{}: {e}", checkpoint.display())))?;
+    let t = sac::adn::test_day_detail(&agent, &mut env, day).map_err(flat)?;
+    let policy = format!("sac:{}", checkpoint.display());
+    if args.json {
+        let mut v = summary_json(&scenario, &policy, &t.metrics)?;
+        if let Some(obj) = v.as_object_mut() {
+            obj.insert("final_reward".into(), t.final_reward.into());
+            obj.insert("reward".into(), t.reward.into());
+            obj.insert("voltage_penalty".into(), t.voltage_penalty.into());
+            obj.insert("branch_penalty".into(), t.branch_penalty.into());
+            obj.insert("penalty".into(), source.into());
+            obj.insert("checkpoint".into(), checkpoint.display().to_string().into());
+        }
+        println!("{v}");
+    } else {
+        print_summary(&scenario, &policy, &t.metrics);
+        println!(
+            "  final reward r'     {:.4}  (r = {:.4}, voltage penalty {:.4}, branch penalty {:.4}; penalty {source})",
+            t.final_reward, t.reward, t.voltage_penalty, t.branch_penalty
+        );
+    }
+    Ok(())
 }

@@ -1,10 +1,420 @@
-//! `rl2 train` (placeholder until its issue lands).
+//! `rl2 train`: SAC on a scenario with one penalty design (eq. 24), with a progress bar,
+//! a per-episode log, checkpoints and resume.
+//!
+//! The output directory holds, when the command ends:
+//!
+//! ```text
+//! <out>/
+//!   design.json     written first: the verified design and where it came from
+//!   train.jsonl     one line per episode (reward r', cost, penalties, VVR, losses, …)
+//!   checkpoint.rl2  the agent and the full training state (every N episodes and at the end)
+//!   train.json      written last: the record of the run and the test-day metrics
+//! ```
+//!
+//! Without `--penalty` the default L2 design is used: `C_V(v) = 1000·(max(0, v_min − v)² +
+//! max(0, v − v_max)²)` and `C_brch(s) = max(0, s − s_max)²`, zero inside the limits and
+//! quadratic outside ([`default_design`]).
 
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use super::simulate::print_summary;
 use super::CliError;
+use crate::env::{AdnEnv, DayMetrics, Scenario};
+use crate::nn::write_atomic;
+use crate::penalty::{extract_design, verify, CompiledDesign, PenaltyDesign, PenaltySpec};
+use crate::sac::{self, SacConfig, TrainConfig, CHECKPOINT_FILE, LOG_FILE};
+
+/// The design file written at the start of a training, beside the checkpoint.
+pub const DESIGN_FILE: &str = "design.json";
+/// The record written at the end of a training.
+pub const RECORD_FILE: &str = "train.json";
+
+/// The default voltage penalty `β_V C_V(v)`: quadratic outside `[v_min, v_max]`.
+pub const DEFAULT_VOLTAGE_FORMULA: &str = "1000*(max(0, v_min - v)^2 + max(0, v - v_max)^2)";
+/// The default branch penalty `β_brch C_brch(s)`: quadratic above `s_max`.
+pub const DEFAULT_BRANCH_FORMULA: &str = "max(0, s - s_max)^2";
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Scenario directory (holding scenario.json), e.g. cases/ieee33.
+    #[arg(long)]
+    pub case: PathBuf,
+    /// Penalty design: the JSON of prompts/penalty-design.md (a model's answer), or a
+    /// design.json / train.json written by rl2 (the design under its "design" key).
+    /// Default: the L2 design (1000·(max(0, v_min−v)² + max(0, v−v_max)²), max(0, s−s_max)²);
+    /// with --resume, the design recorded in --out.
+    #[arg(long, value_name = "FILE")]
+    pub penalty: Option<PathBuf>,
+    /// Training episodes (days) of the whole run; with --resume, the new total.
+    #[arg(long, default_value_t = 500)]
+    pub episodes: usize,
+    /// Seed of the run (network initialization, days, noise, exploration) [default: 1;
+    /// with --resume, the recorded seed].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Output directory (design.json, train.jsonl, checkpoint.rl2, train.json).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Write the checkpoint every N episodes (0: only at the end).
+    #[arg(long, default_value_t = 50)]
+    pub checkpoint_every: usize,
+    /// Continue the training whose checkpoint is in --out, up to --episodes.
+    #[arg(long)]
+    pub resume: bool,
+    /// SAC hyperparameters as JSON (the fields of `SacConfig`; missing ones keep the
+    /// paper's Table II values). Not with --resume: the checkpoint holds them.
+    #[arg(long, value_name = "FILE", conflicts_with = "resume")]
+    pub sac: Option<PathBuf>,
+    /// Random-action steps before the first update [default: 1000, or the --sac file's].
+    #[arg(long, conflicts_with = "resume")]
+    pub warmup_steps: Option<usize>,
+    /// No progress bar or progress messages (the final summary is still printed).
+    #[arg(long)]
+    pub quiet: bool,
+}
 
-pub fn run(_args: &Args) -> Result<(), CliError> {
-    Err(CliError::Usage("`rl2 train` is not built yet".into()))
+/// `train.json`: what was trained, how, and how the policy does on the test day.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrainRecord {
+    pub rl2_version: String,
+    pub scenario: String,
+    pub case_dir: String,
+    pub seed: u64,
+    pub episodes: usize,
+    /// The design file, or "default L2".
+    pub design_source: String,
+    pub design: PenaltyDesign,
+    pub sac: SacConfig,
+    /// Mean episode reward r' over the last tenth of the episodes.
+    pub converged_reward: f64,
+    /// Environment steps of the whole run.
+    pub env_steps: u64,
+    /// Training seconds of the whole run (resumed sessions summed).
+    pub wall_s: f64,
+    pub steps_per_s: f64,
+    /// The deterministic policy on the scenario's test day.
+    pub test: DayMetrics,
+    /// Σ r' over the test day.
+    pub test_final_reward: f64,
+}
+
+/// An error whose message already names the file, field and cause: printed as is.
+#[derive(Debug)]
+pub(crate) struct Failure(pub String);
+
+impl fmt::Display for Failure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Failure {}
+
+pub(crate) fn fail(msg: impl Into<String>) -> CliError {
+    CliError::Layer(Box::new(Failure(msg.into())))
+}
+
+/// `SacError` (and `NnError`) messages include their cause already; printing them flat
+/// keeps `CliError`'s source chain from repeating it.
+pub(crate) fn flat(e: impl std::error::Error) -> CliError {
+    fail(e.to_string())
+}
+
+/// The default L2 design (see the module doc). It passes `penalty::verify` on any
+/// usable limits (a unit test checks it on the defaults).
+pub fn default_design() -> PenaltyDesign {
+    PenaltyDesign {
+        voltage_penalty: PenaltySpec {
+            formula: DEFAULT_VOLTAGE_FORMULA.into(),
+            rationale: "rl2 default: zero inside [v_min, v_max], quadratic in the violation".into(),
+        },
+        branch_penalty: PenaltySpec {
+            formula: DEFAULT_BRANCH_FORMULA.into(),
+            rationale: "rl2 default: zero up to s_max, quadratic in the overload".into(),
+        },
+    }
+}
+
+/// Reads a design file: a record written by rl2 (`design.json` of `rl2 run` or
+/// `rl2 train`, `train.json`) with the design under `"design"`, or the JSON a model
+/// returns (a ```json fence and prose around it are tolerated).
+pub(crate) fn read_design_file(path: &Path) -> Result<PenaltyDesign, CliError> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        fail(format!(
+            "cannot read penalty design {}: {e}",
+            path.display()
+        ))
+    })?;
+    if let Ok(serde_json::Value::Object(map)) = serde_json::from_str(&text) {
+        if let Some(d) = map.get("design") {
+            return extract_design(&d.to_string())
+                .map_err(|e| fail(format!("{}: field `design`: {e}", path.display())));
+        }
+    }
+    extract_design(&text).map_err(|e| fail(format!("{}: {e}", path.display())))
+}
+
+/// Verifies `design` on the scenario's limits and compiles it; a failing design is a
+/// negative verdict, its report printed on stderr.
+pub(crate) fn verified_penalty(
+    design: &PenaltyDesign,
+    source: &str,
+    scenario: &Scenario,
+) -> Result<CompiledDesign, CliError> {
+    let limits = scenario.limits();
+    let report = verify(design, &limits);
+    if !report.passed {
+        eprintln!("{report}");
+        return Err(CliError::Verdict(format!(
+            "{source}: the penalty design failed verification on the limits of {} \
+             (report above; `rl2 penalty check --case DIR FILE` shows it again)",
+            scenario.name
+        )));
+    }
+    Ok(CompiledDesign::compile(design, &limits)?)
+}
+
+/// Writes `value` as pretty JSON to `path` atomically.
+pub(crate) fn write_json(path: &Path, value: &impl Serialize) -> Result<(), CliError> {
+    let mut text = serde_json::to_string_pretty(value)?;
+    text.push('\n');
+    write_atomic(path, text.as_bytes())
+        .map_err(|e| fail(format!("cannot write {}: {e}", path.display())))
+}
+
+fn same_formulas(a: &PenaltyDesign, b: &PenaltyDesign) -> bool {
+    a.voltage_penalty.formula == b.voltage_penalty.formula
+        && a.branch_penalty.formula == b.branch_penalty.formula
+}
+
+/// The design, its source label and the seed of this command (a resumed run takes both
+/// from the design.json it recorded).
+fn choose_design(
+    args: &Args,
+    scenario: &Scenario,
+) -> Result<(PenaltyDesign, String, u64), CliError> {
+    let given = match &args.penalty {
+        Some(p) => Some((read_design_file(p)?, p.display().to_string())),
+        None => None,
+    };
+    let recorded_path = args.out.join(DESIGN_FILE);
+    // A fresh training, or a checkpoint with no design.json beside it (from `rl2 run`).
+    if !args.resume || !recorded_path.is_file() {
+        let (design, source) = given.unwrap_or_else(|| (default_design(), "default L2".into()));
+        return Ok((design, source, args.seed.unwrap_or(1)));
+    }
+    let rec: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&recorded_path)
+            .map_err(|e| fail(format!("cannot read {}: {e}", recorded_path.display())))?,
+    )
+    .map_err(|e| fail(format!("{}: not valid JSON: {e}", recorded_path.display())))?;
+    let recorded = read_design_file(&recorded_path)?;
+    let at = recorded_path.display();
+    if let Some(name) = rec.get("scenario").and_then(|v| v.as_str()) {
+        if name != scenario.name {
+            return Err(fail(format!(
+                "{at}: field `scenario`: this training is on {name}, not on {}",
+                scenario.name
+            )));
+        }
+    }
+    let seed = args
+        .seed
+        .or_else(|| rec.get("seed").and_then(serde_json::Value::as_u64))
+        .unwrap_or(1);
+    let source = rec
+        .get("design_source")
+        .and_then(|v| v.as_str())
+        .unwrap_or("recorded")
+        .to_string();
+    match given {
+        Some((d, p)) if !same_formulas(&d, &recorded) => Err(fail(format!(
+            "{p}: not the penalty design this training started with ({at}); \
+             resume without --penalty, or start a new training in another --out"
+        ))),
+        _ => Ok((recorded, source, seed)),
+    }
+}
+
+fn sac_config(args: &Args) -> Result<SacConfig, CliError> {
+    let mut sac = match &args.sac {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| fail(format!("cannot read {}: {e}", p.display())))?;
+            serde_json::from_str::<SacConfig>(&text)
+                .map_err(|e| fail(format!("{}: {e}", p.display())))?
+        }
+        None => SacConfig::default(),
+    };
+    if let Some(w) = args.warmup_steps {
+        sac.warmup_steps = w;
+    }
+    sac.validate().map_err(flat)?;
+    Ok(sac)
+}
+
+pub fn run(args: &Args) -> Result<(), CliError> {
+    if args.episodes == 0 {
+        return Err(CliError::Usage("--episodes must be at least 1".into()));
+    }
+    let scenario = Arc::new(Scenario::load(&args.case)?);
+    let checkpoint = args.out.join(CHECKPOINT_FILE);
+    match (args.resume, checkpoint.is_file()) {
+        (true, false) => {
+            return Err(fail(format!(
+                "{}: no {CHECKPOINT_FILE} to resume from",
+                args.out.display()
+            )))
+        }
+        (false, true) => {
+            return Err(fail(format!(
+                "{} already holds a training ({CHECKPOINT_FILE}); pass --resume to continue it \
+                 or choose another --out",
+                args.out.display()
+            )))
+        }
+        _ => {}
+    }
+    let (design, source, seed) = choose_design(args, &scenario)?;
+    let penalty = verified_penalty(&design, &source, &scenario)?;
+    let sac = sac_config(args)?;
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| fail(format!("cannot create {}: {e}", args.out.display())))?;
+    if !args.resume {
+        write_json(
+            &args.out.join(DESIGN_FILE),
+            &serde_json::json!({
+                "rl2_version": crate::VERSION,
+                "scenario": scenario.name,
+                "case_dir": args.case.display().to_string(),
+                "seed": seed,
+                "design_source": source,
+                "design": design,
+            }),
+        )?;
+    }
+    if !args.quiet {
+        eprintln!(
+            "rl2 train: {} episodes of SAC on {} (seed {seed}), penalty {source} → {}",
+            args.episodes,
+            scenario.name,
+            args.out.display()
+        );
+    }
+    let cfg = TrainConfig {
+        episodes: args.episodes,
+        seed,
+        checkpoint_every: args.checkpoint_every,
+        out_dir: Some(args.out.clone()),
+        progress: !args.quiet,
+        ..TrainConfig::default()
+    };
+    let mut env = AdnEnv::new(Arc::clone(&scenario), Arc::new(penalty))?;
+    let outcome = if args.resume {
+        sac::adn::resume(&mut env, &checkpoint, &cfg)
+    } else {
+        sac::adn::train(&mut env, &sac, &cfg)
+    }
+    .map_err(flat)?;
+    let test =
+        sac::adn::test_day_detail(&outcome.agent, &mut env, scenario.test_day()).map_err(flat)?;
+    let env_steps: u64 = outcome.log.iter().map(|e| e.steps as u64).sum();
+    let wall_s = outcome.log.last().map_or(0.0, |e| e.wall_s);
+    let record = TrainRecord {
+        rl2_version: crate::VERSION.to_string(),
+        scenario: scenario.name.clone(),
+        case_dir: args.case.display().to_string(),
+        seed,
+        episodes: args.episodes,
+        design_source: source,
+        design,
+        sac: outcome.agent.config().clone(),
+        converged_reward: outcome.converged_reward,
+        env_steps,
+        wall_s,
+        steps_per_s: env_steps as f64 / wall_s.max(1e-9),
+        test: test.metrics.clone(),
+        test_final_reward: test.final_reward,
+    };
+    write_json(&args.out.join(RECORD_FILE), &record)?;
+    println!(
+        "trained {} episodes ({env_steps} steps) in {wall_s:.1} s, {:.0} steps/s; converged reward {:.4}",
+        args.episodes, record.steps_per_s, record.converged_reward
+    );
+    print_summary(
+        &scenario,
+        &format!("sac ({})", checkpoint.display()),
+        &test.metrics,
+    );
+    println!(
+        "results: {} ({LOG_FILE}, {CHECKPOINT_FILE}, {RECORD_FILE})",
+        args.out.display()
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::penalty::Limits;
+
+    #[test]
+    fn default_design_passes_verification() {
+        for limits in [
+            Limits::new(0.95, 1.05, 5.0),
+            Limits::new(0.9, 1.1, 1.0),
+            Limits::new(0.97, 1.03, 20.0),
+        ] {
+            let r = verify(&default_design(), &limits);
+            assert!(r.passed, "{r}");
+        }
+    }
+
+    #[test]
+    fn default_design_values() {
+        let limits = Limits::new(0.95, 1.05, 5.0);
+        let c = CompiledDesign::compile(&default_design(), &limits).unwrap();
+        assert_eq!(c.voltage.eval(1.0), 0.0);
+        assert!((c.voltage.eval(0.93) - 1000.0 * 0.02f64.powi(2)).abs() < 1e-9);
+        assert!((c.voltage.eval(1.06) - 1000.0 * 0.01f64.powi(2)).abs() < 1e-9);
+        assert_eq!(c.branch.eval(4.0), 0.0);
+        assert!((c.branch.eval(6.5) - 2.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn design_files_with_and_without_design_key() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = default_design();
+        let plain = dir.path().join("plain.json");
+        std::fs::write(&plain, serde_json::to_string(&d).unwrap()).unwrap();
+        let wrapped = dir.path().join("design.json");
+        std::fs::write(
+            &wrapped,
+            serde_json::json!({"round": 1, "design": d}).to_string(),
+        )
+        .unwrap();
+        let fenced = dir.path().join("answer.md");
+        std::fs::write(
+            &fenced,
+            format!(
+                "Here:\n```json\n{}\n```",
+                serde_json::to_string(&d).unwrap()
+            ),
+        )
+        .unwrap();
+        for p in [&plain, &wrapped, &fenced] {
+            assert_eq!(read_design_file(p).unwrap(), d, "{}", p.display());
+        }
+        let bad = dir.path().join("bad.json");
+        std::fs::write(&bad, r#"{"design": {"voltage_penalty": {"formula": "v"}}}"#).unwrap();
+        let msg = read_design_file(&bad).unwrap_err().to_string();
+        assert!(
+            msg.contains("bad.json") && msg.contains("branch_penalty"),
+            "{msg}"
+        );
+    }
 }

@@ -1,0 +1,163 @@
+//! SAC on the ieee33 energy-management environment (`rl2::sac::adn`): a short training
+//! with the fixed L2 penalty design beats the two policies that need no learning on the
+//! test day, and a resumed training continues exactly like an uninterrupted one.
+//!
+//! The CI budget: the learning test uses a smaller network than the paper's (2 × 64
+//! units, batch 128; Table II's 3 × 256 / batch 256 is the 500-episode run of
+//! `rl2 train`) so that 40 episodes (3,840 steps, 3,340 updates) fit in well under a
+//! minute of the dev profile. Figures got here (seed 1, 2016-02-04):
+//! idle 26.124 k (246 voltage-violation bus-steps), constant 0 24.454 k (0),
+//! SAC 21.715 k (0). Seeds 2–4 gave 21.89, 21.45 and 21.52 k, all with 0 violations.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use rl2::cli::train::default_design;
+use rl2::env::{run_day, AdnEnv, ConstantPolicy, IdlePolicy, Scenario};
+use rl2::penalty::CompiledDesign;
+use rl2::sac::{self, EpisodeLog, SacConfig, TrainConfig, CHECKPOINT_FILE};
+
+fn l2_env() -> AdnEnv {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33");
+    let scenario = Arc::new(Scenario::load(&dir).expect("cases/ieee33 loads"));
+    let penalty = CompiledDesign::compile(&default_design(), &scenario.limits())
+        .expect("the default L2 design compiles");
+    AdnEnv::new(scenario, Arc::new(penalty)).expect("the environment builds")
+}
+
+#[test]
+fn short_training_beats_idle_and_constant_zero_on_the_test_day() {
+    let mut env = l2_env();
+    let day = env.scenario().day("2016-02-04").unwrap();
+    let (idle, _) = run_day(&mut env, &mut IdlePolicy, day).unwrap();
+    let (zero, _) = run_day(&mut env, &mut ConstantPolicy(0.0), day).unwrap();
+
+    let sac = SacConfig {
+        hidden_layers: 2,
+        hidden_units: 64,
+        batch_size: 128,
+        warmup_steps: 500,
+        ..SacConfig::default()
+    };
+    let cfg = TrainConfig {
+        episodes: 40,
+        seed: 1,
+        checkpoint_every: 0,
+        out_dir: None,
+        ..TrainConfig::default()
+    };
+    let out = sac::adn::train(&mut env, &sac, &cfg).unwrap();
+    assert_eq!(out.log.len(), 40);
+    let t = sac::adn::test_day_detail(&out.agent, &mut env, day).unwrap();
+    let m = &t.metrics;
+    eprintln!(
+        "test day {day}: idle {:.3} k ({} V viol.), constant 0 {:.3} k ({}), SAC {:.3} k ({} V, {} branch viol., VVR {:.2e}); converged reward {:.3}",
+        idle.cost_k,
+        idle.voltage_violations,
+        zero.cost_k,
+        zero.voltage_violations,
+        m.cost_k,
+        m.voltage_violations,
+        m.branch_violations,
+        m.vvr_mean,
+        out.converged_reward
+    );
+    assert_eq!(m.steps, 96);
+    assert_eq!(m.pf_failures, 0);
+    assert!(
+        m.cost_k < idle.cost_k,
+        "SAC {} k ≥ idle {} k",
+        m.cost_k,
+        idle.cost_k
+    );
+    // An untrained network already acts near 0 (about constant 0's cost): ask for a
+    // clear margin, so that passing needs learning.
+    assert!(
+        m.cost_k < zero.cost_k - 1.0,
+        "SAC {} k is not 1 k below constant 0's {} k",
+        m.cost_k,
+        zero.cost_k
+    );
+    assert!(
+        m.voltage_violations <= 10,
+        "{} violations",
+        m.voltage_violations
+    );
+    // r' = r − penalties, summed over the day.
+    assert!((t.reward + m.cost_k).abs() < 1e-9);
+    assert!((t.final_reward - (t.reward - t.voltage_penalty - t.branch_penalty)).abs() < 1e-9);
+}
+
+/// Every field but the wall time.
+fn without_wall(log: &[EpisodeLog]) -> Vec<EpisodeLog> {
+    log.iter()
+        .map(|e| EpisodeLog {
+            wall_s: 0.0,
+            ..e.clone()
+        })
+        .collect()
+}
+
+#[test]
+fn resume_on_the_adn_env_continues_like_an_uninterrupted_run() {
+    // Small networks: the property does not depend on their size, and it runs in seconds.
+    let sac = SacConfig {
+        hidden_layers: 2,
+        hidden_units: 32,
+        batch_size: 32,
+        replay_capacity: 1000,
+        warmup_steps: 150,
+        ..SacConfig::default()
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let whole_dir = tmp.path().join("whole");
+    let cut_dir = tmp.path().join("cut");
+    let cfg = |dir: &Path, stop_after| TrainConfig {
+        episodes: 4,
+        seed: 7,
+        checkpoint_every: 0,
+        out_dir: Some(dir.to_path_buf()),
+        stop_after,
+        ..TrainConfig::default()
+    };
+
+    let mut env = l2_env();
+    let whole = sac::adn::train(&mut env, &sac, &cfg(&whole_dir, None)).unwrap();
+
+    // Interrupted after 2 episodes (updates have started: Adam, replay and targets are
+    // part of the checkpoint), then resumed in a fresh environment.
+    let mut env2 = l2_env();
+    let first = sac::adn::train(&mut env2, &sac, &cfg(&cut_dir, Some(2))).unwrap();
+    assert_eq!(first.log.len(), 2);
+    assert!(
+        first.agent.updates() > 0,
+        "the checkpoint should hold updates"
+    );
+    let mut env3 = l2_env();
+    let resumed = sac::adn::resume(
+        &mut env3,
+        &cut_dir.join(CHECKPOINT_FILE),
+        &cfg(&cut_dir, None),
+    )
+    .unwrap();
+
+    assert_eq!(without_wall(&resumed.log), without_wall(&whole.log));
+    assert_eq!(resumed.agent.updates(), whole.agent.updates());
+    let day = env.scenario().test_day();
+    let a = sac::adn::test_day(&whole.agent, &mut env, day);
+    let b = sac::adn::test_day(&resumed.agent, &mut env3, day);
+    assert_eq!(a, b);
+    // The log file on disk is the same too (except wall time).
+    let read = |d: &Path| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(d.join(sac::LOG_FILE))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                v.as_object_mut().unwrap().remove("wall_s");
+                v
+            })
+            .collect()
+    };
+    assert_eq!(read(&whole_dir), read(&cut_dir));
+}

@@ -1,0 +1,431 @@
+//! `rl2 train` and `rl2 test` through the binary: the files a training writes, the JSON
+//! of a test, resume, and the messages on bad inputs.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const CASE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/cases/ieee33");
+
+fn rl2(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rl2"))
+        .args(args)
+        .output()
+        .expect("the rl2 binary runs")
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = rl2(args);
+    assert!(
+        out.status.success(),
+        "rl2 {args:?} failed:\nstdout: {}\nstderr: {}",
+        text(&out.stdout),
+        text(&out.stderr)
+    );
+    text(&out.stdout)
+}
+
+/// Runs a command that must fail; returns its stderr.
+fn fails(args: &[&str]) -> String {
+    let out = rl2(args);
+    assert!(
+        !out.status.success(),
+        "rl2 {args:?} should fail:\nstdout: {}",
+        text(&out.stdout)
+    );
+    text(&out.stderr)
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Two warm-up episodes (no update: fast) into `dir`.
+fn train_two(dir: &Path, extra: &[&str]) -> String {
+    let mut args = vec![
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "2",
+        "--seed",
+        "3",
+        "--out",
+        s(dir),
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    ok(&args)
+}
+
+const SIMULATE_KEYS: [&str; 16] = [
+    "day",
+    "cost_k",
+    "vvr_mean",
+    "bvr_mean",
+    "voltage_violations",
+    "branch_violations",
+    "min_vm_pu",
+    "min_vm_bus",
+    "min_vm_step",
+    "max_vm_pu",
+    "max_vm_bus",
+    "max_vm_step",
+    "steps",
+    "pf_failures",
+    "policy",
+    "scenario",
+];
+
+#[test]
+fn train_writes_its_files_and_test_prints_the_simulate_keys() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let stdout = train_two(&out, &[]);
+    assert!(stdout.contains("cost"), "{stdout}");
+    for f in ["train.jsonl", "checkpoint.rl2", "train.json", "design.json"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    // No temporary file is left behind by the atomic writes.
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
+
+    let log = std::fs::read_to_string(out.join("train.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = log
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2);
+    assert_eq!(lines[1]["episode"], 2);
+    assert!(lines[0]["cost_k"].as_f64().unwrap() > 0.0);
+
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("train.json")).unwrap()).unwrap();
+    assert_eq!(rec["scenario"], "ieee33");
+    assert_eq!(rec["seed"], 3);
+    assert_eq!(rec["episodes"], 2);
+    assert_eq!(rec["design_source"], "default L2");
+    let vf = rec["design"]["voltage_penalty"]["formula"]
+        .as_str()
+        .unwrap();
+    assert!(vf.contains("v_min - v"), "{vf}");
+    assert!(rec["converged_reward"].as_f64().unwrap() < 0.0);
+    assert_eq!(rec["test"]["day"], "2016-02-04");
+    assert_eq!(rec["test"]["steps"], 96);
+
+    // `--policy` takes the directory or the checkpoint itself.
+    for policy in [out.clone(), out.join("checkpoint.rl2")] {
+        let json = ok(&["test", "--case", CASE, "--policy", s(&policy), "--json"]);
+        let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+        for k in SIMULATE_KEYS {
+            assert!(v.get(k).is_some(), "key {k} missing in {json}");
+        }
+        assert_eq!(v["day"], "2016-02-04");
+        assert!(v["policy"].as_str().unwrap().starts_with("sac:"));
+        // The test of `rl2 train` and of `rl2 test` are the same deterministic day.
+        assert_eq!(v["cost_k"], rec["test"]["cost_k"]);
+        // The default penalty is the one recorded beside the checkpoint.
+        assert!(v["penalty"].as_str().unwrap().ends_with("train.json"));
+        assert!(v["final_reward"].as_f64().unwrap() <= -v["cost_k"].as_f64().unwrap() + 1e-9);
+    }
+    // Same keys as `rl2 simulate --json`.
+    let sim = ok(&["simulate", "--case", CASE, "--policy", "idle", "--json"]);
+    let sim: serde_json::Value = serde_json::from_str(sim.trim()).unwrap();
+    let test = ok(&[
+        "test",
+        "--case",
+        CASE,
+        "--policy",
+        s(&out),
+        "--day",
+        "2016-07-01",
+        "--json",
+    ]);
+    let test: serde_json::Value = serde_json::from_str(test.trim()).unwrap();
+    assert_eq!(test["day"], "2016-07-01");
+    for k in sim.as_object().unwrap().keys() {
+        assert!(test.get(k).is_some(), "`rl2 test --json` lacks `{k}`");
+    }
+    let words = ok(&["test", "--case", CASE, "--policy", s(&out)]);
+    assert!(words.contains("cost") && words.contains("VVR"), "{words}");
+}
+
+#[test]
+fn resume_continues_to_the_new_total_and_refuses_a_fresh_start() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    train_two(&out, &[]);
+    let err = fails(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "3",
+        "--out",
+        s(&out),
+        "--quiet",
+    ]);
+    assert!(err.contains("--resume") && err.contains(s(&out)), "{err}");
+    // The seed comes from the recorded design.json.
+    ok(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "3",
+        "--out",
+        s(&out),
+        "--resume",
+        "--quiet",
+    ]);
+    let log = std::fs::read_to_string(out.join("train.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 3);
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("train.json")).unwrap()).unwrap();
+    assert_eq!(
+        (rec["episodes"].as_u64(), rec["seed"].as_u64()),
+        (Some(3), Some(3))
+    );
+
+    let other = tmp.path().join("other.json");
+    std::fs::write(
+        &other,
+        r#"{"voltage_penalty": {"formula": "50*max(0, v_min - v, v - v_max)"},
+            "branch_penalty": {"formula": "max(0, s - s_max)"}}"#,
+    )
+    .unwrap();
+    let err = fails(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "4",
+        "--out",
+        s(&out),
+        "--resume",
+        "--penalty",
+        s(&other),
+        "--quiet",
+    ]);
+    assert!(
+        err.contains("other.json") && err.contains("design.json"),
+        "{err}"
+    );
+
+    let empty = tmp.path().join("empty");
+    let err = fails(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "2",
+        "--out",
+        s(&empty),
+        "--resume",
+        "--quiet",
+    ]);
+    assert!(err.contains("checkpoint.rl2"), "{err}");
+}
+
+#[test]
+fn a_design_from_rl2_run_or_a_model_answer_is_accepted() {
+    let tmp = tempfile::tempdir().unwrap();
+    let design = r#"{"voltage_penalty": {"formula": "200*max(0, v_min - v, v - v_max)**2", "rationale": "L2"},
+                     "branch_penalty": {"formula": "10*max(0, s/s_max - 1)", "rationale": "L1"}}"#;
+    let answer = tmp.path().join("answer.md");
+    std::fs::write(&answer, format!("My design:\n```json\n{design}\n```\n")).unwrap();
+    let run_record = tmp.path().join("design.json");
+    std::fs::write(
+        &run_record,
+        format!(r#"{{"rl2_version": "0.1.0", "round": 1, "design": {design}}}"#),
+    )
+    .unwrap();
+    for (i, file) in [&answer, &run_record].into_iter().enumerate() {
+        let out = tmp.path().join(format!("run{i}"));
+        train_two(&out, &["--penalty", s(file), "--warmup-steps", "1000"]);
+        let rec: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("train.json")).unwrap())
+                .unwrap();
+        assert_eq!(
+            rec["design"]["branch_penalty"]["formula"],
+            "10*max(0, s/s_max - 1)"
+        );
+        assert_eq!(rec["design_source"], s(file));
+    }
+}
+
+#[test]
+fn bad_inputs_fail_with_a_message_naming_the_file_or_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let ghost = tmp.path().join("no-such-design.json");
+    let err = fails(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "2",
+        "--out",
+        s(&out),
+        "--penalty",
+        s(&ghost),
+    ]);
+    assert!(err.contains("no-such-design.json"), "{err}");
+    assert!(!out.join("checkpoint.rl2").exists());
+
+    // Negative inside the band: fails check 2 (finite and non-negative); the report is shown.
+    let failing = tmp.path().join("failing.json");
+    std::fs::write(
+        &failing,
+        r#"{"voltage_penalty": {"formula": "v - 1", "rationale": ""},
+            "branch_penalty": {"formula": "max(0, s - s_max)", "rationale": ""}}"#,
+    )
+    .unwrap();
+    let err = fails(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "2",
+        "--out",
+        s(&out),
+        "--penalty",
+        s(&failing),
+    ]);
+    assert!(
+        err.contains("failing.json") && err.contains("verification"),
+        "{err}"
+    );
+    assert!(err.contains("non-negative"), "the report is printed: {err}");
+    assert!(!out.join("checkpoint.rl2").exists());
+
+    let no_field = tmp.path().join("half.json");
+    std::fs::write(&no_field, r#"{"voltage_penalty": {"formula": "v"}}"#).unwrap();
+    let err = fails(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "2",
+        "--out",
+        s(&out),
+        "--penalty",
+        s(&no_field),
+    ]);
+    assert!(
+        err.contains("half.json") && err.contains("branch_penalty"),
+        "{err}"
+    );
+
+    let junk = tmp.path().join("junk.rl2");
+    std::fs::write(&junk, b"definitely not a checkpoint").unwrap();
+    let err = fails(&["test", "--case", CASE, "--policy", s(&junk)]);
+    assert!(err.contains("junk.rl2"), "{err}");
+    // The message is said once, not repeated through the error's source chain.
+    assert_eq!(err.matches("junk.rl2").count(), 1, "{err}");
+
+    let missing: PathBuf = tmp.path().join("nothing-here");
+    std::fs::create_dir_all(&missing).unwrap();
+    let err = fails(&["test", "--case", CASE, "--policy", s(&missing)]);
+    assert!(
+        err.contains("nothing-here") && err.contains("checkpoint.rl2"),
+        "{err}"
+    );
+
+    // A truncated checkpoint: the checksum or the reader names the file.
+    let good = tmp.path().join("good");
+    train_two(&good, &[]);
+    let bytes = std::fs::read(good.join("checkpoint.rl2")).unwrap();
+    let cut = tmp.path().join("cut.rl2");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let err = fails(&["test", "--case", CASE, "--policy", s(&cut)]);
+    assert!(err.contains("cut.rl2"), "{err}");
+
+    let err = fails(&[
+        "test",
+        "--case",
+        CASE,
+        "--policy",
+        s(&good),
+        "--day",
+        "2015-13-40",
+    ]);
+    assert!(err.contains("2015-13-40"), "{err}");
+    let err = fails(&[
+        "test",
+        "--case",
+        CASE,
+        "--policy",
+        s(&good),
+        "--day",
+        "2019-03-01",
+    ]);
+    assert!(
+        err.contains("2019-03-01") && err.contains("profile"),
+        "{err}"
+    );
+
+    let err = fails(&[
+        "test",
+        "--case",
+        CASE,
+        "--policy",
+        s(&good),
+        "--penalty",
+        s(&failing),
+    ]);
+    assert!(
+        err.contains("failing.json") && err.contains("verification"),
+        "{err}"
+    );
+
+    let bad_sac = tmp.path().join("sac.json");
+    std::fs::write(&bad_sac, r#"{"hidden_unitz": 64}"#).unwrap();
+    let err = fails(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "2",
+        "--out",
+        s(&out),
+        "--sac",
+        s(&bad_sac),
+    ]);
+    assert!(
+        err.contains("sac.json") && err.contains("hidden_unitz"),
+        "{err}"
+    );
+}
+
+#[test]
+fn test_finds_the_design_of_an_rl2_run_round() {
+    let tmp = tempfile::tempdir().unwrap();
+    let trained = tmp.path().join("trained");
+    train_two(&trained, &[]);
+    // The layout of `rl2 run`: round-NN/design.json and round-NN/train/checkpoint.rl2.
+    let train_dir = tmp.path().join("round-01/train");
+    std::fs::create_dir_all(&train_dir).unwrap();
+    std::fs::copy(
+        trained.join("checkpoint.rl2"),
+        train_dir.join("checkpoint.rl2"),
+    )
+    .unwrap();
+    let design = tmp.path().join("round-01/design.json");
+    std::fs::write(
+        &design,
+        r#"{"round": 1, "design": {
+             "voltage_penalty": {"formula": "1e6*max(0, v_min - v, v - v_max)**2", "rationale": ""},
+             "branch_penalty": {"formula": "max(0, s - s_max)", "rationale": ""}}}"#,
+    )
+    .unwrap();
+    let json = ok(&["test", "--case", CASE, "--policy", s(&train_dir), "--json"]);
+    let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+    assert_eq!(v["penalty"], s(&design));
+}
