@@ -69,16 +69,54 @@ impl fmt::Display for CliError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             CliError::Layer(e) => {
-                write!(f, "{e}")?;
+                // Some layers put the cause in their message and also return it as the
+                // source; print each cause once.
+                let mut text = e.to_string();
                 let mut source = e.source();
                 while let Some(s) = source {
-                    write!(f, ": {s}")?;
+                    let cause = s.to_string();
+                    if !text.contains(&cause) {
+                        text.push_str(": ");
+                        text.push_str(&cause);
+                    }
                     source = s.source();
                 }
-                Ok(())
+                f.write_str(&text)
             }
             CliError::Verdict(m) | CliError::Usage(m) => f.write_str(m),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CliError;
+    use std::fmt;
+
+    #[derive(Debug)]
+    struct Outer(std::io::Error, bool);
+    impl fmt::Display for Outer {
+        fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            if self.1 {
+                write!(f, "cannot read x.json: {}", self.0)
+            } else {
+                write!(f, "cannot read x.json")
+            }
+        }
+    }
+    impl std::error::Error for Outer {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.0)
+        }
+    }
+
+    #[test]
+    fn each_cause_is_printed_once() {
+        let io = || std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let with = CliError::from(Outer(io(), true)).to_string();
+        assert_eq!(with, "cannot read x.json: no such file");
+        let without = CliError::from(Outer(io(), false)).to_string();
+        assert_eq!(without, "cannot read x.json: no such file");
     }
 }
 
