@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 use super::simulate::print_summary;
 use super::CliError;
 use crate::env::{AdnEnv, DayMetrics, Scenario};
-use crate::nn::write_atomic;
+use crate::atomic::write_file as write_atomic;
 use crate::penalty::{extract_design, verify, CompiledDesign, PenaltyDesign, PenaltySpec};
 use crate::sac::{self, SacConfig, TrainConfig, CHECKPOINT_FILE, LOG_FILE};
 
