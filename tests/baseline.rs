@@ -383,10 +383,20 @@ fn ieee33_test_day_solves_to_optimality_from_lp_and_mps() {
         .unwrap();
     let e = err(&without(&text, |l| l == costly));
     assert!(matches!(e, BaselineError::ObjectiveMismatch { .. }), "{e}");
+    // A zero-cost variable cannot be missed by the objective; the rows catch it. Take
+    // the branch flow of largest magnitude, so its loss is far above the row tolerance.
+    let value = |l: &str| {
+        l.split_whitespace()
+            .nth(1)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
     let flow = text
         .lines()
-        .find(|l| l.starts_with("q_br_1_2_t050 "))
+        .filter(|l| l.starts_with("p_br_") || l.starts_with("q_br_"))
+        .max_by(|a, b| value(a).abs().total_cmp(&value(b).abs()))
         .unwrap();
+    let flow_name = flow.split_whitespace().next().unwrap();
     let e = err(&without(&text, |l| l == flow)).to_string();
     assert!(e.contains("violate") && e.contains("reads as 0"), "{e}");
     let cut = &text[..text.len() - 7];
@@ -395,10 +405,10 @@ fn ieee33_test_day_solves_to_optimality_from_lp_and_mps() {
         e.contains(&format!("bad.sol:{}:", text.lines().count())) && e.contains("truncated"),
         "{e}"
     );
-    let garbage = text.replacen(flow, "q_br_1_2_t050 0.1x2", 1);
+    let garbage = text.replacen(flow, &format!("{flow_name} 0.1x2"), 1);
     let e = err(&garbage).to_string();
     assert!(
-        e.contains("`0.1x2`") && e.contains("`q_br_1_2_t050`"),
+        e.contains("`0.1x2`") && e.contains(&format!("`{flow_name}`")),
         "{e}"
     );
     // Gurobi's format lists every variable: a missing one is named.

@@ -139,7 +139,10 @@ impl Problem {
         Ok(id)
     }
 
-    pub fn add_row(&mut self, name: String, terms: Vec<(VarId, f64)>, sense: Sense, rhs: f64) {
+    /// Adds a linear row; zero coefficients are dropped (a shunt-free bus writes no
+    /// `0 v` term).
+    pub fn add_row(&mut self, name: String, mut terms: Vec<(VarId, f64)>, sense: Sense, rhs: f64) {
+        terms.retain(|t| t.1 != 0.0);
         self.rows.push(LinearRow {
             name,
             terms,
@@ -148,13 +151,16 @@ impl Problem {
         });
     }
 
+    /// Adds `Σ linear + Σ quad ≤ rhs`; zero coefficients are dropped.
     pub fn add_quad_row(
         &mut self,
         name: String,
-        linear: Vec<(VarId, f64)>,
-        quad: Vec<(VarId, VarId, f64)>,
+        mut linear: Vec<(VarId, f64)>,
+        mut quad: Vec<(VarId, VarId, f64)>,
         rhs: f64,
     ) {
+        linear.retain(|t| t.1 != 0.0);
+        quad.retain(|t| t.2 != 0.0);
         self.quad_rows.push(QuadRow {
             name,
             linear,

@@ -214,12 +214,16 @@ fn spawn(mut cmd: Command, log: &Path) -> Result<Option<Child>, BaselineError> {
 
 /// Waits for the child, killing it when it overruns its time limit by far (reading and
 /// presolving a large file are not covered by SCIP's own limit in every version).
-fn wait(mut child: Child, opts: &SolverOptions, solver: &str) -> Result<(), BaselineError> {
+fn wait(
+    mut child: Child,
+    opts: &SolverOptions,
+    solver: &str,
+) -> Result<std::process::ExitStatus, BaselineError> {
     let deadline = Duration::from_secs_f64(opts.time_limit_s.max(0.0) * 1.5 + 120.0);
     let start = Instant::now();
     loop {
         match child.try_wait() {
-            Ok(Some(_)) => return Ok(()),
+            Ok(Some(status)) => return Ok(status),
             Ok(None) if start.elapsed() > deadline => {
                 let _ = child.kill();
                 let _ = child.wait();
@@ -323,11 +327,16 @@ fn run_pyscipopt(
         return Ok(Err(format!("`{}` (not found)", opts.python)));
     };
     let solver = format!("SCIP via pyscipopt ({})", opts.python);
-    wait(child, opts, &solver)?;
+    let status = wait(child, opts, &solver)?;
     let wall_time_s = start.elapsed().as_secs_f64();
+    // A solver that crashes (SCIP's bundled libraries can abort on heap corruption)
+    // leaves no result: say how it ended and what its log says last.
     let text = fs::read_to_string(&result).map_err(|_| BaselineError::SolverFailed {
         solver: solver.clone(),
-        message: format!("the runner ended without a result: {}", log_errors(&log)),
+        message: format!(
+            "the runner ended ({status}) without a result: {}",
+            log_errors(&log)
+        ),
     })?;
     let _ = fs::remove_file(&result);
     let r: RunnerResult = serde_json::from_str(&text).map_err(|e| BaselineError::SolverFailed {

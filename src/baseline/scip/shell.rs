@@ -42,7 +42,7 @@ pub(super) fn run_shell(
         return Ok(Err(format!("`{}` on the PATH (not found)", exe.display())));
     };
     let solver = format!("SCIP shell ({})", exe.display());
-    wait(child, opts, &solver)?;
+    let _ = wait(child, opts, &solver)?;
     let wall_time_s = start.elapsed().as_secs_f64();
     // The shell exits 0 whatever happened: no solution file means it never got that far.
     let text = fs::read_to_string(&sol_tmp).map_err(|_| BaselineError::SolverFailed {

@@ -238,3 +238,27 @@ fn a_bad_parameter_is_named() {
     assert_eq!(param_value("true"), serde_json::json!(true));
     assert_eq!(param_value("c"), serde_json::json!("c"));
 }
+
+#[test]
+fn a_crashing_solver_is_reported_with_how_it_ended() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = write(dir.path(), "s.lp", &small(), true);
+    // Stands in for SCIP aborting on heap corruption inside a bundled library.
+    let fake = dir.path().join("python3");
+    fs::write(
+        &fake,
+        "#!/bin/sh\necho 'corrupted size vs. prev_size'\nkill -ABRT $$\n",
+    )
+    .unwrap();
+    fs::set_permissions(&fake, fs::Permissions::from_mode(0o755)).unwrap();
+    let opts = SolverOptions {
+        python: fake.display().to_string(),
+        choice: SolverChoice::PySciOpt,
+        ..Default::default()
+    };
+    let e = solve(&path, &opts).unwrap_err().to_string();
+    assert!(
+        e.contains("without a result") && e.contains("corrupted size") && e.contains("signal"),
+        "{e}"
+    );
+}
