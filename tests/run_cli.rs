@@ -2,6 +2,8 @@
 //! 127.0.0.1 (the API key is sent and never written), an interrupted run resumed from
 //! the command line, and bad arguments.
 
+// The scripted server of the llm tests; this file uses only part of it.
+#[allow(dead_code)]
 #[path = "llm/server.rs"]
 mod server;
 

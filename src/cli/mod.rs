@@ -88,38 +88,6 @@ impl fmt::Display for CliError {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::CliError;
-    use std::fmt;
-
-    #[derive(Debug)]
-    struct Outer(std::io::Error, bool);
-    impl fmt::Display for Outer {
-        fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-            if self.1 {
-                write!(f, "cannot read x.json: {}", self.0)
-            } else {
-                write!(f, "cannot read x.json")
-            }
-        }
-    }
-    impl std::error::Error for Outer {
-        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-            Some(&self.0)
-        }
-    }
-
-    #[test]
-    fn each_cause_is_printed_once() {
-        let io = || std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
-        let with = CliError::from(Outer(io(), true)).to_string();
-        assert_eq!(with, "cannot read x.json: no such file");
-        let without = CliError::from(Outer(io(), false)).to_string();
-        assert_eq!(without, "cannot read x.json: no such file");
-    }
-}
-
 impl CliError {
     fn exit_code(&self) -> u8 {
         match self {
@@ -149,5 +117,37 @@ pub fn main() -> ExitCode {
             eprintln!("error: {e}");
             ExitCode::from(e.exit_code())
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CliError;
+    use std::fmt;
+
+    #[derive(Debug)]
+    struct Outer(std::io::Error, bool);
+    impl fmt::Display for Outer {
+        fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            if self.1 {
+                write!(f, "cannot read x.json: {}", self.0)
+            } else {
+                write!(f, "cannot read x.json")
+            }
+        }
+    }
+    impl std::error::Error for Outer {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.0)
+        }
+    }
+
+    #[test]
+    fn each_cause_is_printed_once() {
+        let io = || std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let with = CliError::from(Outer(io(), true)).to_string();
+        assert_eq!(with, "cannot read x.json: no such file");
+        let without = CliError::from(Outer(io(), false)).to_string();
+        assert_eq!(without, "cannot read x.json: no such file");
     }
 }

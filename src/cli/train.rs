@@ -23,8 +23,8 @@ use serde::{Deserialize, Serialize};
 
 use super::simulate::print_summary;
 use super::CliError;
-use crate::env::{AdnEnv, DayMetrics, Scenario};
 use crate::atomic::write_file as write_atomic;
+use crate::env::{AdnEnv, DayMetrics, Scenario};
 use crate::penalty::{extract_design, verify, CompiledDesign, PenaltyDesign, PenaltySpec};
 use crate::sac::{self, SacConfig, TrainConfig, CHECKPOINT_FILE, LOG_FILE};
 
