@@ -89,7 +89,15 @@ pub struct SolverOptions {
     /// SCIP parameters set before solving (name as in SCIP's settings, value as written
     /// in a `.set` file). The default turns off OBBT, see [`DEFAULT_PARAMS`].
     pub params: Vec<(String, String)>,
+    /// Lines of an Ipopt options file for SCIP's NLP heuristics, written next to the
+    /// problem as `<problem>.ipopt.opt`; see [`DEFAULT_IPOPT_OPTIONS`].
+    pub ipopt_options: Vec<String>,
 }
+
+/// SCIP 10.0.2's wheel aborted with heap corruption inside METIS (MUMPS's ordering,
+/// called by Ipopt from the `mpec` heuristic) on the 33-bus day read from MPS; AMD
+/// ordering avoids METIS, and the day then solves to the same optimum.
+pub const DEFAULT_IPOPT_OPTIONS: &[&str] = &["mumps_pivot_order 0"];
 
 /// rl2's SCIP settings, measured on the 33-bus day (SCIP 10.0.2): optimization-based
 /// bound tightening solves two LPs per variable of a nonlinear row at the root, which on
@@ -111,6 +119,10 @@ impl Default for SolverOptions {
             params: DEFAULT_PARAMS
                 .iter()
                 .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect(),
+            ipopt_options: DEFAULT_IPOPT_OPTIONS
+                .iter()
+                .map(|l| l.to_string())
                 .collect(),
         }
     }
@@ -175,6 +187,18 @@ pub fn solve(problem: &Path, opts: &SolverOptions) -> Result<SolverRun, Baseline
             problem,
             std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
         ));
+    }
+    let mut owned;
+    let mut opts = opts;
+    if !opts.ipopt_options.is_empty() {
+        let path = with_suffix(problem, ".ipopt.opt");
+        let text = opts.ipopt_options.join("\n") + "\n";
+        fs::write(&path, text).map_err(|e| BaselineError::io(&path, e))?;
+        owned = opts.clone();
+        owned
+            .params
+            .insert(0, ("nlpi/ipopt/optfile".into(), path.display().to_string()));
+        opts = &owned;
     }
     match &opts.choice {
         SolverChoice::PySciOpt => run_pyscipopt(problem, opts)?

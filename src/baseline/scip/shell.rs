@@ -28,7 +28,12 @@ pub(super) fn run_shell(
     cmd.arg("-c")
         .arg(format!("set limits time {}", opts.time_limit_s));
     for (name, value) in &opts.params {
-        // The shell's `set` takes the parameter path with spaces: `set limits time 60`.
+        // The shell's `set` takes the parameter path with spaces (`set limits time 60`);
+        // a string value (a file name) is quoted.
+        let value = match super::param_value(value) {
+            serde_json::Value::String(s) => format!("\"{s}\""),
+            _ => value.clone(),
+        };
         cmd.arg("-c")
             .arg(format!("set {} {value}", name.replace('/', " ")));
     }

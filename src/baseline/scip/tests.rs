@@ -55,6 +55,8 @@ fn pyscipopt_solves_the_small_model_from_lp_and_mps() {
             "{name}: {:?}",
             run.objective
         );
+        let ipopt = fs::read_to_string(dir.path().join(format!("{name}.ipopt.opt"))).unwrap();
+        assert_eq!(ipopt, "mumps_pivot_order 0\n");
         let sol_path = run.solution_path.unwrap();
         let text = fs::read_to_string(&sol_path).unwrap();
         let sol = read_solution(&text, "s.sol").unwrap();
