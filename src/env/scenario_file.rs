@@ -1,6 +1,7 @@
 //! The on-disk shape of `scenario.json` and the checks that need no network or profile
-//! data. See `cases/README.md` for a field-by-field description; every field is required
-//! except `description`, `beta_r` (1.0) and `pf_failure_penalty_per_step` (10.0).
+//! data. See `cases/scenario-format.md` for a field-by-field description; every field is required
+//! except `description`, `beta_r` (1.0), `pf_failure_penalty_per_step` (10.0) and
+//! `profiles.clock` (`fixed`).
 //! Unknown fields are rejected, so that a misspelt key is an error and not a silent
 //! default.
 
@@ -33,9 +34,9 @@ pub(crate) struct ScenarioFile {
     pub test_day: String,
     pub validation_days: ValidationFile,
     pub training_noise: NoiseFile,
-    pub dgs: Vec<DgFile>,
-    pub pvs: Vec<PvFile>,
-    pub batteries: Vec<BessFile>,
+    pub dgs: Vec<super::devices::DgFile>,
+    pub pvs: Vec<super::devices::PvFile>,
+    pub batteries: Vec<super::devices::BessFile>,
 }
 
 fn default_beta_r() -> f64 {
@@ -110,42 +111,6 @@ pub(crate) struct NoiseFile {
     pub clip_max: f64,
 }
 
-#[derive(Deserialize, Debug)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct DgFile {
-    pub bus: u32,
-    pub p_min_mw: f64,
-    pub p_max_mw: f64,
-    pub q_min_mvar: f64,
-    pub q_max_mvar: f64,
-    pub ramp_mw_per_step: f64,
-    pub p_initial_mw: f64,
-    pub cost_per_kwh: f64,
-}
-
-#[derive(Deserialize, Debug)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct PvFile {
-    pub bus: u32,
-    pub s_max_mva: f64,
-    pub profile_column: String,
-}
-
-#[derive(Deserialize, Debug)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct BessFile {
-    pub bus: u32,
-    pub p_min_mw: f64,
-    pub p_max_mw: f64,
-    pub energy_mwh: f64,
-    pub soc_min_frac: f64,
-    pub soc_max_frac: f64,
-    pub soc_initial_frac: f64,
-    pub efficiency: f64,
-    pub cost_charge_per_kwh: f64,
-    pub cost_discharge_per_kwh: f64,
-}
-
 /// Checks of single values and of their order, each naming its field.
 pub(crate) struct Checker<'a> {
     pub path: &'a Path,
@@ -178,7 +143,7 @@ impl Checker<'_> {
         if v > 0.0 {
             Ok(())
         } else {
-            Err(self.err(field, format!("{v} must be > 0")))
+            Err(self.err(field, format!("{v} must be positive (> 0)")))
         }
     }
 
