@@ -2,7 +2,8 @@
 //!
 //! Compilation walks the tree once: constant subtrees are folded (with the same scalar
 //! functions the tree walker uses, so folding never changes a result), a constant operand
-//! becomes an immediate of its operator (`v - 0.95` is one instruction), `x ** 2` and
+//! becomes an immediate of its operator, fused with the variable when that is the other
+//! operand (`v - 0.95` is one instruction), `x ** 2` and
 //! `x ** 3` become multiplications, and n-ary `min`/`max` become chains of binary ones so
 //! that the stack stays shallow. The maximum stack depth is known after compilation.
 //!
@@ -10,17 +11,23 @@
 //! a const parameter chosen from the program's depth. [`Program::sum`] runs the program on
 //! blocks of [`LANES`] inputs at once (every instruction loops over the lanes), which spreads
 //! the cost of decoding an instruction over the block and lets the arithmetic vectorise.
-//! Both branches of a conditional are evaluated and one is selected per lane; the other
-//! branch's value (NaN included) is discarded.
+//! A conditional `if(c, a, b)` selects per lane; a branch that no lane of the block takes is
+//! skipped (a placeholder stands in for it and is never selected), and a branch that some
+//! lanes take is evaluated for all of them and its value discarded where it is not taken,
+//! NaN included. For a single input this is ordinary short-circuit evaluation.
 
-use super::ast::{apply_binary, apply_unary, select, BinOp, Expr, Func, UnOp};
+use super::ast::{BinOp, Expr, Func, UnOp};
 use super::error::{FormulaError, FormulaErrorKind, Span};
+use super::eval::{apply_binary, apply_unary};
 use super::{parser, Limits, PenaltyKind};
+
+mod run;
+use run::{eval_one, flatten, sum_blocks, Flat};
 
 /// The largest stack a program may need (beyond the formula limits in practice).
 pub const MAX_STACK: usize = 256;
 /// Inputs evaluated together by [`Program::sum`].
-pub const LANES: usize = 16;
+pub const LANES: usize = 32;
 
 #[derive(Clone, Copy, Debug)]
 enum Op {
@@ -33,11 +40,20 @@ enum Op {
     BinC(BinOp, f64),
     /// `c op top`.
     CBin(BinOp, f64),
-    /// `top * top` (`x ** 2`), `top * top * top` (`x ** 3`), as [`super::ast::pow`] does.
+    /// Push `x op c`, and push `c op x` (the variable fused with its operator).
+    VarBinC(BinOp, f64),
+    VarCBin(BinOp, f64),
+    /// `top * top` (`x ** 2`), `top * top * top` (`x ** 3`), as [`super::eval::pow`] does.
     Square,
     Cube,
     /// `c a b` → `select(c, a, b)`.
     Select,
+    /// Before the code of `a` in `if(c, a, b)`, with `c` on top: when no lane takes `a`
+    /// (every `c` is 0), push a placeholder and skip the next `n` instructions.
+    SkipThen(usize),
+    /// Before the code of `b`, with `c` under `a`: when no lane takes `b` (no `c` is 0),
+    /// push a placeholder and skip. A placeholder is never selected.
+    SkipElse(usize),
 }
 
 impl PartialEq for Op {
@@ -47,11 +63,13 @@ impl PartialEq for Op {
         use Op::*;
         match (self, other) {
             (Const(a), Const(b)) => a.to_bits() == b.to_bits(),
-            (BinC(o, a), BinC(p, b)) | (CBin(o, a), CBin(p, b)) => {
-                o == p && a.to_bits() == b.to_bits()
-            }
+            (BinC(o, a), BinC(p, b))
+            | (CBin(o, a), CBin(p, b))
+            | (VarBinC(o, a), VarBinC(p, b))
+            | (VarCBin(o, a), VarCBin(p, b)) => o == p && a.to_bits() == b.to_bits(),
             (Un(a), Un(b)) => a == b,
             (Bin(a), Bin(b)) => a == b,
+            (SkipThen(a), SkipThen(b)) | (SkipElse(a), SkipElse(b)) => a == b,
             (Var, Var) | (Square, Square) | (Cube, Cube) | (Select, Select) => true,
             _ => false,
         }
@@ -59,11 +77,19 @@ impl PartialEq for Op {
 }
 
 /// A compiled penalty formula: `Clone + Send + Sync`; evaluation allocates nothing.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Program {
     ops: Vec<Op>,
+    /// `ops` as the evaluator runs them.
+    code: Vec<Flat>,
     max_stack: usize,
     kind: PenaltyKind,
+}
+
+impl PartialEq for Program {
+    fn eq(&self, other: &Self) -> bool {
+        self.ops == other.ops && self.kind == other.kind
+    }
 }
 
 impl Program {
@@ -101,6 +127,7 @@ impl Program {
             });
         }
         Ok(Program {
+            code: c.ops.iter().map(flatten).collect(),
             ops: c.ops,
             max_stack: c.max_sp,
             kind,
@@ -122,120 +149,22 @@ impl Program {
 
     /// The penalty at one input.
     pub fn eval(&self, x: f64) -> f64 {
-        let r = match self.max_stack {
-            0..=8 => run::<1, 8>(&self.ops, &[x]),
-            9..=32 => run::<1, 32>(&self.ops, &[x]),
-            _ => run::<1, MAX_STACK>(&self.ops, &[x]),
-        };
-        r[0]
+        match self.max_stack {
+            0..=8 => eval_one::<8>(&self.code, x),
+            9..=32 => eval_one::<32>(&self.code, x),
+            _ => eval_one::<MAX_STACK>(&self.code, x),
+        }
     }
 
     /// `Σ eval(x)` over `xs`, added in the order of `xs` (bit-identical to a loop of
     /// [`Program::eval`] starting from 0.0).
     pub fn sum(&self, xs: &[f64]) -> f64 {
         match self.max_stack {
-            0..=8 => sum_blocks::<8>(&self.ops, xs),
-            9..=32 => sum_blocks::<32>(&self.ops, xs),
-            _ => sum_blocks::<MAX_STACK>(&self.ops, xs),
+            0..=8 => sum_blocks::<8>(&self.code, xs),
+            9..=32 => sum_blocks::<32>(&self.code, xs),
+            _ => sum_blocks::<MAX_STACK>(&self.code, xs),
         }
     }
-}
-
-fn sum_blocks<const N: usize>(ops: &[Op], xs: &[f64]) -> f64 {
-    let mut total = 0.0;
-    let mut chunks = xs.chunks_exact(LANES);
-    for chunk in chunks.by_ref() {
-        let mut block = [0.0; LANES];
-        block.copy_from_slice(chunk);
-        for r in run::<LANES, N>(ops, &block) {
-            total += r;
-        }
-    }
-    let rest = chunks.remainder();
-    if let Some(&first) = rest.first() {
-        // Pad with a real input so that the unused lanes compute something ordinary.
-        let mut block = [first; LANES];
-        block[..rest.len()].copy_from_slice(rest);
-        for r in &run::<LANES, N>(ops, &block)[..rest.len()] {
-            total += r;
-        }
-    }
-    total
-}
-
-#[inline(always)]
-fn zip<const L: usize>(a: &mut [f64; L], b: &[f64; L], f: impl Fn(f64, f64) -> f64) {
-    for i in 0..L {
-        a[i] = f(a[i], b[i]);
-    }
-}
-
-#[inline(always)]
-fn map<const L: usize>(a: &mut [f64; L], f: impl Fn(f64) -> f64) {
-    for x in a.iter_mut() {
-        *x = f(*x);
-    }
-}
-
-/// `a[i] = a[i] op b[i]`, with the operator's match hoisted out of the lane loop.
-#[inline(always)]
-fn bin_lanes<const L: usize>(op: BinOp, a: &mut [f64; L], b: &[f64; L]) {
-    use BinOp as B;
-    macro_rules! arms {
-        ($($o:ident),*) => { match op { $(B::$o => zip(a, b, |x, y| apply_binary(B::$o, x, y)),)* } };
-    }
-    arms!(Add, Sub, Mul, Div, Pow, Lt, Le, Gt, Ge, Eq, Ne, And, Or, Min, Max)
-}
-
-#[inline(always)]
-fn un_lanes<const L: usize>(op: UnOp, a: &mut [f64; L]) {
-    use UnOp as U;
-    macro_rules! arms {
-        ($($o:ident),*) => { match op { $(U::$o => map(a, |x| apply_unary(U::$o, x)),)* } };
-    }
-    arms!(Neg, Not, Abs, Exp, Ln, Log10, Sqrt)
-}
-
-/// Runs `ops` on `L` inputs at once with a stack of `N` slots (N ≥ the program's depth,
-/// which the compiler computed, so no index below is out of range).
-fn run<const L: usize, const N: usize>(ops: &[Op], x: &[f64; L]) -> [f64; L] {
-    let mut stack = [[0.0f64; L]; N];
-    let mut sp = 0usize;
-    for op in ops {
-        match *op {
-            Op::Var => {
-                stack[sp] = *x;
-                sp += 1;
-            }
-            Op::Const(c) => {
-                stack[sp] = [c; L];
-                sp += 1;
-            }
-            Op::Un(u) => un_lanes(u, &mut stack[sp - 1]),
-            Op::Square => map(&mut stack[sp - 1], |a| a * a),
-            Op::Cube => map(&mut stack[sp - 1], |a| a * a * a),
-            Op::BinC(b, c) => bin_lanes(b, &mut stack[sp - 1], &[c; L]),
-            Op::CBin(b, c) => {
-                let mut lhs = [c; L];
-                bin_lanes(b, &mut lhs, &stack[sp - 1]);
-                stack[sp - 1] = lhs;
-            }
-            Op::Bin(b) => {
-                let (lo, hi) = stack.split_at_mut(sp - 1);
-                bin_lanes(b, &mut lo[sp - 2], &hi[0]);
-                sp -= 1;
-            }
-            Op::Select => {
-                let (lo, hi) = stack.split_at_mut(sp - 2);
-                let c = &mut lo[sp - 3];
-                for i in 0..L {
-                    c[i] = select(c[i], hi[0][i], hi[1][i]);
-                }
-                sp -= 2;
-            }
-        }
-    }
-    stack[0]
 }
 
 struct Compiler {
@@ -247,7 +176,7 @@ struct Compiler {
 impl Compiler {
     fn push(&mut self, op: Op) {
         match op {
-            Op::Var | Op::Const(_) => self.sp += 1,
+            Op::Var | Op::Const(_) | Op::VarBinC(..) | Op::VarCBin(..) => self.sp += 1,
             Op::Bin(_) => self.sp -= 1,
             Op::Select => self.sp -= 2,
             _ => {}
@@ -337,6 +266,16 @@ impl Compiler {
             (Some(x), Some(y)) => return Some(apply_binary(op, x, y)),
             (None, Some(y)) if op == BinOp::Pow && y == 2.0 => self.push(Op::Square),
             (None, Some(y)) if op == BinOp::Pow && y == 3.0 => self.push(Op::Cube),
+            (None, Some(y)) if self.ops.last() == Some(&Op::Var) => {
+                self.ops.pop();
+                self.sp -= 1;
+                self.push(Op::VarBinC(op, y));
+            }
+            (Some(x), None) if self.ops.last() == Some(&Op::Var) => {
+                self.ops.pop();
+                self.sp -= 1;
+                self.push(Op::VarCBin(op, x));
+            }
             (None, Some(y)) => self.push(Op::BinC(op, y)),
             (Some(x), None) => self.push(Op::CBin(op, x)),
             (None, None) => self.push(Op::Bin(op)),
@@ -351,13 +290,26 @@ impl Compiler {
             Some(x) if x != 0.0 => self.emit(a),
             Some(_) => self.emit(b),
             None => {
-                let ca = self.emit(a);
-                self.materialise(ca);
-                let cb = self.emit(b);
-                self.materialise(cb);
+                self.branch(a, Op::SkipThen);
+                self.branch(b, Op::SkipElse);
                 self.push(Op::Select);
                 None
             }
+        }
+    }
+
+    /// Emits one branch of a conditional, preceded by a skip over it when it is longer than
+    /// the skip test is worth. The branch pushes one value whether it runs or is skipped.
+    fn branch(&mut self, e: &Expr, skip: fn(usize) -> Op) {
+        let at = self.ops.len();
+        self.ops.push(skip(0));
+        let c = self.emit(e);
+        self.materialise(c);
+        let n = self.ops.len() - at - 1;
+        if n <= 2 {
+            self.ops.remove(at);
+        } else {
+            self.ops[at] = skip(n);
         }
     }
 }

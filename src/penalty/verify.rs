@@ -15,8 +15,9 @@
 //! A failed check names itself and the inputs where it failed, in words a model can act on:
 //! [`VerificationReport::feedback_text`] goes back to the model.
 
-use std::fmt;
-
+use super::report::{
+    format_value, Check, CheckOutcome, CheckStatus, PenaltyReport, VerificationReport,
+};
 use super::{Limits, PenaltyDesign, PenaltyError, PenaltyKind, Program};
 
 /// Grids and thresholds of the verification.
@@ -47,74 +48,6 @@ impl Default for VerifyOptions {
             max_inside_ratio: 0.1,
         }
     }
-}
-
-/// The four checks, numbered as in the module documentation.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Check {
-    Compiles,
-    FiniteNonNegative,
-    GrowsWithViolation,
-    SmallInsideBand,
-}
-
-impl Check {
-    pub fn number(self) -> usize {
-        self as usize + 1
-    }
-
-    pub fn title(self) -> &'static str {
-        match self {
-            Check::Compiles => "parses and compiles",
-            Check::FiniteNonNegative => "finite and non-negative",
-            Check::GrowsWithViolation => "grows with the violation",
-            Check::SmallInsideBand => "small inside the band",
-        }
-    }
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum CheckStatus {
-    Passed,
-    Failed,
-    /// Not run because the formula did not compile.
-    Skipped,
-}
-
-/// The outcome of one check on one penalty; `detail` is written for the model.
-#[derive(Clone, Debug, PartialEq)]
-pub struct CheckOutcome {
-    pub check: Check,
-    pub status: CheckStatus,
-    pub detail: String,
-}
-
-/// The verification of one penalty.
-#[derive(Clone, Debug)]
-pub struct PenaltyReport {
-    pub kind: PenaltyKind,
-    pub formula: String,
-    pub checks: Vec<CheckOutcome>,
-    /// Max inside the band / value at a moderate violation (check 4), when computable.
-    pub inside_ratio: Option<f64>,
-    /// The compiled program, when check 1 passed.
-    pub program: Option<Program>,
-}
-
-impl PenaltyReport {
-    pub fn passed(&self) -> bool {
-        self.checks.iter().all(|c| c.status == CheckStatus::Passed)
-    }
-}
-
-/// The verification of a design.
-#[derive(Clone, Debug)]
-pub struct VerificationReport {
-    pub passed: bool,
-    pub voltage: PenaltyReport,
-    pub branch: PenaltyReport,
-    /// Set when the limits themselves are unusable (then nothing else was checked).
-    pub limits_problem: Option<String>,
 }
 
 /// Verifies a design with the default [`VerifyOptions`].
@@ -212,14 +145,6 @@ fn at(kind: PenaltyKind, x: f64) -> String {
     }
 }
 
-fn value(y: f64) -> String {
-    if y.is_nan() {
-        "NaN (not a number)".into()
-    } else {
-        format!("{y:.6e}")
-    }
-}
-
 fn name(kind: PenaltyKind) -> &'static str {
     match kind {
         PenaltyKind::Voltage => "C_V",
@@ -239,7 +164,12 @@ fn verify_penalty(
             return skipped(
                 kind,
                 formula,
-                format!("{}:\n{}", e.message(), e.caret_lines()),
+                format!(
+                    "column {}: {}\n{}",
+                    e.column(),
+                    e.message(),
+                    e.caret_lines()
+                ),
             )
         }
         Err(e) => return skipped(kind, formula, e.to_string()),
@@ -281,23 +211,48 @@ fn outcome(check: Check, failure: Option<String>) -> CheckOutcome {
 }
 
 fn check_finite(kind: PenaltyKind, g: &Grid) -> CheckOutcome {
-    let bad: Vec<usize> = (0..g.xs.len())
-        .filter(|&i| !(g.ys[i].is_finite() && g.ys[i] >= 0.0))
-        .collect();
-    let failure = (!bad.is_empty()).then(|| {
-        let examples: Vec<String> =
-            bad.iter().take(3).map(|&i| format!("{}({:.4}) = {}", name(kind), g.xs[i], value(g.ys[i]))).collect();
-        let (first, last) = (g.xs[bad[0]], g.xs[bad[bad.len() - 1]]);
+    // Group the faults by kind, so that the model learns where each one happens.
+    type Fault = (&'static str, fn(f64) -> bool);
+    let groups: [Fault; 3] = [
+        ("undefined (NaN)", f64::is_nan),
+        ("infinite", f64::is_infinite),
+        ("negative", |y: f64| y.is_finite() && y < 0.0),
+    ];
+    let mut parts = Vec::new();
+    for (what, test) in groups {
+        let bad: Vec<usize> = (0..g.xs.len()).filter(|&i| test(g.ys[i])).collect();
+        let (Some(&first), Some(&last)) = (bad.first(), bad.last()) else {
+            continue;
+        };
+        let place = if bad.len() == 1 {
+            format!("at {}", at(kind, g.xs[first]))
+        } else {
+            format!(
+                "at {} test inputs from {} to {}",
+                bad.len(),
+                at(kind, g.xs[first]),
+                at(kind, g.xs[last])
+            )
+        };
+        let example = bad
+            .iter()
+            .find(|&&i| g.ys[i].is_finite())
+            .map_or(String::new(), |&i| {
+                format!(
+                    " (e.g. {}({:.4}) = {})",
+                    name(kind),
+                    g.xs[i],
+                    format_value(g.ys[i])
+                )
+            });
+        parts.push(format!("{what} {place}{example}"));
+    }
+    let failure = (!parts.is_empty()).then(|| {
         format!(
-            "the penalty must be a finite number >= 0 at every input, but it is not at {} of {} test inputs \
-             between {} and {}, e.g. {}. Guard ln, log, sqrt, division and fractional powers so that their \
-             argument stays valid (for example ln(1 + max(0, ...)) or max(0, ...)), and do not subtract a \
-             constant that makes the result negative.",
-            bad.len(),
-            g.xs.len(),
-            at(kind, first),
-            at(kind, last),
-            examples.join(", ")
+            "the penalty must be a finite number >= 0 at every input, but it is {}. Guard ln, log, sqrt, \
+             division and fractional powers so that their argument stays valid (for example use \
+             ln(1 + max(0, ...)) or max(0, ...)), and do not subtract a constant that makes the result negative.",
+            parts.join("; ")
         )
     });
     outcome(Check::FiniteNonNegative, failure)
@@ -353,10 +308,10 @@ fn check_grows(kind: PenaltyKind, g: &Grid, limits: &Limits) -> CheckOutcome {
                  penalised less",
                 name(kind),
                 g.xs[w[0]],
-                value(g.ys[w[0]]),
+                format_value(g.ys[w[0]]),
                 name(kind),
                 g.xs[w[1]],
-                value(g.ys[w[1]])
+                format_value(g.ys[w[1]])
             ));
         }
         let outside_max = walk
@@ -370,8 +325,8 @@ fn check_grows(kind: PenaltyKind, g: &Grid, limits: &Limits) -> CheckOutcome {
             problems.push(format!(
                 "it never becomes larger {words} than it is inside the band: at most {} outside, but {} \
                  inside; a violation must be penalised more than any safe operating point",
-                value(outside_max),
-                value(inside_max)
+                format_value(outside_max),
+                format_value(inside_max)
             ));
         }
     }
@@ -434,94 +389,13 @@ fn check_inside(
             "inside the band the penalty reaches {} (at {}), which is {:.3} times its value {} at the moderate \
              violation {}; it should be at most {} times as large, so that safe operation is barely penalised \
              compared with a violation: make the penalty (close to) zero inside the band, or much steeper outside",
-            value(y_in),
+            format_value(y_in),
             at(kind, x_in),
             ratio,
-            value(y_mod),
+            format_value(y_mod),
             at(kind, x_mod),
             o.max_inside_ratio
         )
     });
     (Some(ratio), outcome(Check::SmallInsideBand, failure))
-}
-
-impl VerificationReport {
-    /// The text sent back to the model: what failed, where, and what to change.
-    pub fn feedback_text(&self) -> String {
-        if let Some(p) = &self.limits_problem {
-            return format!(
-                "The design could not be verified because the operating limits are unusable: {p}."
-            );
-        }
-        if self.passed {
-            return format!(
-                "The self-verification passed all four checks for both penalties (in-band ratio: voltage {}, \
-                 branch {}).",
-                ratio_text(self.voltage.inside_ratio),
-                ratio_text(self.branch.inside_ratio)
-            );
-        }
-        let mut out = String::from(
-            "The self-verification rejected your penalty design. Correct the problems below and answer again \
-             with the complete JSON object (both penalties).\n",
-        );
-        let mut k = 0;
-        for r in [&self.voltage, &self.branch] {
-            for c in r.checks.iter().filter(|c| c.status == CheckStatus::Failed) {
-                k += 1;
-                out.push_str(&format!(
-                    "{k}. {} (formula `{}`), check {} \"{}\" failed: {}\n",
-                    r.kind.field(),
-                    r.formula,
-                    c.check.number(),
-                    c.check.title(),
-                    c.detail
-                ));
-            }
-        }
-        out
-    }
-}
-
-fn ratio_text(r: Option<f64>) -> String {
-    r.map_or("n/a".into(), |r| format!("{r:.3}"))
-}
-
-impl fmt::Display for VerificationReport {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if let Some(p) = &self.limits_problem {
-            writeln!(f, "limits: {p}")?;
-        }
-        for r in [&self.voltage, &self.branch] {
-            writeln!(
-                f,
-                "{} penalty ({}): {}",
-                r.kind.noun(),
-                r.kind.field(),
-                r.formula
-            )?;
-            for c in &r.checks {
-                let mark = match c.status {
-                    CheckStatus::Passed => "pass",
-                    CheckStatus::Failed => "FAIL",
-                    CheckStatus::Skipped => "skip",
-                };
-                write!(f, "  [{mark}] {}. {}", c.check.number(), c.check.title())?;
-                if c.check == Check::SmallInsideBand {
-                    write!(f, " (in-band ratio {})", ratio_text(r.inside_ratio))?;
-                }
-                writeln!(f)?;
-                if c.status == CheckStatus::Failed {
-                    for line in c.detail.lines() {
-                        writeln!(f, "         {line}")?;
-                    }
-                }
-            }
-        }
-        write!(
-            f,
-            "verdict: {}",
-            if self.passed { "PASSED" } else { "FAILED" }
-        )
-    }
 }
