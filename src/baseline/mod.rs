@@ -1,9 +1,23 @@
 //! The DistFlow MISOCP baseline (issue 7): the day-ahead optimum the paper compares its
-//! agents with, written to standard solver files, solved by an external solver, read
-//! back and checked against rl2's own AC power flow.
+//! agents with ("a theoretically optimal result"), written to standard solver files,
+//! solved by an external solver, read back and checked against rl2's own AC power flow.
 //!
-//! Files: `model` (solver-neutral problem), `lp` and `mps` (writers), `solution`
-//! (readers of solver solution files), `scip` (running SCIP).
+//! The model ([`distflow`], rows in `rows.rs`): over the T steps of a day, for every
+//! branch i→j of the radial feeder (oriented by [`tree`]) squared voltage `v`, squared
+//! current `l`, flows `P`, `Q`; the voltage drop `v_j = v_i − 2(rP + xQ) + (r² + x²)l`,
+//! the power balance of eqs. (1)–(2) with the losses `r·l`, `x·l`, the cone
+//! `P² + Q² ≤ l·v_i` (the relaxation of `P² + Q² = l·v_i`), the voltage band (16) and
+//! branch capacity (17); DG limits and ramps (9–11), PV at its available power inside the
+//! inverter circle (12), BESS limits and SOC dynamics with a charge/discharge binary
+//! (13–15), the exchange split into buy and sell with a binary (8); objective: the
+//! operating cost (5)–(7) in k.
+//!
+//! The pipeline ([`run_day`]): [`build`] (from a [`Scenario`](crate::env::Scenario) and a
+//! day) → [`MisocpModel::export`] (LP by [`lp`], MPS by [`mps`], CBF by [`cbf`], sidecar
+//! JSON; [`model`] is the solver-neutral problem they share) → [`solve`] ([`scip`]:
+//! pyscipopt or a SCIP shell in a child process) → [`read_solution`] ([`solution`]: SCIP
+//! library, SCIP shell, Gurobi) → [`schedule()`] (set-points per step, cone gaps, model
+//! checks) → [`evaluate()`] (the env's AC power flow, cost, VVR, BVR, violations).
 
 pub mod cbf;
 pub mod distflow;
