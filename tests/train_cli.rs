@@ -43,6 +43,22 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// `rl2 train` of two episodes into `out` with the design file `penalty`, expected to
+/// fail; returns stderr.
+fn train_fails(out: &Path, penalty: &Path) -> String {
+    fails(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "2",
+        "--out",
+        s(out),
+        "--penalty",
+        s(penalty),
+    ])
+}
+
 /// Two warm-up episodes (no update: fast) into `dir`.
 fn train_two(dir: &Path, extra: &[&str]) -> String {
     let mut args = vec![
@@ -265,17 +281,7 @@ fn bad_inputs_fail_with_a_message_naming_the_file_or_field() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     let ghost = tmp.path().join("no-such-design.json");
-    let err = fails(&[
-        "train",
-        "--case",
-        CASE,
-        "--episodes",
-        "2",
-        "--out",
-        s(&out),
-        "--penalty",
-        s(&ghost),
-    ]);
+    let err = train_fails(&out, &ghost);
     assert!(err.contains("no-such-design.json"), "{err}");
     assert!(!out.join("checkpoint.rl2").exists());
 
@@ -287,17 +293,7 @@ fn bad_inputs_fail_with_a_message_naming_the_file_or_field() {
             "branch_penalty": {"formula": "max(0, s - s_max)", "rationale": ""}}"#,
     )
     .unwrap();
-    let err = fails(&[
-        "train",
-        "--case",
-        CASE,
-        "--episodes",
-        "2",
-        "--out",
-        s(&out),
-        "--penalty",
-        s(&failing),
-    ]);
+    let err = train_fails(&out, &failing);
     assert!(
         err.contains("failing.json") && err.contains("verification"),
         "{err}"
@@ -307,17 +303,7 @@ fn bad_inputs_fail_with_a_message_naming_the_file_or_field() {
 
     let no_field = tmp.path().join("half.json");
     std::fs::write(&no_field, r#"{"voltage_penalty": {"formula": "v"}}"#).unwrap();
-    let err = fails(&[
-        "train",
-        "--case",
-        CASE,
-        "--episodes",
-        "2",
-        "--out",
-        s(&out),
-        "--penalty",
-        s(&no_field),
-    ]);
+    let err = train_fails(&out, &no_field);
     assert!(
         err.contains("half.json") && err.contains("branch_penalty"),
         "{err}"
