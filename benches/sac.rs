@@ -1,42 +1,68 @@
-//! SAC at the paper's sizes: observation 60 (the ieee33 observation is about that),
-//! 8 actions, 3 × 256 ReLU networks, batch 256 (Table II).
+//! SAC at the paper's sizes: the ieee33 environment's observation and action sizes (read
+//! from `cases/ieee33`: 113 and 8), 3 × 256 ReLU networks, batch 256 (Table II).
 //!
 //! - `sac_update/pair_*`: two full updates (critic steps on both, one actor step, two
 //!   target updates), so throughput in elements/s is updates/s with the actor on every
-//!   second update. `parallel` = the twin critics on two threads, `sequential` = one.
+//!   second update. `parallel` = the batch's two shards on two threads (rayon's pool),
+//!   `sequential` = one thread.
 //! - `gemm/256x256x256`: the matrix layer's GEMM, throughput in FLOP/s (2·m·n·k).
 //! - `gemm/skinny_*`: the last-layer shapes of the actor (256×256 · 256×16) and its
 //!   transpose in the backward pass.
 //! - `act_deterministic`: policy inference for one observation (the env loop).
 //!
-//! Run: `cargo bench --bench sac`.
+//! Run: `cargo bench --bench sac`. The PyTorch comparison at the same sizes, in the same
+//! sitting: `python3 benches/compare/sac_torch.py 1` and `… 2` (threads).
 
 use std::hint::black_box;
+use std::path::Path;
+use std::sync::Arc;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use rl2::env::{AdnEnv, Scenario};
 use rl2::nn::{gemm, Matrix};
+use rl2::penalty::{CompiledDesign, PenaltyDesign, PenaltySpec};
 use rl2::sac::{Batch, ReplayBuffer, SacAgent, SacConfig};
 
-const OBS: usize = 60;
-const ACT: usize = 8;
+/// Observation and action sizes of the shipped ieee33 environment.
+fn ieee33_sizes() -> (usize, usize) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33");
+    let s = Arc::new(Scenario::load(&dir).expect("shipped scenario loads"));
+    let spec = |f: &str| PenaltySpec {
+        formula: f.into(),
+        rationale: String::new(),
+    };
+    let design = PenaltyDesign {
+        voltage_penalty: spec("0"),
+        branch_penalty: spec("0"),
+    };
+    let pen = CompiledDesign::compile(&design, &s.limits()).expect("formulas compile");
+    let env = AdnEnv::new(s, Arc::new(pen)).expect("environment builds");
+    (env.observation_dim(), env.action_dim())
+}
 
-fn batch(rng: &mut StdRng, size: usize) -> Batch {
-    let mut buf = ReplayBuffer::new(10_000, OBS, ACT);
+/// A 10,000-transition buffer of random transitions and eight batches of `size` from it.
+fn batches(rng: &mut StdRng, size: usize, (obs, act): (usize, usize)) -> Vec<Batch> {
+    let mut buf = ReplayBuffer::new(10_000, obs, act);
     for k in 0..10_000 {
-        let o: Vec<f32> = (0..OBS).map(|_| rng.random_range(-1.0..1.0)).collect();
-        let a: Vec<f32> = (0..ACT).map(|_| rng.random_range(-1.0..1.0)).collect();
-        let n: Vec<f32> = (0..OBS).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let o: Vec<f32> = (0..obs).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let a: Vec<f32> = (0..act).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let n: Vec<f32> = (0..obs).map(|_| rng.random_range(-1.0..1.0)).collect();
         buf.push(&o, &a, rng.random_range(-2.0..0.0), &n, k % 96 == 95);
     }
-    let mut b = Batch::default();
-    buf.sample(rng, size, &mut b);
-    b
+    (0..8)
+        .map(|_| {
+            let mut b = Batch::default();
+            buf.sample(rng, size, &mut b);
+            b
+        })
+        .collect()
 }
 
 fn bench_update(c: &mut Criterion) {
+    let sizes = ieee33_sizes();
     let mut g = c.benchmark_group("sac_update");
     g.sample_size(20).measurement_time(Duration::from_secs(8));
     g.throughput(Throughput::Elements(2));
@@ -46,12 +72,17 @@ fn bench_update(c: &mut Criterion) {
             ..SacConfig::default()
         };
         let mut rng = StdRng::seed_from_u64(1);
-        let mut agent = SacAgent::new(OBS, ACT, &cfg, &mut rng).unwrap();
-        let b = batch(&mut rng, cfg.batch_size);
+        let mut agent = SacAgent::new(sizes.0, sizes.1, &cfg, &mut rng).unwrap();
+        // Eight batches in turn (sampled beforehand, so sampling is not timed): fresh
+        // data, as in training, rather than one batch learned by heart.
+        let batches = batches(&mut rng, cfg.batch_size, sizes);
+        let mut k = 0;
         g.bench_function(name, |bench| {
             bench.iter(|| {
-                black_box(agent.update(&b, &mut rng, 1e-4));
-                black_box(agent.update(&b, &mut rng, 1e-4));
+                for _ in 0..2 {
+                    black_box(agent.update(&batches[k % batches.len()], &mut rng, 1e-4));
+                    k += 1;
+                }
             })
         });
     }
@@ -90,9 +121,10 @@ fn bench_gemm(c: &mut Criterion) {
 
 fn bench_inference(c: &mut Criterion) {
     let mut rng = StdRng::seed_from_u64(2);
-    let agent = SacAgent::new(OBS, ACT, &SacConfig::default(), &mut rng).unwrap();
-    let obs: Vec<f32> = (0..OBS).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let mut out = [0.0f32; ACT];
+    let (obs_dim, act_dim) = ieee33_sizes();
+    let agent = SacAgent::new(obs_dim, act_dim, &SacConfig::default(), &mut rng).unwrap();
+    let obs: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let mut out = vec![0.0f32; act_dim];
     c.bench_function("act_deterministic", |b| {
         b.iter(|| agent.act_deterministic(black_box(&obs), &mut out))
     });

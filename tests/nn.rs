@@ -324,6 +324,104 @@ fn adam_one_step_matches_hand_computation() {
 }
 
 #[test]
+fn adam_on_two_shards_equals_adam_on_their_summed_gradient() {
+    // Two networks' worth of tensors; the optimizer owns the second group only.
+    let fill = |r, c, k: f32| Matrix::from_fn(r, c, |i, j| ((i * c + j) as f32 * k).sin());
+    let mut store = ParamStore::new();
+    let _other = store.add("other", fill(2, 2, 0.3));
+    let w = store.add("net.w", fill(37, 19, 0.7)); // odd sizes: every vector tail
+    let b = store.add("net.b", fill(1, 19, 1.3));
+    let ids = vec![w, b];
+    let g0 = [fill(37, 19, 2.1), fill(1, 19, 0.4)];
+    let g1 = [fill(37, 19, -0.9), fill(1, 19, 3.3)];
+    let summed: Vec<Matrix> = g0
+        .iter()
+        .zip(&g1)
+        .map(|(a, c)| {
+            let v = a
+                .as_slice()
+                .iter()
+                .zip(c.as_slice())
+                .map(|(x, y)| x + y)
+                .collect();
+            Matrix::from_vec(a.rows(), a.cols(), v)
+        })
+        .collect();
+    let mut by_sum = store.clone();
+    let mut adam_sum = Adam::new(ids.clone(), &by_sum, AdamConfig::default());
+    let mut adam_shards = Adam::new(ids.clone(), &store, AdamConfig::default());
+    for step in 0..3 {
+        adam_sum.step_with(&mut by_sum, 1e-3, |p| Some(&summed[p.index() - 1]));
+        let [slice] = store.split_mut([&ids]);
+        adam_shards.step_sharded(slice, 1e-3, |p| {
+            let k = p.index() - 1;
+            [Some(&g0[k]), Some(&g1[k])]
+        });
+        assert_eq!(store, by_sum, "step {step}");
+    }
+    // One shard only (`[g, None]`) is a plain step on `g`.
+    let mut plain = store.clone();
+    let mut adam_plain = adam_sum.clone();
+    adam_plain.step_with(&mut plain, 1e-3, |p| Some(&g0[p.index() - 1]));
+    let [slice] = store.split_mut([&ids]);
+    adam_shards.step_sharded(slice, 1e-3, |p| [None, Some(&g0[p.index() - 1])]);
+    assert_eq!(store, plain);
+}
+
+#[test]
+#[should_panic(expected = "not this optimizer's parameters")]
+fn adam_refuses_a_slice_of_other_parameters() {
+    let mut store = ParamStore::new();
+    let a = store.add("a", Matrix::zeros(1, 2));
+    let b = store.add("b", Matrix::zeros(1, 2));
+    let mut adam = Adam::new(vec![a], &store, AdamConfig::default());
+    let [slice] = store.split_mut([&[b]]);
+    adam.step_sharded(slice, 1e-3, |_| [None, None]);
+}
+
+#[test]
+fn split_mut_hands_out_disjoint_networks_and_soft_updates_between_them() {
+    let mut store = ParamStore::new();
+    let src: Vec<_> = (0..2)
+        .map(|k| {
+            store.add(
+                format!("src{k}"),
+                Matrix::from_vec(1, 3, vec![1.0, 2.0, 3.0]),
+            )
+        })
+        .collect();
+    let dst: Vec<_> = (0..2)
+        .map(|k| store.add(format!("dst{k}"), Matrix::zeros(1, 3)))
+        .collect();
+    let mut by_ids = store.clone();
+    by_ids.soft_update(&dst, &src, 0.25);
+    let [s, mut d] = store.split_mut([&src, &dst]);
+    d.soft_update_from(&s, 0.25);
+    assert_eq!(store, by_ids);
+    assert_eq!(store.value(dst[1]).as_slice(), &[0.25, 0.5, 0.75]);
+}
+
+#[test]
+#[should_panic(expected = "overlaps or is out of order")]
+fn split_mut_refuses_overlapping_groups() {
+    let mut store = ParamStore::new();
+    let ids: Vec<_> = (0..3)
+        .map(|k| store.add(format!("p{k}"), Matrix::zeros(1, 1)))
+        .collect();
+    let _ = store.split_mut([&ids[0..2], &ids[1..3]]);
+}
+
+#[test]
+#[should_panic(expected = "not consecutive")]
+fn split_mut_refuses_a_group_with_a_gap() {
+    let mut store = ParamStore::new();
+    let ids: Vec<_> = (0..3)
+        .map(|k| store.add(format!("p{k}"), Matrix::zeros(1, 1)))
+        .collect();
+    let _ = store.split_mut([&[ids[0], ids[2]]]);
+}
+
+#[test]
 fn exponential_decay_hits_both_endpoints() {
     let s = ExpDecay {
         start: 1e-3,

@@ -12,8 +12,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::layers::{ParamId, ParamStore};
+use super::layers::{ParamId, ParamSliceMut, ParamStore};
 use super::matrix::Matrix;
+use super::simd::multiversion;
 use super::tape::Tape;
 
 /// Adam's constants; `Default` = β1 0.9, β2 0.999, ε 1e-8.
@@ -88,36 +89,109 @@ impl Adam {
         lr: f64,
         grad: impl Fn(ParamId) -> Option<&'g Matrix>,
     ) {
+        let k = self.begin_step(lr);
+        for (i, &p) in self.params.iter().enumerate() {
+            let Some(g) = grad(p) else { continue };
+            let value = store.value_mut(p);
+            check_shape(p, g, value);
+            let (m, v) = (self.m[i].as_mut_slice(), self.v[i].as_mut_slice());
+            adam_tensor(value.as_mut_slice(), g.as_slice(), None, m, v, k);
+        }
+    }
+
+    /// One step on this optimizer's tensors handed over as a slice of the store (so that
+    /// two optimizers can step on two threads), each gradient the sum of two shards'
+    /// gradients `g0 + g1` (added in that order; `None` where a shard's loss did not
+    /// reach the parameter, both `None` = no step for it, as in [`Adam::step`]).
+    ///
+    /// # Panics
+    /// If `params` is not exactly this optimizer's parameters, or on a shape mismatch.
+    pub fn step_sharded<'g>(
+        &mut self,
+        params: ParamSliceMut<'_>,
+        lr: f64,
+        grads: impl Fn(ParamId) -> [Option<&'g Matrix>; 2],
+    ) {
+        assert!(
+            params.covers(&self.params),
+            "Adam::step_sharded: the slice is not this optimizer's parameters"
+        );
+        let k = self.begin_step(lr);
+        for (i, (&p, value)) in self.params.iter().zip(params.values).enumerate() {
+            let (g0, g1) = match grads(p) {
+                [Some(a), b] => (a, b),
+                [None, Some(b)] => (b, None),
+                [None, None] => continue,
+            };
+            check_shape(p, g0, value);
+            if let Some(g1) = g1 {
+                check_shape(p, g1, value);
+            }
+            let (m, v) = (self.m[i].as_mut_slice(), self.v[i].as_mut_slice());
+            let g1 = g1.map(Matrix::as_slice);
+            adam_tensor(value.as_mut_slice(), g0.as_slice(), g1, m, v, k);
+        }
+    }
+
+    /// Advance the step count; the step's constants, bias corrections folded into the
+    /// step size and ε (computed in f64, rounded once).
+    fn begin_step(&mut self, lr: f64) -> AdamStep {
         self.t += 1;
         let AdamConfig { beta1, beta2, eps } = self.config;
         let t = self.t as i32;
-        // Bias corrections folded into the step size and ε, in f64 then rounded once.
         let c1 = 1.0 - beta1.powi(t);
         let c2 = 1.0 - beta2.powi(t);
-        let step = (lr / c1) as f32;
-        let inv_sqrt_c2 = (1.0 / c2.sqrt()) as f32;
-        let (b1, b2, eps) = (beta1 as f32, beta2 as f32, eps as f32);
-        for (k, &p) in self.params.iter().enumerate() {
-            let Some(g) = grad(p) else { continue };
-            let value = store.value_mut(p);
-            assert_eq!(
-                g.shape(),
-                value.shape(),
-                "Adam: gradient shape of parameter {}",
-                p.index()
-            );
-            let (m, v) = (self.m[k].as_mut_slice(), self.v[k].as_mut_slice());
-            for (((x, &gi), mi), vi) in value
-                .as_mut_slice()
-                .iter_mut()
-                .zip(g.as_slice())
-                .zip(m)
-                .zip(v)
-            {
-                *mi = b1 * *mi + (1.0 - b1) * gi;
-                *vi = b2 * *vi + (1.0 - b2) * gi * gi;
-                *x -= step * *mi / (vi.sqrt() * inv_sqrt_c2 + eps);
-            }
+        AdamStep {
+            beta1: beta1 as f32,
+            beta2: beta2 as f32,
+            eps: eps as f32,
+            step: (lr / c1) as f32,
+            inv_sqrt_c2: (1.0 / c2.sqrt()) as f32,
+        }
+    }
+}
+
+fn check_shape(p: ParamId, g: &Matrix, value: &Matrix) {
+    assert_eq!(
+        g.shape(),
+        value.shape(),
+        "Adam: gradient shape of parameter {}",
+        p.index()
+    );
+}
+
+/// The constants of one Adam step.
+#[derive(Clone, Copy, Debug)]
+struct AdamStep {
+    beta1: f32,
+    beta2: f32,
+    eps: f32,
+    step: f32,
+    inv_sqrt_c2: f32,
+}
+
+multiversion! {
+    /// Adam on one tensor `x` with gradient `g0 (+ g1)` and moments `m`, `v`.
+    fn adam_tensor(
+        x: &mut [f32],
+        g0: &[f32],
+        g1: Option<&[f32]>,
+        m: &mut [f32],
+        v: &mut [f32],
+        k: AdamStep,
+    ) {
+        let AdamStep { beta1: b1, beta2: b2, eps, step, inv_sqrt_c2 } = k;
+        let update = |x: &mut f32, gi: f32, mi: &mut f32, vi: &mut f32| {
+            *mi = b1 * *mi + (1.0 - b1) * gi;
+            *vi = b2 * *vi + (1.0 - b2) * gi * gi;
+            *x -= step * *mi / (vi.sqrt() * inv_sqrt_c2 + eps);
+        };
+        let xs = x.iter_mut().zip(m.iter_mut().zip(v.iter_mut()));
+        match g1 {
+            None => xs.zip(g0).for_each(|((x, (mi, vi)), &gi)| update(x, gi, mi, vi)),
+            Some(g1) => xs
+                .zip(g0.iter().zip(g1))
+                .for_each(|((x, (mi, vi)), (&a, &b))| update(x, a + b, mi, vi)),
         }
     }
 }

@@ -10,6 +10,7 @@ use rand::Rng;
 
 use super::matrix::{gemm, row_affine, Matrix};
 use super::ops::bias_act;
+use super::simd::multiversion;
 use super::tape::{Graph, Var};
 
 /// Index of a parameter tensor in a [`ParamStore`].
@@ -99,13 +100,102 @@ impl ParamStore {
                 self.names[s.0],
                 self.names[d.0]
             );
-            if tau == 1.0 {
-                dv.as_mut_slice().copy_from_slice(sv.as_slice());
-            } else {
-                for (x, &y) in dv.as_mut_slice().iter_mut().zip(sv.as_slice()) {
-                    *x = tau * y + (1.0 - tau) * *x;
-                }
-            }
+            soft_update_tensor(dv, sv, tau);
+        }
+    }
+
+    /// Mutable views of several networks' tensors at once (so that their optimizers can
+    /// run on different threads). Each group must be consecutive ids, as every network's
+    /// are (`Mlp::new` adds its layers in order), and the groups in ascending order
+    /// without overlap.
+    ///
+    /// # Panics
+    /// If a group is empty, not consecutive, or overlaps or precedes the one before.
+    pub fn split_mut<const N: usize>(&mut self, groups: [&[ParamId]; N]) -> [ParamSliceMut<'_>; N] {
+        let mut rest: &mut [Matrix] = &mut self.values;
+        let mut offset = 0;
+        std::array::from_fn(|k| {
+            let ids = groups[k];
+            let first = ids
+                .first()
+                .expect("ParamStore::split_mut: an empty group")
+                .0;
+            assert!(
+                ids.iter().enumerate().all(|(i, p)| p.0 == first + i),
+                "ParamStore::split_mut: group {k} is not consecutive"
+            );
+            assert!(
+                first >= offset,
+                "ParamStore::split_mut: group {k} overlaps or is out of order"
+            );
+            let tail = std::mem::take(&mut rest);
+            let (_, tail) = tail.split_at_mut(first - offset);
+            let (values, tail) = tail.split_at_mut(ids.len());
+            rest = tail;
+            offset = first + ids.len();
+            ParamSliceMut { first, values }
+        })
+    }
+}
+
+/// The tensors of one network, borrowed mutably out of a [`ParamStore`]
+/// ([`ParamStore::split_mut`]): `values[k]` is parameter `first + k`.
+#[derive(Debug)]
+pub struct ParamSliceMut<'a> {
+    first: usize,
+    pub(crate) values: &'a mut [Matrix],
+}
+
+impl ParamSliceMut<'_> {
+    /// A shorter-lived view of the same tensors.
+    pub fn reborrow(&mut self) -> ParamSliceMut<'_> {
+        ParamSliceMut {
+            first: self.first,
+            values: &mut *self.values,
+        }
+    }
+
+    /// Whether this slice holds exactly the parameters `ids`, in order.
+    pub fn covers(&self, ids: &[ParamId]) -> bool {
+        ids.len() == self.values.len() && ids.iter().enumerate().all(|(k, p)| p.0 == self.first + k)
+    }
+
+    /// `self ← τ src + (1 − τ) self`, tensor by tensor (eq. 31, as
+    /// [`ParamStore::soft_update`]).
+    ///
+    /// # Panics
+    /// If the two networks differ in tensor count or shapes.
+    pub fn soft_update_from(&mut self, src: &ParamSliceMut<'_>, tau: f32) {
+        assert_eq!(
+            self.values.len(),
+            src.values.len(),
+            "soft_update_from: tensor counts"
+        );
+        for (k, (d, s)) in self.values.iter_mut().zip(src.values.iter()).enumerate() {
+            let (dk, sk) = (self.first + k, src.first + k);
+            assert_eq!(
+                s.shape(),
+                d.shape(),
+                "soft_update_from: tensor {sk} vs {dk}"
+            );
+            soft_update_tensor(d, s, tau);
+        }
+    }
+}
+
+/// `dst ← τ src + (1 − τ) dst` on two tensors of one shape.
+fn soft_update_tensor(dst: &mut Matrix, src: &Matrix, tau: f32) {
+    if tau == 1.0 {
+        dst.as_mut_slice().copy_from_slice(src.as_slice());
+    } else {
+        interpolate(dst.as_mut_slice(), src.as_slice(), tau);
+    }
+}
+
+multiversion! {
+    fn interpolate(dst: &mut [f32], src: &[f32], tau: f32) {
+        for (x, &y) in dst.iter_mut().zip(src) {
+            *x = tau * y + (1.0 - tau) * *x;
         }
     }
 }

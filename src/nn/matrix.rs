@@ -12,6 +12,8 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
+use super::simd::multiversion;
+
 /// A dense row-major f32 matrix that owns its buffer. Resizing within the capacity it
 /// already has does not allocate, which is how the tape recycles its buffers.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -118,6 +120,14 @@ impl Matrix {
         self.data.copy_from_slice(&src.data);
     }
 
+    /// Reshape to `rows.len() × src.cols()` and copy those rows of `src`.
+    pub fn copy_rows_from(&mut self, src: &Matrix, rows: std::ops::Range<usize>) {
+        self.resize(rows.len(), src.cols);
+        let c = src.cols;
+        self.data
+            .copy_from_slice(&src.data[rows.start * c..rows.end * c]);
+    }
+
     pub fn fill(&mut self, v: f32) {
         self.data.fill(v);
     }
@@ -184,11 +194,8 @@ pub fn gemm(
 
 /// `y[1×n] ← b + x[1×k] · W[k×n]` for one row, as `k` contiguous axpys over the rows of
 /// a row-major `W`: the inference path for one observation, with no GEMM call overhead.
-///
-/// This crate is compiled for baseline x86-64 (SSE2), so the loop is also compiled for
-/// AVX2 and for AVX-512 and the widest the CPU has is picked at run time (as faer does
-/// for its kernels). Every version does the same multiplies and adds in the same order
-/// per output element (no FMA contraction), so their results are bit-identical.
+/// Compiled for the widest vector ISA the CPU has (see `simd.rs`); every version does the
+/// same multiplies and adds in the same order, so results are bit-identical.
 ///
 /// # Panics
 /// On lengths that do not match `W`.
@@ -198,18 +205,13 @@ pub fn row_affine(y: &mut [f32], x: &[f32], w: &Matrix, b: &[f32]) {
         "row_affine: shapes"
     );
     y.copy_from_slice(b);
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked just above).
-            return unsafe { axpy_rows_avx512(y, x, w) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { axpy_rows_avx2(y, x, w) };
-        }
+    axpy_rows_dispatched(y, x, w);
+}
+
+multiversion! {
+    fn axpy_rows_dispatched(y: &mut [f32], x: &[f32], w: &Matrix) {
+        axpy_rows(y, x, w)
     }
-    axpy_rows(y, x, w);
 }
 
 #[inline(always)]
@@ -222,18 +224,6 @@ fn axpy_rows(y: &mut [f32], x: &[f32], w: &Matrix) {
             *yj += xi * wij; // no FMA: all versions round identically
         }
     }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn axpy_rows_avx2(y: &mut [f32], x: &[f32], w: &Matrix) {
-    axpy_rows(y, x, w);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn axpy_rows_avx512(y: &mut [f32], x: &[f32], w: &Matrix) {
-    axpy_rows(y, x, w);
 }
 
 #[cfg(test)]

@@ -26,13 +26,14 @@ mod io;
 mod layers;
 mod matrix;
 mod ops;
+mod simd;
 mod tape;
 
 pub use adam::{Adam, AdamConfig, ExpDecay};
 pub use io::{
     load_params, save_params, BinReader, BinWriter, NnError, PARAMS_MAGIC, PARAMS_VERSION,
 };
-pub use layers::{Activation, Linear, Mlp, MlpWork, ParamId, ParamStore};
+pub use layers::{Activation, Linear, Mlp, MlpWork, ParamId, ParamSliceMut, ParamStore};
 pub use matrix::{gemm, row_affine, Matrix};
 pub use ops::softplus;
 pub use tape::{Graph, Tape, Var};

@@ -84,11 +84,20 @@ fn critic_loss_gradient_matches_finite_differences() {
     let y = normal(5, 1, &mut rng);
     let mut tape = Tape::new();
     for critic in &agent.critics {
-        critic_loss(&mut tape, &agent.store, critic, &batch, &y);
+        critic_loss(&mut tape, &agent.store, critic, &batch, &y, 5);
         let mut fd_tape = Tape::new();
         check("critic loss", &agent.store, critic.params(), &tape, |s| {
-            critic_loss(&mut fd_tape, s, critic, &batch, &y)
+            critic_loss(&mut fd_tape, s, critic, &batch, &y, 5)
         });
+    }
+}
+
+/// A shard holding all of `batch`, with actor noise `noise`.
+fn whole_batch_shard(batch: &Batch, noise: &Matrix) -> Shard {
+    Shard {
+        batch: batch.clone(),
+        actor_noise: noise.clone(),
+        ..Shard::default()
     }
 }
 
@@ -100,45 +109,108 @@ fn actor_loss_gradient_matches_finite_differences_and_freezes_the_critics() {
     // α = 0: the loss is −min Q(s, ã) alone, so only ∂Q/∂a through the frozen critics
     // carries gradient to θ; α = 0.5: both terms of eq. (28).
     for alpha in [0.0, 0.5] {
-        for parallel in [false, true] {
-            let mut work = UpdateWork {
-                actor_noise: noise.clone(),
-                ..UpdateWork::default()
-            };
-            let loss = actor_loss(&mut work, &agent.store, a, c, &batch.obs, alpha, parallel);
-            for lane in &work.lanes {
-                for critic in c {
-                    for &p in critic.params() {
-                        assert!(
-                            lane.tape.param_grad(p).is_none(),
-                            "frozen critic parameter {} got a gradient",
-                            agent.store.name(p)
-                        );
-                    }
+        let mut shard = whole_batch_shard(&batch, &noise);
+        let loss = actor_loss(&mut shard, &agent.store, a, c, alpha, 5);
+        for tape in &shard.critic_tapes {
+            for critic in c {
+                for &p in critic.params() {
+                    assert!(
+                        tape.param_grad(p).is_none(),
+                        "frozen critic parameter {} got a gradient",
+                        agent.store.name(p)
+                    );
                 }
             }
-            let mut fd_work = UpdateWork {
-                actor_noise: noise.clone(),
-                ..UpdateWork::default()
-            };
-            let mut fd =
-                |s: &ParamStore| actor_loss(&mut fd_work, s, a, c, &batch.obs, alpha, parallel);
-            // The split loss equals the direct formula mean(α log π − min Q).
-            assert_eq!(loss, fd(&agent.store));
-            let direct = direct_actor_loss(&agent.store, a, c, &batch.obs, &noise, alpha);
-            assert!(
-                (loss - direct).abs() < 1e-5,
-                "split loss {loss} vs single-tape loss {direct}"
-            );
-            check(
-                &format!("actor loss, α = {alpha}, parallel {parallel}"),
-                &agent.store,
-                a.params(),
-                &work.actor_tape,
-                fd,
-            );
         }
+        let mut fd_shard = whole_batch_shard(&batch, &noise);
+        let mut fd = |s: &ParamStore| actor_loss(&mut fd_shard, s, a, c, alpha, 5);
+        // The split loss equals the direct formula mean(α log π − min Q).
+        assert_eq!(loss, fd(&agent.store));
+        let direct = direct_actor_loss(&agent.store, a, c, &batch.obs, &noise, alpha);
+        assert!(
+            (loss - direct).abs() < 1e-5,
+            "split loss {loss} vs single-tape loss {direct}"
+        );
+        check(
+            &format!("actor loss, α = {alpha}"),
+            &agent.store,
+            a.params(),
+            &shard.actor_tape,
+            fd,
+        );
     }
+}
+
+/// Rows `rows` of `m`.
+fn rows_of(m: &Matrix, rows: std::ops::Range<usize>) -> Matrix {
+    let mut out = Matrix::default();
+    out.copy_rows_from(m, rows);
+    out
+}
+
+/// Rows `rows` of every field of `batch`.
+fn batch_rows(batch: &Batch, rows: std::ops::Range<usize>) -> Batch {
+    Batch {
+        obs: rows_of(&batch.obs, rows.clone()),
+        action: rows_of(&batch.action, rows.clone()),
+        reward: rows_of(&batch.reward, rows.clone()),
+        next_obs: rows_of(&batch.next_obs, rows.clone()),
+        done: rows_of(&batch.done, rows),
+    }
+}
+
+#[test]
+fn two_shards_gradients_add_up_to_the_whole_batch_gradient() {
+    // The 1/B scaling of the shard losses: a shard divided by its own size instead of
+    // the batch's would give shard gradients summing to about twice the batch gradient.
+    let (agent, batch, mut rng) = small_agent(false);
+    let noise = normal(5, 2, &mut rng);
+    let y = normal(5, 1, &mut rng);
+    let (a, c) = (&agent.actor, &agent.critics);
+    let assert_sum = |name: &str, ids: &[ParamId], whole: &Tape, parts: [&Tape; 2]| {
+        for &p in ids {
+            let w = whole.param_grad(p).unwrap();
+            let (g0, g1) = (
+                parts[0].param_grad(p).unwrap(),
+                parts[1].param_grad(p).unwrap(),
+            );
+            for ((x, u), v) in w.as_slice().iter().zip(g0.as_slice()).zip(g1.as_slice()) {
+                assert!(
+                    (x - (u + v)).abs() <= 1e-5 * (1.0 + x.abs()),
+                    "{name}, {}: whole {x} vs shards {u} + {v}",
+                    agent.store.name(p)
+                );
+            }
+        }
+    };
+    let (b0, b1) = (batch_rows(&batch, 0..3), batch_rows(&batch, 3..5));
+    let (y0, y1) = (rows_of(&y, 0..3), rows_of(&y, 3..5));
+    let (mut whole, mut t0, mut t1) = (Tape::new(), Tape::new(), Tape::new());
+    let l = critic_loss(&mut whole, &agent.store, &c[0], &batch, &y, 5);
+    let l0 = critic_loss(&mut t0, &agent.store, &c[0], &b0, &y0, 5);
+    let l1 = critic_loss(&mut t1, &agent.store, &c[0], &b1, &y1, 5);
+    assert!(
+        (l - (l0 + l1)).abs() < 1e-5,
+        "critic loss {l} vs {l0} + {l1}"
+    );
+    assert_sum("critic loss", c[0].params(), &whole, [&t0, &t1]);
+
+    let mut all = whole_batch_shard(&batch, &noise);
+    let mut s0 = whole_batch_shard(&b0, &rows_of(&noise, 0..3));
+    let mut s1 = whole_batch_shard(&b1, &rows_of(&noise, 3..5));
+    let l = actor_loss(&mut all, &agent.store, a, c, 0.5, 5);
+    let l0 = actor_loss(&mut s0, &agent.store, a, c, 0.5, 5);
+    let l1 = actor_loss(&mut s1, &agent.store, a, c, 0.5, 5);
+    assert!(
+        (l - (l0 + l1)).abs() < 1e-5,
+        "actor loss {l} vs {l0} + {l1}"
+    );
+    assert_sum(
+        "actor loss",
+        a.params(),
+        &all.actor_tape,
+        [&s0.actor_tape, &s1.actor_tape],
+    );
 }
 
 /// Eq. (28) on one tape, as the reference for the split computation.
@@ -182,22 +254,23 @@ fn alpha_loss_gradient_matches_finite_differences() {
 
 #[test]
 fn td_targets_bootstrap_unless_terminated() {
-    let (mut agent, mut batch, mut rng) = small_agent(false);
+    let (agent, mut batch, mut rng) = small_agent(false);
     let rows = batch.obs.rows();
     for i in 0..rows {
         batch.done.as_mut_slice()[i] = (i % 2) as f32;
     }
-    let w = &mut *agent.work;
-    w.next_noise = normal(rows, 2, &mut rng);
+    let mut w = Shard {
+        batch: batch.clone(),
+        next_noise: normal(rows, 2, &mut rng),
+        ..Shard::default()
+    };
     td_targets(
-        w,
+        &mut w,
         &agent.store,
         &agent.actor,
         &agent.targets,
-        &batch,
         0.99,
         0.04,
-        false,
     );
     let y = w.y.clone();
     // Independent evaluation of min_i Q'(s', a') − α log π(a'|s').
@@ -257,4 +330,22 @@ fn parallel_and_sequential_updates_are_bit_identical() {
     assert_eq!(s1, s2);
     assert_eq!(p1, p2);
     assert!(s1[0].actor_loss.is_some() && s1[1].actor_loss.is_none() && s1[2].alpha_loss.is_some());
+}
+
+#[test]
+fn a_batch_of_one_row_updates_on_one_shard() {
+    let run = |parallel: bool| {
+        let (mut agent, batch, _) = small_agent(true);
+        agent.config.parallel = parallel;
+        let one = batch_rows(&batch, 0..1);
+        let mut rng = StdRng::seed_from_u64(5);
+        let stats: Vec<UpdateStats> = (0..3).map(|_| agent.update(&one, &mut rng, 1e-3)).collect();
+        (stats, agent.store)
+    };
+    let ((s1, p1), (s2, p2)) = (run(true), run(false));
+    assert_eq!(s1, s2);
+    assert_eq!(p1, p2);
+    let before = small_agent(true).0.store;
+    assert_ne!(p1, before, "the update changed nothing");
+    assert!(s1.iter().all(|s| s.critic_loss.is_finite()));
 }
