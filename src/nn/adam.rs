@@ -170,6 +170,28 @@ struct AdamStep {
     inv_sqrt_c2: f32,
 }
 
+/// Gradients below `GRAD_FLUSH` and moments below `MOMENT_FLUSH` (in magnitude) are taken
+/// as zero, so that no product in the step is subnormal. Why: a weight whose gradient
+/// stops (a dead ReLU unit, a constant input) has moments decaying by β1 and β2 each
+/// step, through the subnormal range, and on x86 every subnormal result is a microcode
+/// assist about a hundred times slower than a normal one; in a 500-episode ieee33
+/// training this made Adam 16 % of the update instead of 4 %. What is dropped is below
+/// ε's own effect: a gradient of 1e-15 moves a weight by at most `lr · 1e-15 / ε =
+/// lr · 1e-7`, and `√v < 1e-15` against `ε = 1e-8` changes the denominator by 1e-7.
+/// Thresholds: `g ≥ 1e-15` keeps `(1 − β2) g² ≥ 1e-33`, and a moment `≥ 1e-30` keeps
+/// `β m`, `lr m` (lr ≥ 1e-6) above 1e-36, all normal (the smallest is 1.2e-38).
+const GRAD_FLUSH: f32 = 1e-15;
+const MOMENT_FLUSH: f32 = 1e-30;
+
+#[inline(always)]
+fn flush(x: f32, below: f32) -> f32 {
+    if x.abs() < below {
+        0.0
+    } else {
+        x
+    }
+}
+
 multiversion! {
     /// Adam on one tensor `x` with gradient `g0 (+ g1)` and moments `m`, `v`.
     fn adam_tensor(
@@ -182,8 +204,9 @@ multiversion! {
     ) {
         let AdamStep { beta1: b1, beta2: b2, eps, step, inv_sqrt_c2 } = k;
         let update = |x: &mut f32, gi: f32, mi: &mut f32, vi: &mut f32| {
-            *mi = b1 * *mi + (1.0 - b1) * gi;
-            *vi = b2 * *vi + (1.0 - b2) * gi * gi;
+            let gi = flush(gi, GRAD_FLUSH);
+            *mi = flush(b1 * *mi + (1.0 - b1) * gi, MOMENT_FLUSH);
+            *vi = flush(b2 * *vi + (1.0 - b2) * gi * gi, MOMENT_FLUSH);
             *x -= step * *mi / (vi.sqrt() * inv_sqrt_c2 + eps);
         };
         let xs = x.iter_mut().zip(m.iter_mut().zip(v.iter_mut()));
@@ -216,5 +239,32 @@ impl ExpDecay {
             return self.end; // exact endpoint, no rounding of the power
         }
         self.start * (self.end / self.start).powf(frac)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn moments_of_a_gradient_that_stops_never_go_subnormal() {
+        let mut store = ParamStore::new();
+        let p = store.add("p", Matrix::from_vec(1, 3, vec![0.5, -0.5, 1.0]));
+        let mut adam = Adam::new(vec![p], &store, AdamConfig::default());
+        let g = Matrix::from_vec(1, 3, vec![1e-3, -2e-12, 3.0]);
+        adam.step_with(&mut store, 1e-3, |_| Some(&g));
+        // Then a gradient of zero (a dead unit) and a subnormal one, for long enough
+        // that β1ᵗ and β2ᵗ would carry the moments through the subnormal range.
+        let fading = Matrix::from_vec(1, 3, vec![0.0, 1e-40, 0.0]);
+        for _ in 0..100_000 {
+            adam.step_with(&mut store, 1e-3, |_| Some(&fading));
+            let moments = adam.m[0].as_slice().iter().chain(adam.v[0].as_slice());
+            for &x in moments {
+                assert!(x == 0.0 || x.is_normal(), "subnormal moment {x:e}");
+            }
+        }
+        // The fade did run: the first moments decayed to zero, the weights stay finite.
+        assert!(adam.m[0].as_slice().iter().all(|&m| m == 0.0));
+        assert!(store.value(p).as_slice().iter().all(|x| x.is_finite()));
     }
 }

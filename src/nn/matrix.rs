@@ -190,6 +190,21 @@ pub fn gemm(
         return;
     }
     matmul(dst.view_mut(), beta, av, bv, alpha, Par::Seq);
+    clear_upper_vector_state();
+}
+
+/// `vzeroupper` after faer's kernels. Why: they return with the upper halves of the
+/// vector registers dirty, and the next scalar SSE code of this baseline-compiled crate
+/// or of libm (`expf` in the policy head) then stalls on the register state: in a
+/// training profile 85 % of `expf`'s time sat on its first instruction.
+#[inline]
+fn clear_upper_vector_state() {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU has AVX (checked just above). `vzeroupper` zeroes only the
+        // upper register halves, which the compiler treats as clobbered by it.
+        unsafe { std::arch::x86_64::_mm256_zeroupper() }
+    }
 }
 
 /// `y[1×n] ← b + x[1×k] · W[k×n]` for one row, as `k` contiguous axpys over the rows of
