@@ -245,6 +245,10 @@ fn cli_checks_a_model_answer_file() {
         out.contains("0.9000") && out.contains("2.5"),
         "the table shows C_V(0.90) = 2.5: {out}"
     );
+    assert!(
+        out.contains("voltage rationale: L2") && out.contains("branch rationale: poly"),
+        "the model's rationales are shown: {out}"
+    );
 
     let (code, out) = rl2(&[
         "penalty",

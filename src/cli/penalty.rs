@@ -85,6 +85,15 @@ fn check(a: &CheckArgs) -> Result<(), CliError> {
         "limits: v_min = {} pu, v_max = {} pu, s_max = {} MVA",
         limits.v_min_pu, limits.v_max_pu, limits.s_max_mva
     );
+    for (noun, spec) in [
+        ("voltage", &design.voltage_penalty),
+        ("branch", &design.branch_penalty),
+    ] {
+        let why = spec.rationale.trim();
+        if !why.is_empty() {
+            println!("{noun} rationale: {why}");
+        }
+    }
     let report = verify(&design, &limits);
     println!("{report}");
     for r in [&report.voltage, &report.branch] {

@@ -7,7 +7,8 @@
 //!
 //! GEMM goes to faer on one thread (`Par::Seq`): at SAC's sizes faer's own thread split
 //! gives no reliable gain and slows the skinny shapes (256×256 · 256×8) several times, so
-//! parallelism is taken one level up (the twin critics on two threads, see `sac`).
+//! parallelism is taken one level up (two shards of the batch on two threads, see
+//! `sac::update`).
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};

@@ -128,7 +128,8 @@ pub struct SacConfig {
     pub log_std_max: f64,
     /// Adam constants (β1 0.9, β2 0.999, ε 1e-8).
     pub adam: AdamConfig,
-    /// Run the two critics on two threads (the GEMMs themselves stay single-threaded).
+    /// Run the update's two batch shards on two threads (the GEMMs themselves stay
+    /// single-threaded; see `update.rs`).
     /// Results are bit-identical either way.
     pub parallel: bool,
 }

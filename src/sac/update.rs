@@ -18,8 +18,8 @@
 //! results. All GEMMs stay single-threaded (see `nn::matrix`).
 //!
 //! Why shards rather than one critic per thread: the actor's forward and backward
-//! passes, a third of the work, then split in two as well (measured with
-//! `cargo bench --bench sac`, see the bench's doc).
+//! passes, a third of the work, then split in two as well. `cargo bench --bench sac`:
+//! 94 updates/s with one critic per thread, 162 with the shards.
 
 use rand::rngs::StdRng;
 use rand::Rng;
