@@ -5,29 +5,14 @@
 //! Run: `cargo bench --bench env`.
 
 use std::hint::black_box;
-use std::path::Path;
-use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
-use rl2::env::{AdnEnv, DayChoice, Policy, RulePolicy, Scenario};
-use rl2::penalty::{CompiledDesign, PenaltyDesign, PenaltySpec};
+use rl2::env::{DayChoice, Policy, RulePolicy};
 
-fn env_for(dir: &str) -> AdnEnv {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let s = Arc::new(Scenario::load(&root.join(dir)).expect("shipped scenario loads"));
-    let spec = |f: &str| PenaltySpec {
-        formula: f.into(),
-        rationale: String::new(),
-    };
-    let design = PenaltyDesign {
-        voltage_penalty: spec("1000 * max(0, v_min - v, v - v_max) ** 2"),
-        branch_penalty: spec("10 * max(0, s - s_max) / s_max"),
-    };
-    let pen = CompiledDesign::compile(&design, &s.limits()).expect("formulas compile");
-    AdnEnv::new(s, Arc::new(pen)).expect("environment builds")
-}
+mod shared;
+use shared::env_for;
 
 fn bench_env(c: &mut Criterion) {
     for (name, dir) in [("ieee33", "cases/ieee33"), ("ieee69", "cases/ieee69")] {

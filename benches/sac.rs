@@ -14,32 +14,19 @@
 //! sitting: `python3 benches/compare/sac_torch.py 1` and `… 2` (threads).
 
 use std::hint::black_box;
-use std::path::Path;
-use std::sync::Arc;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use rl2::env::{AdnEnv, Scenario};
 use rl2::nn::{gemm, Matrix};
-use rl2::penalty::{CompiledDesign, PenaltyDesign, PenaltySpec};
 use rl2::sac::{Batch, ReplayBuffer, SacAgent, SacConfig};
+
+mod shared;
 
 /// Observation and action sizes of the shipped ieee33 environment.
 fn ieee33_sizes() -> (usize, usize) {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33");
-    let s = Arc::new(Scenario::load(&dir).expect("shipped scenario loads"));
-    let spec = |f: &str| PenaltySpec {
-        formula: f.into(),
-        rationale: String::new(),
-    };
-    let design = PenaltyDesign {
-        voltage_penalty: spec("0"),
-        branch_penalty: spec("0"),
-    };
-    let pen = CompiledDesign::compile(&design, &s.limits()).expect("formulas compile");
-    let env = AdnEnv::new(s, Arc::new(pen)).expect("environment builds");
+    let env = shared::env_for("cases/ieee33");
     (env.observation_dim(), env.action_dim())
 }
 

@@ -1,0 +1,24 @@
+//! What several benches build the same way: a shipped scenario's environment.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use rl2::env::{AdnEnv, Scenario};
+use rl2::penalty::{CompiledDesign, PenaltyDesign, PenaltySpec};
+
+/// The environment of the shipped scenario `dir` (e.g. `cases/ieee33`) under a quadratic
+/// voltage and a linear branch penalty.
+pub fn env_for(dir: &str) -> AdnEnv {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let s = Arc::new(Scenario::load(&root.join(dir)).expect("shipped scenario loads"));
+    let spec = |f: &str| PenaltySpec {
+        formula: f.into(),
+        rationale: String::new(),
+    };
+    let design = PenaltyDesign {
+        voltage_penalty: spec("1000 * max(0, v_min - v, v - v_max) ** 2"),
+        branch_penalty: spec("10 * max(0, s - s_max) / s_max"),
+    };
+    let pen = CompiledDesign::compile(&design, &s.limits()).expect("formulas compile");
+    AdnEnv::new(s, Arc::new(pen)).expect("environment builds")
+}
