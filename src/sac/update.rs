@@ -78,6 +78,11 @@ impl Shard {
         self.batch.obs.rows()
     }
 
+    /// Shard 1 of a one-row batch: it takes no part (its tapes are never read).
+    fn is_empty(&self) -> bool {
+        self.rows() == 0
+    }
+
     /// Copy rows `rows` of `batch`.
     fn load(&mut self, batch: &Batch, rows: std::ops::Range<usize>) {
         let b = &mut self.batch;
@@ -100,6 +105,10 @@ impl Shard {
         alpha: f32,
         batch_size: usize,
     ) {
+        self.critic_loss = [0.0; 2];
+        if self.is_empty() {
+            return;
+        }
         td_targets(self, store, actor, targets, gamma, alpha);
         let tapes = self.critic_tapes.iter_mut().zip(&mut self.critic_loss);
         for ((tape, loss), critic) in tapes.zip(critics) {
@@ -221,6 +230,10 @@ pub(crate) fn actor_loss(
     } = shard;
     let obs = &batch.obs;
     let rows = obs.rows();
+    if rows == 0 {
+        log_prob.resize(0, 1);
+        return 0.0;
+    }
     let mut g = actor_tape.record(store);
     let s = g.input(obs);
     let (a, lp) = actor.sample(&mut g, s, actor_noise, true);
@@ -322,16 +335,9 @@ pub(crate) fn td_targets(
     }
 }
 
-/// The gradient of `p` on each shard's `tape` (`None` for an empty shard).
-fn shard_grads(tapes: [&Tape; 2], used: usize, p: ParamId) -> [Option<&Matrix>; 2] {
-    [
-        tapes[0].param_grad(p),
-        if used == 2 {
-            tapes[1].param_grad(p)
-        } else {
-            None
-        },
-    ]
+/// The gradient of `p` on each shard's tape (`None` for no tape: an empty shard).
+fn shard_grads(tapes: [Option<&Tape>; 2], p: ParamId) -> [Option<&Matrix>; 2] {
+    tapes.map(|t| t.and_then(|t| t.param_grad(p)))
 }
 
 impl SacAgent {
@@ -361,12 +367,10 @@ impl SacAgent {
         let actor_step = *updates % config.policy_update_every as u64 == 0;
         let w = &mut **work;
         let split = rows.div_ceil(2);
-        // Shard 1 is empty for a batch of one; it then takes no part.
-        let used = if rows >= 2 { 2 } else { 1 };
-        let parallel = config.parallel && used == 2;
         let [s0, s1] = &mut w.shards;
         s0.load(batch, 0..split);
         s1.load(batch, split..rows);
+        let parallel = config.parallel && !s1.is_empty();
         // Noise in a fixed order: next actions, then (on actor steps) current actions,
         // shard 0's rows first (the order of one B × A fill).
         for s in [&mut *s0, &mut *s1] {
@@ -386,22 +390,12 @@ impl SacAgent {
         both(
             parallel,
             || s0.critic_pass(st, a, c, t, gamma, alpha, rows),
-            || {
-                if used == 2 {
-                    s1.critic_pass(st, a, c, t, gamma, alpha, rows)
-                }
-            },
+            || s1.critic_pass(st, a, c, t, gamma, alpha, rows),
         );
         let critic_loss = (0..2)
-            .map(|i| {
-                s0.critic_loss[i] as f64
-                    + if used == 2 {
-                        s1.critic_loss[i] as f64
-                    } else {
-                        0.0
-                    }
-            })
+            .map(|i| s0.critic_loss[i] as f64 + s1.critic_loss[i] as f64)
             .sum();
+        let s1_part = !s1.is_empty();
 
         // Eqs. (30), (31), per critic: Adam on the shards' summed gradient, then the
         // target's soft update.
@@ -416,8 +410,11 @@ impl SacAgent {
         let [o0, o1] = critic_opts;
         let step =
             |opt: &mut Adam, mut c: ParamSliceMut<'_>, mut t: ParamSliceMut<'_>, i: usize| {
-                let tapes = [&s0.critic_tapes[i], &s1.critic_tapes[i]];
-                opt.step_sharded(c.reborrow(), lr, |p| shard_grads(tapes, used, p));
+                let tapes = [
+                    Some(&s0.critic_tapes[i]),
+                    s1_part.then_some(&s1.critic_tapes[i]),
+                ];
+                opt.step_sharded(c.reborrow(), lr, |p| shard_grads(tapes, p));
                 t.soft_update_from(&c, tau);
             };
         both(parallel, || step(o0, c0, t0, 0), || step(o1, c1, t1, 1));
@@ -430,25 +427,17 @@ impl SacAgent {
             let (l0, l1) = both(
                 parallel,
                 || actor_loss(s0, st, a, c, alpha, rows),
-                || {
-                    if used == 2 {
-                        actor_loss(s1, st, a, c, alpha, rows)
-                    } else {
-                        0.0
-                    }
-                },
+                || actor_loss(s1, st, a, c, alpha, rows),
             );
-            let tapes = [&s0.actor_tape, &s1.actor_tape];
+            let tapes = [Some(&s0.actor_tape), s1_part.then_some(&s1.actor_tape)];
             let [a_params] = store.split_mut([actor.params()]);
-            actor_opt.step_sharded(a_params, lr, |p| shard_grads(tapes, used, p));
+            actor_opt.step_sharded(a_params, lr, |p| shard_grads(tapes, p));
             actor_l = Some(l0 as f64 + l1 as f64);
             if config.auto_alpha {
                 w.log_prob.resize(rows, 1);
                 let (lp0, lp1) = w.log_prob.as_mut_slice().split_at_mut(split);
                 lp0.copy_from_slice(s0.log_prob.as_slice());
-                if used == 2 {
-                    lp1.copy_from_slice(s1.log_prob.as_slice());
-                }
+                lp1.copy_from_slice(s1.log_prob.as_slice());
                 let h = config.target_entropy_for(*action_dim) as f32;
                 let l = alpha_loss(&mut w.alpha_tape, store, *log_alpha, &w.log_prob, h);
                 alpha_opt.step(store, &w.alpha_tape, lr);
