@@ -58,6 +58,13 @@ struct Job {
     seed: u64,
 }
 
+/// Seconds left when `done` of `total` jobs ended `elapsed_s` after the start. The
+/// workers run in parallel, so `elapsed_s / done` is already the wall time per job at the
+/// pool's pace: no further division by the number of threads.
+fn time_left_s(elapsed_s: f64, done: usize, total: usize) -> f64 {
+    elapsed_s / done.max(1) as f64 * total.saturating_sub(done) as f64
+}
+
 /// Trains and tests every design with every seed; seeds run in parallel.
 pub fn run_all(
     scenario: &Arc<Scenario>,
@@ -103,8 +110,7 @@ pub fn run_all(
                         let mut r = results.lock().expect("no worker panics while holding the lock");
                         if cfg.progress {
                             let done = r.len() + 1;
-                            let per_job = started.elapsed().as_secs_f64() / done as f64;
-                            let left = per_job * (total - done) as f64 / threads as f64;
+                            let left = time_left_s(started.elapsed().as_secs_f64(), done, total);
                             eprintln!(
                                 "reproduce: [{done}/{total}] {name} seed {} done: cost {:.3} k, VVR {:.2e}, violations {}+{}; about {:.0} min left",
                                 run.seed,
@@ -196,4 +202,18 @@ fn run_one(
         validation_vvr,
         train_seconds,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::time_left_s;
+
+    #[test]
+    fn time_left_counts_the_parallel_pace_once() {
+        // Two workers, 8-minute jobs: 4 of 15 done after 16 minutes, 11 left at two at a
+        // time is 44 minutes (the old estimate divided by the threads again: 22).
+        assert_eq!(time_left_s(16.0 * 60.0, 4, 15) / 60.0, 44.0);
+        assert_eq!(time_left_s(100.0, 5, 5), 0.0);
+        assert_eq!(time_left_s(0.0, 0, 3), 0.0);
+    }
 }
