@@ -12,8 +12,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::layers::{ParamId, ParamSliceMut, ParamStore};
 use super::matrix::Matrix;
+use super::params::{ParamId, ParamSliceMut, ParamStore};
 use super::simd::multiversion;
 use super::tape::Tape;
 

@@ -19,8 +19,8 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use super::adam::{Adam, AdamConfig};
-use super::layers::{ParamId, ParamStore};
 use super::matrix::Matrix;
+use super::params::{ParamId, ParamStore};
 
 /// Magic of a parameter file.
 pub const PARAMS_MAGIC: &[u8; 8] = b"RL2-NN\r\n";

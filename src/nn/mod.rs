@@ -26,6 +26,7 @@ mod io;
 mod layers;
 mod matrix;
 mod ops;
+mod params;
 mod simd;
 mod tape;
 
@@ -33,7 +34,8 @@ pub use adam::{Adam, AdamConfig, ExpDecay};
 pub use io::{
     load_params, save_params, BinReader, BinWriter, NnError, PARAMS_MAGIC, PARAMS_VERSION,
 };
-pub use layers::{Activation, Linear, Mlp, MlpWork, ParamId, ParamSliceMut, ParamStore};
+pub use layers::{Activation, Linear, Mlp, MlpWork};
 pub use matrix::{gemm, row_affine, Matrix};
 pub use ops::softplus;
+pub use params::{ParamId, ParamSliceMut, ParamStore};
 pub use tape::{Graph, Tape, Var};

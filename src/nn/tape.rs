@@ -18,8 +18,8 @@
 //! but its own gradient is not computed.
 
 use super::backward;
-use super::layers::{ParamId, ParamStore};
 use super::matrix::Matrix;
+use super::params::{ParamId, ParamStore};
 
 /// A node of a [`Graph`]: an index into the tape.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
