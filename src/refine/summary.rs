@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use super::record::RoundRecord;
+use super::record::{RoundRecord, ValidationSummary};
 
 /// The best round: among the safe ("good") rounds the cheapest on the typical day; if no
 /// round is safe, the one with the fewest violation times, then the cheapest.
@@ -73,6 +73,19 @@ pub fn summary_table(rounds: &[RoundRecord]) -> String {
     out
 }
 
+/// The three validation columns; dashes when the run tested no validation day
+/// (`rl2 run --no-validation` or `--quick`, and the run inside `rl2 reproduce`), rather
+/// than a mean of nothing printed as a number.
+fn validation_cells(v: &ValidationSummary) -> String {
+    if v.days == 0 {
+        return "— | — | —".into();
+    }
+    format!(
+        "{:.3} | {:.2e} | {}/{}",
+        v.cost_k_mean, v.vvr_mean, v.safe_days, v.days
+    )
+}
+
 /// `summary.md`: the rounds, the best round, the validation days and the penalty figure.
 pub fn summary_markdown(title: &str, designer: &str, rounds: &[RoundRecord]) -> String {
     let mut out = String::new();
@@ -83,7 +96,7 @@ pub fn summary_markdown(title: &str, designer: &str, rounds: &[RoundRecord]) -> 
     for r in rounds {
         let _ = writeln!(
             out,
-            "| {} | `{}` | `{}` | {:.3} | {:.2e} | {:.2e} | {} | {} | {} | {:.3} | {:.2e} | {}/{} |",
+            "| {} | `{}` | `{}` | {:.3} | {:.2e} | {:.2e} | {} | {} | {} | {} |",
             r.round,
             short(&r.design.voltage_penalty.formula, 60).replace('|', "\\|"),
             short(&r.design.branch_penalty.formula, 60).replace('|', "\\|"),
@@ -93,10 +106,7 @@ pub fn summary_markdown(title: &str, designer: &str, rounds: &[RoundRecord]) -> 
             r.test.voltage_violations,
             r.test.branch_violations,
             r.label,
-            r.validation.cost_k_mean,
-            r.validation.vvr_mean,
-            r.validation.safe_days,
-            r.validation.days,
+            validation_cells(&r.validation),
         );
     }
     if let Some(b) = best_round(rounds) {
@@ -116,4 +126,27 @@ pub fn summary_markdown(title: &str, designer: &str, rounds: &[RoundRecord]) -> 
     }
     out.push_str("\n![How the penalty functions evolved over the rounds](penalties.svg)\n");
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validation_columns_say_dash_for_no_days_and_the_figures_otherwise() {
+        assert_eq!(
+            validation_cells(&ValidationSummary::from_days(&[], 0)),
+            "— | — | —"
+        );
+        let some = ValidationSummary {
+            days: 30,
+            cost_k_mean: 21.5,
+            vvr_mean: 1e-3,
+            bvr_mean: 0.0,
+            voltage_violations: 4,
+            branch_violations: 0,
+            safe_days: 27,
+        };
+        assert_eq!(validation_cells(&some), "21.500 | 1.00e-3 | 27/30");
+    }
 }
