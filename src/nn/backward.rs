@@ -139,7 +139,18 @@ pub(crate) fn backward_op(ctx: BackCtx<'_>, g: &Matrix) {
                 gemm(gb, !fresh, val(a), true, g, false, 1.0);
             }
         }
-        Op::Linear(x, w, b) => {
+        Op::Linear(x, w, b) | Op::LinearRelu(x, w, b) => {
+            // A fused ReLU first: ḡ_z = ḡ ⊙ [y > 0], into the tape's scratch.
+            let g_lin = if matches!(ops[node], Op::LinearRelu(..)) {
+                scratch.resize(g.rows(), g.cols());
+                let ys = values[node].as_slice();
+                for ((z, &gi), &yi) in scratch.as_mut_slice().iter_mut().zip(gs).zip(ys) {
+                    *z = if yi > 0.0 { gi } else { 0.0 };
+                }
+                &*scratch
+            } else {
+                g
+            };
             let (xv, wv) = (val(x), val(w));
             linear_back(
                 grads,
@@ -149,26 +160,7 @@ pub(crate) fn backward_op(ctx: BackCtx<'_>, g: &Matrix) {
                 xv,
                 wv,
                 val(b).shape(),
-                g,
-            );
-        }
-        Op::LinearRelu(x, w, b) => {
-            // Through the ReLU first: ḡ_z = ḡ ⊙ [y > 0], into the tape's scratch.
-            scratch.resize(g.rows(), g.cols());
-            let ys = values[node].as_slice();
-            for ((z, &gi), &yi) in scratch.as_mut_slice().iter_mut().zip(gs).zip(ys) {
-                *z = if yi > 0.0 { gi } else { 0.0 };
-            }
-            let (xv, wv) = (val(x), val(w));
-            linear_back(
-                grads,
-                grad_set,
-                needs_grad,
-                [x, w, b],
-                xv,
-                wv,
-                val(b).shape(),
-                scratch,
+                g_lin,
             );
         }
         Op::AddBias(x, b) => {
