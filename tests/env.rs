@@ -10,8 +10,8 @@ use std::sync::{Arc, OnceLock};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rl2::env::{
-    run_day, AdnEnv, ConstantPolicy, DayChoice, FnPenalty, IdlePolicy, NoPenalty, Policy,
-    RulePolicy, SafetyPenalty, Scenario, Setpoints, TraceRow,
+    run_day, AdnEnv, ConstantPolicy, DayChoice, FnPenalty, IdlePolicy, NoPenalty, ObservationSet,
+    Policy, RulePolicy, SafetyPenalty, Scenario, Setpoints, TraceRow,
 };
 use rl2::penalty::{CompiledDesign, PenaltyDesign, PenaltySpec};
 
@@ -340,7 +340,8 @@ fn rule_policy_is_cheaper_and_safer_than_idle() {
 #[test]
 fn observation_layout_is_named_and_finite() {
     let s = ieee69();
-    let mut env = AdnEnv::new(s.clone(), Arc::new(NoPenalty)).unwrap();
+    let mut env =
+        AdnEnv::with_observation(s.clone(), Arc::new(NoPenalty), ObservationSet::Paper).unwrap();
     let names = env.observation_names();
     assert_eq!(names.len(), env.observation_dim());
     assert_eq!(env.observation_dim(), 3 * 69 + 12 + 2);
@@ -370,6 +371,90 @@ fn observation_layout_is_named_and_finite() {
             .all(|x| x.is_finite() && x.abs() < 10.0));
     }
     assert_eq!(env.observation()[names.len() - 2], 1.0);
+}
+
+/// The tariff entries of the default observation, against the spec's three-level tariff
+/// (0.30 in 00–08 and 22–24, 0.60 in 08–10, 15–18, 21–22, 1.00 in 10–15 and 18–21).
+#[test]
+fn tariff_observation_reads_the_prices_ahead() {
+    let s = ieee33();
+    let mut env = AdnEnv::new(s.clone(), Arc::new(NoPenalty)).unwrap();
+    assert_eq!(env.observation_set(), ObservationSet::Tariff);
+    let names = env.observation_names();
+    assert_eq!(names.len(), env.observation_dim());
+    assert_eq!(env.observation_dim(), 3 * 33 + 12 + 2 + 8);
+    assert_eq!(
+        AdnEnv::observation_dim_of(&s, ObservationSet::Paper),
+        3 * 33 + 12 + 2
+    );
+    let at =
+        |env: &AdnEnv, name: &str| env.observation()[names.iter().position(|n| n == name).unwrap()];
+    env.reset(
+        DayChoice::Named(s.test_day()),
+        &mut StdRng::seed_from_u64(0),
+    );
+    assert_eq!(at(&env, "time_sin"), 0.0);
+    assert_eq!(at(&env, "time_cos"), 1.0);
+    assert_eq!(at(&env, "price_buy_max_ahead"), 1.0);
+    // 20 steps in 10–15 and 12 in 18–21 at 1.00.
+    assert!(close(at(&env, "peak_steps_ahead"), 32.0 / 96.0, 1e-12));
+    let idle = [0.0; 8];
+    while env.step_index() < 28 {
+        env.step(&idle);
+    }
+    // 07:00: in 1 h 0.60, in 2 h 0.60 (09:00), in 4 h 1.00 (11:00), in 8 h 0.60 (15:00).
+    assert_eq!(at(&env, "price_buy_in_1h"), 0.6);
+    assert_eq!(at(&env, "price_buy_in_2h"), 0.6);
+    assert_eq!(at(&env, "price_buy_in_4h"), 1.0);
+    assert_eq!(at(&env, "price_buy_in_8h"), 0.6);
+    assert!(close(
+        at(&env, "time_sin"),
+        (std::f64::consts::TAU * 28.0 / 96.0).sin(),
+        1e-12
+    ));
+    while env.step_index() < 84 {
+        env.step(&idle);
+    }
+    // 21:00: the dearest price left is 0.60 (21–22), over 4 steps; nothing after 24:00.
+    assert_eq!(at(&env, "price_buy_max_ahead"), 0.6);
+    assert!(close(at(&env, "peak_steps_ahead"), 4.0 / 96.0, 1e-12));
+    assert_eq!(at(&env, "price_buy_in_4h"), 0.0);
+}
+
+/// The exogenous cost is what the net load would cost at the step's price: under the
+/// idle policy the substation buys exactly the net load plus the losses.
+#[test]
+fn exogenous_cost_is_the_net_load_at_the_price() {
+    let s = ieee33();
+    let mut env = AdnEnv::new(s.clone(), Arc::new(NoPenalty)).unwrap();
+    env.reset(
+        DayChoice::Named(s.test_day()),
+        &mut StdRng::seed_from_u64(0),
+    );
+    let mut idle = [0.0; 8];
+    while !env.is_done() {
+        IdlePolicy.act(&env, &mut idle);
+        let t = env.step_index();
+        let buy = env.profile().buy_price_per_kwh[t];
+        let r = env.step(&idle).clone();
+        assert!(
+            r.p0_mw > 0.0,
+            "the feeder imports at every step of this day"
+        );
+        // P0 and the losses come from a converged power flow: equal up to its mismatch
+        // tolerance (here a fraction of a watt: well below 1e-6 k).
+        let want = buy * (r.p0_mw - r.loss_mw) * s.dt_h;
+        assert!(
+            close(r.exogenous_cost_k, want, 1e-6),
+            "step {t}: {} vs {want}",
+            r.exogenous_cost_k
+        );
+        assert!(close(
+            r.cost_k - r.exogenous_cost_k,
+            buy * r.loss_mw * s.dt_h,
+            1e-6
+        ));
+    }
 }
 
 // ---- penalties from the formula language ----

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use rl2::llm::OfflineDesigner;
 use rl2::paper::{self, ReproduceConfig};
 use rl2::refine::{self, RunConfig};
-use rl2::sac::SacConfig;
+use rl2::sac::{Preset, SacConfig};
 
 fn case_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33")
@@ -73,9 +73,12 @@ fn series_names(svg: &str) -> Vec<String> {
 fn tiny_reproduce_writes_every_table_and_figure() {
     let dir = tempfile::tempdir().unwrap();
     let run_dir = dir.path().join("run");
-    let sac = SacConfig {
-        warmup_steps: 96,
-        ..SacConfig::default()
+    let preset = Preset {
+        sac: SacConfig {
+            warmup_steps: 96,
+            ..Preset::rl2().sac
+        },
+        ..Preset::rl2()
     };
     let run_cfg = RunConfig {
         case_dir: case_dir(),
@@ -87,7 +90,7 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         violation_threshold: 10,
         max_design_attempts: 3,
         prompts_dir: None,
-        sac,
+        preset: preset.clone(),
         checkpoint_every: 0,
         command: vec!["test".into()],
         progress: false,
@@ -116,6 +119,7 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         misocp_time_limit_s: 2.0,
         command: "rl2 reproduce --seeds 2 --episodes 2".into(),
         progress: false,
+        preset,
     };
     let outcome = paper::reproduce(&cfg).unwrap();
     assert_eq!(outcome.designs.len(), 3);

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use rl2::llm::OfflineDesigner;
 use rl2::refine::{self, RefineError, RunConfig};
-use rl2::sac::SacConfig;
+use rl2::sac::{Preset, SacConfig};
 
 fn case_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33")
@@ -23,9 +23,12 @@ fn config(out: &Path, rounds: usize) -> RunConfig {
         violation_threshold: 10,
         max_design_attempts: 3,
         prompts_dir: None,
-        sac: SacConfig {
-            warmup_steps: 96,
-            ..SacConfig::default()
+        preset: Preset {
+            sac: SacConfig {
+                warmup_steps: 96,
+                ..Preset::rl2().sac
+            },
+            ..Preset::rl2()
         },
         checkpoint_every: 0,
         command: vec!["test".into()],

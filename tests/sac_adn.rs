@@ -12,10 +12,9 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use rl2::cli::train::default_design;
 use rl2::env::{run_day, AdnEnv, ConstantPolicy, IdlePolicy, Scenario};
-use rl2::penalty::CompiledDesign;
-use rl2::sac::{self, EpisodeLog, SacConfig, TrainConfig, CHECKPOINT_FILE};
+use rl2::penalty::{default_design, CompiledDesign};
+use rl2::sac::{self, EpisodeLog, Preset, SacConfig, TrainConfig, CHECKPOINT_FILE};
 
 fn l2_env() -> AdnEnv {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33");
@@ -32,12 +31,16 @@ fn short_training_beats_idle_and_constant_zero_on_the_test_day() {
     let (idle, _) = run_day(&mut env, &mut IdlePolicy, day).unwrap();
     let (zero, _) = run_day(&mut env, &mut ConstantPolicy(0.0), day).unwrap();
 
-    let sac = SacConfig {
-        hidden_layers: 2,
-        hidden_units: 64,
-        batch_size: 128,
-        warmup_steps: 500,
-        ..SacConfig::default()
+    let base = Preset::rl2();
+    let sac = Preset {
+        sac: SacConfig {
+            hidden_layers: 2,
+            hidden_units: 64,
+            batch_size: 128,
+            warmup_steps: 500,
+            ..base.sac.clone()
+        },
+        ..base
     };
     let cfg = TrainConfig {
         episodes: 40,
@@ -101,13 +104,18 @@ fn without_wall(log: &[EpisodeLog]) -> Vec<EpisodeLog> {
 #[test]
 fn resume_on_the_adn_env_continues_like_an_uninterrupted_run() {
     // Small networks: the property does not depend on their size, and it runs in seconds.
-    let sac = SacConfig {
-        hidden_layers: 2,
-        hidden_units: 32,
-        batch_size: 32,
-        replay_capacity: 1000,
-        warmup_steps: 150,
-        ..SacConfig::default()
+    // The rl2 preset: its reward shaping (not in the checkpoint) must be carried over too.
+    let base = Preset::rl2();
+    let sac = Preset {
+        sac: SacConfig {
+            hidden_layers: 2,
+            hidden_units: 32,
+            batch_size: 32,
+            replay_capacity: 1000,
+            warmup_steps: 150,
+            ..base.sac.clone()
+        },
+        ..base
     };
     let tmp = tempfile::tempdir().unwrap();
     let whole_dir = tmp.path().join("whole");
@@ -136,6 +144,7 @@ fn resume_on_the_adn_env_continues_like_an_uninterrupted_run() {
     let mut env3 = l2_env();
     let resumed = sac::adn::resume(
         &mut env3,
+        &sac,
         &cut_dir.join(CHECKPOINT_FILE),
         &cfg(&cut_dir, None),
     )

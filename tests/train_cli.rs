@@ -415,3 +415,199 @@ fn test_finds_the_design_of_an_rl2_run_round() {
     let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
     assert_eq!(v["penalty"], s(&design));
 }
+
+/// `rl2 test --csv` writes the policy's per-step trace with the columns of
+/// `rl2 simulate --csv`, its cost adds up to the summary's, and `--figure` draws the
+/// dispatch beside the rule policy (and a MISOCP schedule given as a result file).
+#[test]
+fn test_writes_the_trace_and_the_dispatch_figure_with_yardsticks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let stdout = train_two(&out, &[]);
+    assert!(
+        stdout.contains("yardsticks") && stdout.contains("rule"),
+        "{stdout}"
+    );
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("train.json")).unwrap()).unwrap();
+    assert_eq!(rec["preset"]["name"], "rl2");
+    assert_eq!(rec["validation"]["days"], 30);
+    assert!((rec["yardsticks"]["rule"]["cost_k"].as_f64().unwrap() - 19.18).abs() < 0.01);
+
+    let csv = tmp.path().join("agent.csv");
+    let fig = tmp.path().join("dispatch.svg");
+    // A schedule in the shape `rl2 baseline --solve` writes: here the rule policy's own
+    // set-points, so that the figure's third day is known without a solver.
+    let sim_csv = tmp.path().join("rule.csv");
+    ok(&[
+        "simulate",
+        "--case",
+        CASE,
+        "--policy",
+        "rule",
+        "--csv",
+        s(&sim_csv),
+    ]);
+    let sim_text = std::fs::read_to_string(&sim_csv).unwrap();
+    let json = ok(&[
+        "test",
+        "--case",
+        CASE,
+        "--policy",
+        s(&out),
+        "--json",
+        "--csv",
+        s(&csv),
+        "--figure",
+        s(&fig),
+    ]);
+    let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+    let trace = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = trace.lines();
+    assert_eq!(
+        lines.next(),
+        sim_text.lines().next(),
+        "same header as simulate --csv"
+    );
+    let header: Vec<&str> = sim_text.lines().next().unwrap().split(',').collect();
+    let cost_col = header.iter().position(|h| *h == "cost_k").unwrap();
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 96);
+    let total: f64 = rows
+        .iter()
+        .map(|r| r.split(',').nth(cost_col).unwrap().parse::<f64>().unwrap())
+        .sum();
+    assert!((total - v["cost_k"].as_f64().unwrap()).abs() < 1e-6);
+    assert_eq!(
+        v["yardsticks"]["rule"]["cost_k"],
+        rec["yardsticks"]["rule"]["cost_k"]
+    );
+    assert_eq!(v["validation"], rec["validation"]);
+    let svg = std::fs::read_to_string(&fig).unwrap();
+    for name in ["SAC policy #1", "rule policy #2", "buy price"] {
+        assert!(
+            svg.contains(&format!("data-name=\"{name}\"")),
+            "{name} missing"
+        );
+    }
+    assert!(!svg.contains("MISOCP"));
+    let num = |x: &str| x.parse::<f64>().unwrap();
+    let setpoints: Vec<serde_json::Value> = sim_text
+        .lines()
+        .skip(1)
+        .map(|r| {
+            let c: Vec<&str> = r.split(',').collect();
+            serde_json::json!({
+                "dg_p_mw": [num(c[2]), num(c[3])], "dg_q_mvar": [num(c[4]), num(c[5])],
+                "bess_p_mw": [num(c[6]), num(c[7])], "pv_p_mw": [num(c[8]), num(c[9])],
+                "pv_q_mvar": [num(c[10]), num(c[11])],
+            })
+        })
+        .collect();
+    let schedule = tmp.path().join("day.result.json");
+    std::fs::write(
+        &schedule,
+        serde_json::json!({"day": "2016-02-04", "schedule": {"setpoints": setpoints}}).to_string(),
+    )
+    .unwrap();
+    ok(&[
+        "test",
+        "--case",
+        CASE,
+        "--policy",
+        s(&out),
+        "--figure",
+        s(&fig),
+        "--misocp",
+        s(&schedule),
+    ]);
+    let svg = std::fs::read_to_string(&fig).unwrap();
+    assert!(
+        svg.contains("data-name=\"MISOCP #2\""),
+        "the schedule is drawn"
+    );
+
+    // A bad MISOCP file names itself and the field.
+    let bad = tmp.path().join("bad.result.json");
+    std::fs::write(
+        &bad,
+        r#"{"day": "2016-02-04", "schedule": {"setpoints": 3}}"#,
+    )
+    .unwrap();
+    let err = fails(&[
+        "test",
+        "--case",
+        CASE,
+        "--policy",
+        s(&out),
+        "--figure",
+        s(&fig),
+        "--misocp",
+        s(&bad),
+    ]);
+    assert!(
+        err.contains("bad.result.json") && err.contains("schedule.setpoints"),
+        "{err}"
+    );
+    // The figure of the failed command was not replaced by a partial one.
+    assert_eq!(std::fs::read_to_string(&fig).unwrap(), svg);
+}
+
+/// `--preset paper` trains on the paper's observation; `rl2 test` finds the set from the
+/// agent's size. A preset file overlays a base; a bad one names the file and field.
+#[test]
+fn presets_by_name_and_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let paper = tmp.path().join("paper");
+    train_two(&paper, &["--preset", "paper"]);
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(paper.join("train.json")).unwrap()).unwrap();
+    assert_eq!(rec["preset"]["name"], "paper");
+    assert_eq!(rec["preset"]["observation"], "paper");
+    assert_eq!(rec["sac"]["alpha"], 0.04);
+    let json = ok(&["test", "--case", CASE, "--policy", s(&paper), "--json"]);
+    let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+    assert_eq!(v["cost_k"], rec["test"]["cost_k"]);
+
+    let file = tmp.path().join("g95.json");
+    std::fs::write(
+        &file,
+        r#"{"base": "paper", "name": "g95", "sac": {"gamma": 0.95}}"#,
+    )
+    .unwrap();
+    let g = tmp.path().join("g");
+    train_two(&g, &["--preset", s(&file)]);
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(g.join("train.json")).unwrap()).unwrap();
+    assert_eq!(rec["sac"]["gamma"], 0.95);
+    assert_eq!(rec["preset"]["name"], "g95");
+
+    std::fs::write(&file, r#"{"reward": {"scael": 2}}"#).unwrap();
+    let err = fails(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "2",
+        "--out",
+        s(&tmp.path().join("x")),
+        "--preset",
+        s(&file),
+    ]);
+    assert!(err.contains("g95.json") && err.contains("scael"), "{err}");
+    let err = fails(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "2",
+        "--out",
+        s(&tmp.path().join("y")),
+        "--preset",
+        "fastest",
+    ]);
+    assert!(
+        err.contains("fastest") && err.contains("rl2, paper"),
+        "{err}"
+    );
+}

@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod baseline;
+mod dispatch;
 pub mod penalty;
 pub mod pf;
 pub mod reproduce;

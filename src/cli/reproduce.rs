@@ -5,7 +5,6 @@ use std::path::PathBuf;
 use super::CliError;
 use crate::paper::{self, ReproduceConfig};
 use crate::refine::{self, RunConfig};
-use crate::sac::SacConfig;
 
 /// Regenerates Table III (cost and VVR, mean and std over seeds, for the initial,
 /// intermediate and final designs of an RL2 run, the MISOCP optimum and two policies
@@ -27,6 +26,10 @@ pub struct Args {
     /// Training episodes per seed (the paper trains 500).
     #[arg(long)]
     pub episodes: Option<usize>,
+    /// Training preset: rl2 (default), paper (Table II exactly), or a preset file (see
+    /// `rl2 train --help`).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub preset: Option<String>,
     /// Rounds of the RL2 run made when --from is not given.
     #[arg(long, default_value_t = 5)]
     pub rounds: usize,
@@ -66,7 +69,10 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("results/paper").join(&feeder));
     let episodes = args.episodes.unwrap_or(500);
-    let command = std::env::args()
+    let preset = super::train::read_preset(args.preset.as_deref())?;
+    // The command as a user types it: `rl2 …`, whatever path the binary was run from.
+    let command = std::iter::once("rl2".to_string())
+        .chain(std::env::args().skip(1))
         .map(|a| if a.contains(' ') { format!("{a:?}") } else { a })
         .collect::<Vec<_>>()
         .join(" ");
@@ -86,7 +92,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
                 violation_threshold: 10,
                 max_design_attempts: 3,
                 prompts_dir: None,
-                sac: SacConfig::default(),
+                preset: preset.clone(),
                 checkpoint_every: 0,
                 command: std::env::args().collect(),
                 progress: !args.quiet,
@@ -112,6 +118,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         misocp_time_limit_s: args.misocp_time_limit,
         command,
         progress: !args.quiet,
+        preset: preset.clone(),
     };
     let outcome = paper::reproduce(&cfg)?;
     let table = std::fs::read_to_string(out.join("table3.md")).unwrap_or_default();

@@ -1,11 +1,13 @@
 //! `rl2 run`: the main job, the multi-round RL2 loop (Algorithm 1).
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use super::CliError;
+use crate::env::{Scenario, Yardsticks};
 use crate::llm::{ChatSettings, Designer, DesignerChoice};
 use crate::refine::{self, persist::read_json, RunConfig, RunRecord};
-use crate::sac::SacConfig;
+use crate::sac::{Preset, SacConfig};
 
 /// The RL2 loop: a designer writes the penalty functions, SAC trains on them, the policy
 /// is tested on the typical day, and the results go back to the designer; K rounds.
@@ -28,6 +30,10 @@ pub struct Args {
     /// Seed of every round's training (and of the offline designer's choices).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Training preset: rl2 (default), paper (Table II exactly), or a preset file (see
+    /// `rl2 train --help`).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub preset: Option<String>,
     /// The operator's safety requirements in words.
     #[arg(long, conflicts_with = "request_file")]
     pub request: Option<String>,
@@ -116,6 +122,20 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     }
     let outcome = refine::run(&cfg, designer.as_mut())?;
     println!("{}", refine::summary_table(&outcome.rounds).trim_end());
+    let scenario = Arc::new(Scenario::load(&cfg.case_dir)?);
+    let day = scenario.test_day();
+    let y = Yardsticks::compute(Arc::clone(&scenario), day)?;
+    println!(
+        "yardsticks on {day}: rule policy {:.2} k (VVR {:.5}), idle policy {:.2} k (VVR {:.5}); \
+         validation days: rule {:.2} k, idle {:.2} k (mean of {})",
+        y.rule.cost_k,
+        y.rule.vvr_mean,
+        y.idle.cost_k,
+        y.idle.vvr_mean,
+        y.rule_validation.mean_cost_k,
+        y.idle_validation.mean_cost_k,
+        y.rule_validation.days
+    );
     println!("results: {}", outcome.dir.display());
     Ok(())
 }
@@ -144,7 +164,7 @@ fn config_from_args(args: &Args) -> Result<(RunConfig, Option<String>), CliError
             violation_threshold: args.threshold,
             max_design_attempts: args.max_attempts,
             prompts_dir: args.prompts.clone(),
-            sac: SacConfig::default(),
+            preset: super::train::read_preset(args.preset.as_deref())?,
             checkpoint_every: args.checkpoint_every,
             command: std::env::args().collect(),
             progress: true,
@@ -159,8 +179,15 @@ fn config_from_args(args: &Args) -> Result<(RunConfig, Option<String>), CliError
 /// A resumed run takes its settings from its own run.json, not from today's flags.
 fn config_from_run(args: &Args, dir: &Path) -> Result<(RunConfig, Option<String>), CliError> {
     let rec: RunRecord = read_json(&dir.join("run.json"))?;
-    let sac: SacConfig = serde_json::from_value(rec.sac.clone())
-        .map_err(|e| CliError::Usage(format!("{}/run.json: field `sac`: {e}", dir.display())))?;
+    let preset = match serde_json::from_value::<Preset>(rec.sac.clone()) {
+        Ok(p) => p,
+        Err(_) => Preset {
+            sac: serde_json::from_value::<SacConfig>(rec.sac.clone()).map_err(|e| {
+                CliError::Usage(format!("{}/run.json: field `sac`: {e}", dir.display()))
+            })?,
+            ..Preset::paper()
+        },
+    };
     let designer = Some(match &args.designer {
         Some(d) => d.clone(),
         None => designer_choice_of(&rec.designer),
@@ -176,7 +203,7 @@ fn config_from_run(args: &Args, dir: &Path) -> Result<(RunConfig, Option<String>
             violation_threshold: rec.violation_threshold,
             max_design_attempts: rec.max_design_attempts,
             prompts_dir: (rec.prompts != "built-in").then(|| PathBuf::from(&rec.prompts)),
-            sac,
+            preset,
             checkpoint_every: args.checkpoint_every,
             command: rec.command.clone(),
             progress: true,

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use super::CliError;
 use crate::env::{
     run_day, write_trace_csv, AdnEnv, ConstantPolicy, DayMetrics, IdlePolicy, NoPenalty, Policy,
-    RulePolicy, Scenario,
+    RulePolicy, Scenario, TraceRow,
 };
 
 #[derive(Debug, clap::Args)]
@@ -56,17 +56,27 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let mut env = AdnEnv::new(Arc::clone(&scenario), Arc::new(NoPenalty))?;
     let (m, rows) = run_day(&mut env, policy.as_mut(), day)?;
     if let Some(path) = &args.csv {
-        let mut csv = Vec::new();
-        write_trace_csv(&mut csv, &scenario, &rows)?;
-        crate::atomic::write_file(path, &csv).map_err(|e| {
-            std::io::Error::new(e.kind(), format!("cannot write {}: {e}", path.display()))
-        })?;
+        write_trace_file(path, &scenario, &rows)?;
     }
     if args.json {
         println!("{}", summary_json(&scenario, &args.policy, &m)?);
     } else {
         print_summary(&scenario, &args.policy, &m);
     }
+    Ok(())
+}
+
+/// The per-step trace as CSV at `path`, written atomically.
+pub(crate) fn write_trace_file(
+    path: &std::path::Path,
+    scenario: &Scenario,
+    rows: &[TraceRow],
+) -> Result<(), CliError> {
+    let mut csv = Vec::new();
+    write_trace_csv(&mut csv, scenario, rows)?;
+    crate::atomic::write_file(path, &csv).map_err(|e| {
+        std::io::Error::new(e.kind(), format!("cannot write {}: {e}", path.display()))
+    })?;
     Ok(())
 }
 

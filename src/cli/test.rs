@@ -10,12 +10,13 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use super::simulate::{print_summary, summary_json};
+use super::simulate::{print_summary, summary_json, write_trace_file};
 use super::train::{
-    default_design, fail, flat, read_design_file, verified_penalty, DESIGN_FILE, RECORD_FILE,
+    default_design, fail, flat, print_yardsticks, read_design_file, verified_penalty, DESIGN_FILE,
+    RECORD_FILE,
 };
 use super::CliError;
-use crate::env::{AdnEnv, Scenario};
+use crate::env::{Scenario, Yardsticks};
 use crate::penalty::PenaltyDesign;
 use crate::sac::{self, SacAgent, CHECKPOINT_FILE};
 
@@ -36,9 +37,22 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub penalty: Option<PathBuf>,
     /// Print the summary as one JSON object (the keys of `rl2 simulate --json`, plus
-    /// final_reward, reward, voltage_penalty, branch_penalty, penalty, checkpoint).
+    /// final_reward, reward, voltage_penalty, branch_penalty, penalty, checkpoint,
+    /// validation and yardsticks).
     #[arg(long)]
     pub json: bool,
+    /// Write the per-step trace of the policy on the day (the columns of
+    /// `rl2 simulate --csv`) to this file.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Write the dispatch figure (SVG: price, DG P, battery P and SOC, minimum voltage
+    /// per step) of the policy beside the rule policy's on the same day.
+    #[arg(long, value_name = "FILE")]
+    pub figure: Option<PathBuf>,
+    /// Add the MISOCP schedule of this `rl2 baseline --solve` result file (same day) to
+    /// the figure.
+    #[arg(long, value_name = "RESULT_JSON", requires = "figure")]
+    pub misocp: Option<PathBuf>,
 }
 
 /// The checkpoint file named by `--policy`.
@@ -91,10 +105,24 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let agent = SacAgent::load(&checkpoint).map_err(flat)?;
     let (design, source) = design_for(args.penalty.as_deref(), &checkpoint)?;
     let penalty = verified_penalty(&design, &source, &scenario)?;
-    let mut env = AdnEnv::new(Arc::clone(&scenario), Arc::new(penalty))?;
-    sac::adn::check_agent(&agent, &env)
+    let mut env = sac::adn::env_for_agent(Arc::clone(&scenario), Arc::new(penalty), &agent)
         .map_err(|e| fail(format!("{}: {e}", checkpoint.display())))?;
     let t = sac::adn::test_day_detail(&agent, &mut env, day).map_err(flat)?;
+    if let Some(path) = &args.csv {
+        write_trace_file(path, &scenario, &t.trace)?;
+    }
+    if let Some(path) = &args.figure {
+        let svg = super::dispatch::dispatch_figure(
+            &scenario,
+            day,
+            ("SAC policy", &t.trace),
+            args.misocp.as_deref(),
+        )?;
+        crate::atomic::write_file(path, svg.as_bytes())
+            .map_err(|e| fail(format!("cannot write {}: {e}", path.display())))?;
+    }
+    let validation = sac::adn::validation_summary(&agent, &mut env).map_err(flat)?;
+    let yardsticks = Yardsticks::compute(Arc::clone(&scenario), day)?;
     let policy = format!("sac:{}", checkpoint.display());
     if args.json {
         let mut v = summary_json(&scenario, &policy, &t.metrics)?;
@@ -105,6 +133,8 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             obj.insert("branch_penalty".into(), t.branch_penalty.into());
             obj.insert("penalty".into(), source.into());
             obj.insert("checkpoint".into(), checkpoint.display().to_string().into());
+            obj.insert("validation".into(), serde_json::to_value(&validation)?);
+            obj.insert("yardsticks".into(), serde_json::to_value(&yardsticks)?);
         }
         println!("{v}");
     } else {
@@ -113,6 +143,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             "  final reward r'     {:.4}  (r = {:.4}, voltage penalty {:.4}, branch penalty {:.4}; penalty {source})",
             t.final_reward, t.reward, t.voltage_penalty, t.branch_penalty
         );
+        print_yardsticks(&t.metrics, &validation, &yardsticks);
     }
     Ok(())
 }

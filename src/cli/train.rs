@@ -13,7 +13,7 @@
 //!
 //! Without `--penalty` the default L2 design is used: `C_V(v) = 1000·(max(0, v_min − v)² +
 //! max(0, v − v_max)²)` and `C_brch(s) = max(0, s − s_max)²`, zero inside the limits and
-//! quadratic outside ([`default_design`]).
+//! quadratic outside ([`crate::penalty::default_design`]).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -24,19 +24,15 @@ use serde::{Deserialize, Serialize};
 use super::simulate::print_summary;
 use super::CliError;
 use crate::atomic::write_file as write_atomic;
-use crate::env::{AdnEnv, DayMetrics, Scenario};
-use crate::penalty::{extract_design, verify, CompiledDesign, PenaltyDesign, PenaltySpec};
-use crate::sac::{self, SacConfig, TrainConfig, CHECKPOINT_FILE, LOG_FILE};
+use crate::env::{AdnEnv, DayMetrics, DaysSummary, Scenario, Yardsticks};
+pub use crate::penalty::default_design;
+use crate::penalty::{extract_design, verify, CompiledDesign, PenaltyDesign};
+use crate::sac::{self, Preset, SacConfig, TrainConfig, CHECKPOINT_FILE, LOG_FILE};
 
 /// The design file written at the start of a training, beside the checkpoint.
 pub const DESIGN_FILE: &str = "design.json";
 /// The record written at the end of a training.
 pub const RECORD_FILE: &str = "train.json";
-
-/// The default voltage penalty `β_V C_V(v)`: quadratic outside `[v_min, v_max]`.
-pub const DEFAULT_VOLTAGE_FORMULA: &str = "1000*(max(0, v_min - v)^2 + max(0, v - v_max)^2)";
-/// The default branch penalty `β_brch C_brch(s)`: quadratic above `s_max`.
-pub const DEFAULT_BRANCH_FORMULA: &str = "max(0, s - s_max)^2";
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -65,8 +61,14 @@ pub struct Args {
     /// Continue the training whose checkpoint is in --out, up to --episodes.
     #[arg(long)]
     pub resume: bool,
-    /// SAC hyperparameters as JSON (the fields of `SacConfig`; missing ones keep the
-    /// paper's Table II values). Not with --resume: the checkpoint holds them.
+    /// Training preset: `rl2` (the default: the policy-quality study's best
+    /// configuration), `paper` (Table II exactly, plain r'), or a JSON file overlaying
+    /// one of them (`{"base": "paper", "name": "...", "sac": {...}, "reward": {...},
+    /// "observation": "paper"|"tariff"}`). Not with --resume: the recorded one is used.
+    #[arg(long, value_name = "NAME|FILE", conflicts_with = "resume")]
+    pub preset: Option<String>,
+    /// SAC hyperparameters as JSON (every field of `SacConfig`; missing ones keep the
+    /// paper's Table II values), replacing the preset's. Not with --resume.
     #[arg(long, value_name = "FILE", conflicts_with = "resume")]
     pub sac: Option<PathBuf>,
     /// Random-action steps before the first update [default: 1000, or the --sac file's].
@@ -89,6 +91,8 @@ pub struct TrainRecord {
     pub design_source: String,
     pub design: PenaltyDesign,
     pub sac: SacConfig,
+    /// The preset the run was configured with (its `sac` is the same as `sac` above).
+    pub preset: Preset,
     /// Mean episode reward r' over the last tenth of the episodes.
     pub converged_reward: f64,
     /// Environment steps of the whole run.
@@ -100,6 +104,10 @@ pub struct TrainRecord {
     pub test: DayMetrics,
     /// Σ r' over the test day.
     pub test_final_reward: f64,
+    /// The deterministic policy over the scenario's validation days.
+    pub validation: DaysSummary,
+    /// The idle and rule policies on the same days.
+    pub yardsticks: Yardsticks,
 }
 
 /// An error whose message already names the file, field and cause: printed as is.
@@ -122,21 +130,6 @@ pub(crate) fn fail(msg: impl Into<String>) -> CliError {
 /// keeps `CliError`'s source chain from repeating it.
 pub(crate) fn flat(e: impl std::error::Error) -> CliError {
     fail(e.to_string())
-}
-
-/// The default L2 design (see the module doc). It passes `penalty::verify` on any
-/// usable limits (a unit test checks it on the defaults).
-pub fn default_design() -> PenaltyDesign {
-    PenaltyDesign {
-        voltage_penalty: PenaltySpec {
-            formula: DEFAULT_VOLTAGE_FORMULA.into(),
-            rationale: "rl2 default: zero inside [v_min, v_max], quadratic in the violation".into(),
-        },
-        branch_penalty: PenaltySpec {
-            formula: DEFAULT_BRANCH_FORMULA.into(),
-            rationale: "rl2 default: zero up to s_max, quadratic in the overload".into(),
-        },
-    }
 }
 
 /// Reads a design file: a record written by rl2 (`design.json` of `rl2 run` or
@@ -240,21 +233,56 @@ fn choose_design(
     }
 }
 
-fn sac_config(args: &Args) -> Result<SacConfig, CliError> {
-    let mut sac = match &args.sac {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .map_err(|e| fail(format!("cannot read {}: {e}", p.display())))?;
-            serde_json::from_str::<SacConfig>(&text)
-                .map_err(|e| fail(format!("{}: {e}", p.display())))?
-        }
-        None => SacConfig::default(),
+/// `--preset NAME|FILE` (default `rl2`).
+pub(crate) fn read_preset(arg: Option<&str>) -> Result<Preset, CliError> {
+    let Some(arg) = arg else {
+        return Ok(Preset::rl2());
     };
-    if let Some(w) = args.warmup_steps {
-        sac.warmup_steps = w;
+    if let Some(p) = Preset::named(arg) {
+        return Ok(p);
     }
-    sac.validate().map_err(flat)?;
-    Ok(sac)
+    let path = Path::new(arg);
+    if !path.is_file() {
+        return Err(CliError::Usage(format!(
+            "--preset {arg}: neither a preset name ({}) nor a file",
+            Preset::NAMES.join(", ")
+        )));
+    }
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| fail(format!("cannot read {}: {e}", path.display())))?;
+    Preset::from_overlay_json(&text, &path.display().to_string()).map_err(flat)
+}
+
+/// The preset of a new training: `--preset`, with `--sac` and `--warmup-steps` on top.
+fn preset_for(args: &Args) -> Result<Preset, CliError> {
+    let mut preset = read_preset(args.preset.as_deref())?;
+    if let Some(p) = &args.sac {
+        let text = std::fs::read_to_string(p)
+            .map_err(|e| fail(format!("cannot read {}: {e}", p.display())))?;
+        preset.sac = serde_json::from_str::<SacConfig>(&text)
+            .map_err(|e| fail(format!("{}: {e}", p.display())))?;
+    }
+    if let Some(w) = args.warmup_steps {
+        preset.sac.warmup_steps = w;
+    }
+    preset.validate().map_err(flat)?;
+    Ok(preset)
+}
+
+/// The preset recorded in `design.json` of a training being resumed (a training from
+/// before presets were recorded ran the paper's).
+fn recorded_preset(out: &Path) -> Result<Preset, CliError> {
+    let path = out.join(DESIGN_FILE);
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(Preset::paper());
+    };
+    let rec: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| fail(format!("{}: not valid JSON: {e}", path.display())))?;
+    match rec.get("preset") {
+        None => Ok(Preset::paper()),
+        Some(v) => serde_json::from_value(v.clone())
+            .map_err(|e| fail(format!("{}: field `preset`: {e}", path.display()))),
+    }
 }
 
 pub fn run(args: &Args) -> Result<(), CliError> {
@@ -281,7 +309,11 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     }
     let (design, source, seed) = choose_design(args, &scenario)?;
     let penalty = verified_penalty(&design, &source, &scenario)?;
-    let sac = sac_config(args)?;
+    let preset = if args.resume {
+        recorded_preset(&args.out)?
+    } else {
+        preset_for(args)?
+    };
     std::fs::create_dir_all(&args.out)
         .map_err(|e| fail(format!("cannot create {}: {e}", args.out.display())))?;
     if !args.resume {
@@ -294,14 +326,16 @@ pub fn run(args: &Args) -> Result<(), CliError> {
                 "seed": seed,
                 "design_source": source,
                 "design": design,
+                "preset": preset,
             }),
         )?;
     }
     if !args.quiet {
         eprintln!(
-            "rl2 train: {} episodes of SAC on {} (seed {seed}), penalty {source} → {}",
+            "rl2 train: {} episodes of SAC on {} (seed {seed}, preset {}), penalty {source} → {}",
             args.episodes,
             scenario.name,
+            preset.name,
             args.out.display()
         );
     }
@@ -313,15 +347,18 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         progress: !args.quiet,
         ..TrainConfig::default()
     };
-    let mut env = AdnEnv::new(Arc::clone(&scenario), Arc::new(penalty))?;
+    let mut env =
+        AdnEnv::with_observation(Arc::clone(&scenario), Arc::new(penalty), preset.observation)?;
     let outcome = if args.resume {
-        sac::adn::resume(&mut env, &checkpoint, &cfg)
+        sac::adn::resume(&mut env, &preset, &checkpoint, &cfg)
     } else {
-        sac::adn::train(&mut env, &sac, &cfg)
+        sac::adn::train(&mut env, &preset, &cfg)
     }
     .map_err(flat)?;
     let test =
         sac::adn::test_day_detail(&outcome.agent, &mut env, scenario.test_day()).map_err(flat)?;
+    let validation = sac::adn::validation_summary(&outcome.agent, &mut env).map_err(flat)?;
+    let yardsticks = Yardsticks::compute(Arc::clone(&scenario), scenario.test_day())?;
     let env_steps: u64 = outcome.log.iter().map(|e| e.steps as u64).sum();
     let wall_s = outcome.log.last().map_or(0.0, |e| e.wall_s);
     let record = TrainRecord {
@@ -333,12 +370,15 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         design_source: source,
         design,
         sac: outcome.agent.config().clone(),
+        preset,
         converged_reward: outcome.converged_reward,
         env_steps,
         wall_s,
         steps_per_s: env_steps as f64 / wall_s.max(1e-9),
         test: test.metrics.clone(),
         test_final_reward: test.final_reward,
+        validation,
+        yardsticks,
     };
     write_json(&args.out.join(RECORD_FILE), &record)?;
     println!(
@@ -350,6 +390,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         &format!("sac ({})", checkpoint.display()),
         &test.metrics,
     );
+    print_yardsticks(&test.metrics, &record.validation, &record.yardsticks);
     println!(
         "results: {} ({LOG_FILE}, {CHECKPOINT_FILE}, {RECORD_FILE})",
         args.out.display()
@@ -357,33 +398,33 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     Ok(())
 }
 
+/// The agent beside the idle and rule policies, on the test day and the validation days.
+pub(crate) fn print_yardsticks(test: &DayMetrics, validation: &DaysSummary, y: &Yardsticks) {
+    println!(
+        "  yardsticks          {:>14} {:>10} {:>10}   (cost k · VVR; validation: mean of {} days)",
+        "agent", "rule", "idle", validation.days
+    );
+    println!(
+        "    test day cost     {:>14.2} {:>10.2} {:>10.2}",
+        test.cost_k, y.rule.cost_k, y.idle.cost_k
+    );
+    println!(
+        "    test day VVR      {:>14.5} {:>10.5} {:>10.5}",
+        test.vvr_mean, y.rule.vvr_mean, y.idle.vvr_mean
+    );
+    println!(
+        "    validation cost   {:>14.2} {:>10.2} {:>10.2}",
+        validation.mean_cost_k, y.rule_validation.mean_cost_k, y.idle_validation.mean_cost_k
+    );
+    println!(
+        "    validation VVR    {:>14.5} {:>10.5} {:>10.5}",
+        validation.mean_vvr, y.rule_validation.mean_vvr, y.idle_validation.mean_vvr
+    );
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::penalty::Limits;
-
-    #[test]
-    fn default_design_passes_verification() {
-        for limits in [
-            Limits::new(0.95, 1.05, 5.0),
-            Limits::new(0.9, 1.1, 1.0),
-            Limits::new(0.97, 1.03, 20.0),
-        ] {
-            let r = verify(&default_design(), &limits);
-            assert!(r.passed, "{r}");
-        }
-    }
-
-    #[test]
-    fn default_design_values() {
-        let limits = Limits::new(0.95, 1.05, 5.0);
-        let c = CompiledDesign::compile(&default_design(), &limits).unwrap();
-        assert_eq!(c.voltage.eval(1.0), 0.0);
-        assert!((c.voltage.eval(0.93) - 1000.0 * 0.02f64.powi(2)).abs() < 1e-9);
-        assert!((c.voltage.eval(1.06) - 1000.0 * 0.01f64.powi(2)).abs() < 1e-9);
-        assert_eq!(c.branch.eval(4.0), 0.0);
-        assert!((c.branch.eval(6.5) - 2.25).abs() < 1e-12);
-    }
 
     #[test]
     fn design_files_with_and_without_design_key() {

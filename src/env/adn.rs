@@ -34,7 +34,7 @@ use super::devices::clamp;
 use super::error::EnvError;
 use super::mapping::Setpoints;
 use super::metrics::{DayMetrics, MetricsAcc};
-use super::observation::{ObsInputs, ObservationLayout};
+use super::observation::{ObsInputs, ObservationLayout, ObservationSet};
 use super::safety::SafetyPenalty;
 use super::scenario::{DayProfile, Scenario};
 
@@ -75,6 +75,7 @@ pub struct AdnEnv {
     obs: Vec<f64>,
     result: StepResult,
     metrics: MetricsAcc,
+    observation: ObservationSet,
 }
 
 impl AdnEnv {
@@ -82,10 +83,21 @@ impl AdnEnv {
     /// [`action_dim`](Self::action_dim).
     pub const ACTION_DIM: usize = 8;
 
+    /// The environment with rl2's default observation ([`ObservationSet::Tariff`]).
     pub fn new(scenario: Arc<Scenario>, penalty: Arc<dyn SafetyPenalty>) -> Result<Self, EnvError> {
+        Self::with_observation(scenario, penalty, ObservationSet::default())
+    }
+
+    /// The environment with a chosen observation set (an agent acts on the set it was
+    /// trained with).
+    pub fn with_observation(
+        scenario: Arc<Scenario>,
+        penalty: Arc<dyn SafetyPenalty>,
+        observation: ObservationSet,
+    ) -> Result<Self, EnvError> {
         let net = &scenario.network;
         let pf = PowerFlow::new(net, PfOptions::default()).map_err(EnvError::PowerFlow)?;
-        let layout = ObservationLayout::new(&scenario);
+        let layout = ObservationLayout::new(&scenario, observation);
         let n = net.n_buses();
         let in_service: Vec<usize> = (0..net.n_branches())
             .filter(|&k| net.branches[k].in_service)
@@ -117,6 +129,7 @@ impl AdnEnv {
             layout,
             result,
             metrics: MetricsAcc::default(),
+            observation,
             scenario,
             penalty,
         };
@@ -134,7 +147,17 @@ impl AdnEnv {
 
     /// The name of each observation entry (see [`observation`](super::observation)).
     pub fn observation_names(&self) -> Vec<String> {
-        ObservationLayout::names(&self.scenario)
+        ObservationLayout::names(&self.scenario, self.observation)
+    }
+
+    /// The observation set of this environment.
+    pub fn observation_set(&self) -> ObservationSet {
+        self.observation
+    }
+
+    /// The observation length of `set` on `scenario` (to match an agent to its set).
+    pub fn observation_dim_of(scenario: &Scenario, set: ObservationSet) -> usize {
+        ObservationLayout::new(scenario, set).dim()
     }
 
     /// Starts an episode. `Named` days use no randomness; `Training` draws the day and
@@ -236,13 +259,6 @@ impl AdnEnv {
     }
 
     fn fill_observation(&mut self) {
-        let t = self.t.min(self.scenario.steps.saturating_sub(1));
-        let buy = self
-            .profile
-            .buy_price_per_kwh
-            .get(t)
-            .copied()
-            .unwrap_or(0.0);
         let inputs = ObsInputs {
             pd_mw: &self.pd_mw,
             qd_mvar: &self.qd_mvar,
@@ -253,8 +269,9 @@ impl AdnEnv {
             pv_q_mvar: &self.last.pv_q_mvar,
             bess_p_mw: &self.last.bess_p_mw,
             soc_frac: &self.soc,
-            time_frac: self.t as f64 / self.scenario.steps as f64,
-            buy_per_kwh: buy,
+            step: self.t,
+            steps: self.scenario.steps,
+            buy_prices: &self.profile.buy_price_per_kwh,
         };
         self.layout.fill(&inputs, &mut self.obs);
     }

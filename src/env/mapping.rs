@@ -17,12 +17,12 @@
 //! BESS P to the largest power keeping the SOC band, PV Q to the inverter circle at
 //! `P = P_av` (see [`devices`](super::devices)). Only the clipped values are used.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::devices::{clamp, BessSpec, DgSpec, PvSpec};
 
 /// Physical set-points, one entry per device in scenario order.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Setpoints {
     pub dg_p_mw: Vec<f64>,
     pub dg_q_mvar: Vec<f64>,

@@ -69,6 +69,35 @@ pub struct DayMetrics {
     pub pf_failures: u32,
 }
 
+/// Means over several days (the validation days of a scenario).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DaysSummary {
+    pub days: usize,
+    /// Mean daily cost, k.
+    pub mean_cost_k: f64,
+    pub mean_vvr: f64,
+    pub max_vvr: f64,
+    pub mean_bvr: f64,
+    /// Bus-steps outside the band, summed over the days.
+    pub voltage_violations: u64,
+    pub pf_failures: u64,
+}
+
+impl DaysSummary {
+    pub fn of(days: &[DayMetrics]) -> DaysSummary {
+        let n = days.len().max(1) as f64;
+        DaysSummary {
+            days: days.len(),
+            mean_cost_k: days.iter().map(|d| d.cost_k).sum::<f64>() / n,
+            mean_vvr: days.iter().map(|d| d.vvr_mean).sum::<f64>() / n,
+            max_vvr: days.iter().map(|d| d.vvr_mean).fold(0.0, f64::max),
+            mean_bvr: days.iter().map(|d| d.bvr_mean).sum::<f64>() / n,
+            voltage_violations: days.iter().map(|d| u64::from(d.voltage_violations)).sum(),
+            pf_failures: days.iter().map(|d| u64::from(d.pf_failures)).sum(),
+        }
+    }
+}
+
 /// The safety figures of one converged step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct StepSafety {

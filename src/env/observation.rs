@@ -17,12 +17,63 @@
 //! | `time_of_day` | 1 | t / T (0 at 00:00; 1 after the last step) |
 //! | `price_buy` | 1 | ρ_buy at step t / max of the day's ρ_buy |
 //!
+//! With [`ObservationSet::Tariff`] (rl2's default) eight entries follow, all from the
+//! day's published tariff, never from future loads or PV:
+//!
+//! | entry | value |
+//! | --- | --- |
+//! | `time_sin`, `time_cos` | sin and cos of 2π t/T (00:00 and 23:45 are neighbours) |
+//! | `price_buy_in_1h`, `_2h`, `_4h`, `_8h` | ρ_buy at step t + 4, 8, 16, 32 / max ρ_buy (0 after the day's end) |
+//! | `price_buy_max_ahead` | max of ρ_buy over steps t … T−1 / max ρ_buy (the dearest price still to come) |
+//! | `peak_steps_ahead` | steps t … T−1 at that dearest price, / T |
+//!
+//! [`ObservationSet::Paper`] stops after `price_buy` (eq. 21 plus time and price; the
+//! observation of rl2 before version 0.2, which `--preset paper` keeps).
+//!
 //! Before the first step, "applied at t−1" means the initial state (DG at `p_initial_mw`,
 //! everything else at 0) and V comes from a power flow of the step-0 loads in that state.
 //! After the last step the loads and price of the last step are repeated.
 //! A zero factor (no loads, zero rating) is replaced by 1 so that nothing divides by 0.
 
+use serde::{Deserialize, Serialize};
+
 use super::scenario::Scenario;
+
+/// Which entries the observation has (see the module doc).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObservationSet {
+    /// eq. (21) plus the time of day and the current buy price.
+    Paper,
+    /// `Paper` plus the tariff ahead and a periodic clock.
+    #[default]
+    Tariff,
+}
+
+impl ObservationSet {
+    pub const ALL: [ObservationSet; 2] = [ObservationSet::Paper, ObservationSet::Tariff];
+
+    /// The name used in files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            ObservationSet::Paper => "paper",
+            ObservationSet::Tariff => "tariff",
+        }
+    }
+}
+
+/// Steps ahead of the `price_buy_in_*` entries (1, 2, 4 and 8 hours at 15 min).
+const PRICE_LEAD_STEPS: [usize; 4] = [4, 8, 16, 32];
+const TARIFF_NAMES: [&str; 8] = [
+    "time_sin",
+    "time_cos",
+    "price_buy_in_1h",
+    "price_buy_in_2h",
+    "price_buy_in_4h",
+    "price_buy_in_8h",
+    "price_buy_max_ahead",
+    "peak_steps_ahead",
+];
 
 fn nonzero(x: f64) -> f64 {
     if x > 0.0 && x.is_finite() {
@@ -35,6 +86,7 @@ fn nonzero(x: f64) -> f64 {
 /// Where each quantity sits in the observation, and its normalisation factor.
 #[derive(Clone, Debug)]
 pub(crate) struct ObservationLayout {
+    set: ObservationSet,
     n_bus: usize,
     p_scale_mw: f64,
     q_scale_mvar: f64,
@@ -58,15 +110,19 @@ pub(crate) struct ObsInputs<'a> {
     pub pv_q_mvar: &'a [f64],
     pub bess_p_mw: &'a [f64],
     pub soc_frac: &'a [f64],
-    pub time_frac: f64,
-    pub buy_per_kwh: f64,
+    /// Index of the next step and the day's length T.
+    pub step: usize,
+    pub steps: usize,
+    /// The day's buy price per step (the current one is `buy_prices[step]`, clamped).
+    pub buy_prices: &'a [f64],
 }
 
 impl ObservationLayout {
-    pub fn new(s: &Scenario) -> ObservationLayout {
+    pub fn new(s: &Scenario, set: ObservationSet) -> ObservationLayout {
         let buses = &s.network.buses;
         let dev = &s.devices;
         ObservationLayout {
+            set,
             n_bus: buses.len(),
             p_scale_mw: nonzero(buses.iter().map(|b| b.pd_mw.abs()).fold(0.0, f64::max)),
             q_scale_mvar: nonzero(buses.iter().map(|b| b.qd_mvar.abs()).fold(0.0, f64::max)),
@@ -94,9 +150,13 @@ impl ObservationLayout {
             + 2 * self.pv_scale.len()
             + 2 * self.bess_scale.len()
             + 2
+            + match self.set {
+                ObservationSet::Paper => 0,
+                ObservationSet::Tariff => TARIFF_NAMES.len(),
+            }
     }
 
-    pub fn names(s: &Scenario) -> Vec<String> {
+    pub fn names(s: &Scenario, set: ObservationSet) -> Vec<String> {
         let mut names = Vec::new();
         for prefix in ["p_load", "q_load", "vm"] {
             names.extend(
@@ -133,6 +193,9 @@ impl ObservationLayout {
         }
         names.push("time_of_day".into());
         names.push("price_buy".into());
+        if set == ObservationSet::Tariff {
+            names.extend(TARIFF_NAMES.iter().map(|n| n.to_string()));
+        }
         names
     }
 
@@ -170,7 +233,23 @@ impl ObservationLayout {
             .zip(&self.bess_scale)
             .for_each(|(p, s)| put(p / s));
         x.soc_frac.iter().for_each(|&s| put(s));
-        put(x.time_frac);
-        put(x.buy_per_kwh / self.price_scale);
+        let steps = x.steps.max(1);
+        let price_at = |t: usize| x.buy_prices.get(t).copied().unwrap_or(0.0);
+        let now = x.step.min(x.buy_prices.len().saturating_sub(1));
+        put(x.step as f64 / steps as f64);
+        put(price_at(now) / self.price_scale);
+        if self.set == ObservationSet::Tariff {
+            let angle = std::f64::consts::TAU * x.step as f64 / steps as f64;
+            put(angle.sin());
+            put(angle.cos());
+            for lead in PRICE_LEAD_STEPS {
+                put(price_at(x.step + lead) / self.price_scale);
+            }
+            let ahead = x.buy_prices.get(x.step..).unwrap_or(&[]);
+            let max_ahead = ahead.iter().copied().fold(0.0, f64::max);
+            put(max_ahead / self.price_scale);
+            let at_max = ahead.iter().filter(|&&p| p >= max_ahead && p > 0.0).count();
+            put(at_max as f64 / steps as f64);
+        }
     }
 }

@@ -24,8 +24,11 @@ use super::days::Day;
 use super::devices::clamp;
 use super::error::EnvError;
 use super::mapping::{inverse_affine, Setpoints};
-use super::metrics::DayMetrics;
+use super::metrics::{DayMetrics, DaysSummary};
+use super::safety::NoPenalty;
+use super::scenario::Scenario;
 use super::trace::TraceRow;
+use std::sync::Arc;
 
 /// A policy chooses the next action from the environment's current state.
 pub trait Policy {
@@ -168,6 +171,39 @@ pub fn run_day(
         rows.push(TraceRow::from_step(env.last_result(), env.scenario()));
     }
     Ok((env.day_metrics(), rows))
+}
+
+/// The idle and rule policies on a day and over the scenario's validation days: the
+/// yardsticks a learned policy's figures are read against.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Yardsticks {
+    pub idle: DayMetrics,
+    pub rule: DayMetrics,
+    pub idle_validation: DaysSummary,
+    pub rule_validation: DaysSummary,
+}
+
+impl Yardsticks {
+    /// Runs both policies on `day` and on every validation day (noise-free).
+    pub fn compute(scenario: Arc<Scenario>, day: Day) -> Result<Yardsticks, EnvError> {
+        let mut env = AdnEnv::new(Arc::clone(&scenario), Arc::new(NoPenalty))?;
+        let mut on = |policy: &mut dyn Policy| -> Result<(DayMetrics, DaysSummary), EnvError> {
+            let (at_day, _) = run_day(&mut env, policy, day)?;
+            let mut days = Vec::new();
+            for d in scenario.validation_days() {
+                days.push(run_day(&mut env, policy, *d)?.0);
+            }
+            Ok((at_day, DaysSummary::of(&days)))
+        };
+        let (idle, idle_validation) = on(&mut IdlePolicy)?;
+        let (rule, rule_validation) = on(&mut RulePolicy::new())?;
+        Ok(Yardsticks {
+            idle,
+            rule,
+            idle_validation,
+            rule_validation,
+        })
+    }
 }
 
 #[cfg(test)]

@@ -22,6 +22,9 @@ pub struct SeedRun {
     pub episode_cost_k: Vec<f64>,
     pub episode_vvr: Vec<f64>,
     pub episode_reward: Vec<f64>,
+    /// `(episode, test-day cost k)` of the deterministic policy at every evaluation
+    /// episode of the training (`TrainConfig::evaluate_every`).
+    pub evaluation_test_cost_k: Vec<(f64, f64)>,
     pub test: DayMetrics,
     pub validation_cost_k: Vec<f64>,
     pub validation_vvr: Vec<f64>,
@@ -169,8 +172,8 @@ fn run_one(
         progress: false,
         ..TrainConfig::default()
     };
-    let mut env = AdnEnv::new(scenario.clone(), penalty)?;
-    let outcome = sac::adn::train(&mut env, &crate::sac::SacConfig::default(), &train_cfg)?;
+    let mut env = AdnEnv::with_observation(scenario.clone(), penalty, cfg.preset.observation)?;
+    let outcome = sac::adn::train(&mut env, &cfg.preset, &train_cfg)?;
     let train_seconds = started.elapsed().as_secs_f64();
     let test = sac::adn::test_day(&outcome.agent, &mut env, scenario.test_day());
     let mut validation_cost_k = Vec::new();
@@ -195,6 +198,14 @@ fn run_one(
     Ok(SeedRun {
         seed,
         episode_cost_k: column("cost_k"),
+        evaluation_test_cost_k: outcome
+            .log
+            .iter()
+            .filter_map(|e| {
+                let c = e.summary.iter().find(|(k, _)| k == "test_cost_k")?;
+                Some((e.episode as f64, c.1))
+            })
+            .collect(),
         episode_vvr: column("vvr"),
         episode_reward: outcome.log.iter().map(|e| e.reward).collect(),
         test,

@@ -37,6 +37,8 @@ pub struct ReproduceConfig {
     pub misocp_time_limit_s: f64,
     pub command: String,
     pub progress: bool,
+    /// The training preset of every seed run (and of the RL2 run when reproduce starts it).
+    pub preset: crate::sac::Preset,
 }
 
 /// Everything `reproduce` measured, as written to `results.json`.
@@ -45,6 +47,8 @@ pub struct ReproduceOutcome {
     pub rl2_version: String,
     pub scenario: String,
     pub command: String,
+    /// The training preset of every seed run.
+    pub preset: crate::sac::Preset,
     pub run_dir: String,
     pub seeds: Vec<u64>,
     pub episodes: usize,
@@ -115,8 +119,8 @@ pub fn reproduce(cfg: &ReproduceConfig) -> Result<ReproduceOutcome, RefineError>
     rows.push(fixed_row(&sys, "idle policy", &idle));
     rows.push(fixed_row(&sys, "rule policy", &rule));
     let title = format!(
-        "Table III — test results on {} ({}), typical day {}",
-        sys, scenario.name, day
+        "Table III — test results on {} ({}), typical day {}, training preset `{}`",
+        sys, scenario.name, day, cfg.preset.name
     );
     write_atomic(
         &cfg.out_dir.join("table3.md"),
@@ -126,12 +130,17 @@ pub fn reproduce(cfg: &ReproduceConfig) -> Result<ReproduceOutcome, RefineError>
         &cfg.out_dir.join("table3.csv"),
         report::csv(&rows, &cfg.command).as_bytes(),
     )?;
-    write_figures(cfg, &sys, &designs, &rounds, &limits)?;
+    let mut references = vec![(format!("rule policy {:.2} k", rule.cost_k), rule.cost_k)];
+    if let Some(c) = misocp.as_ref().and_then(misocp_cost_k) {
+        references.insert(0, (format!("MISOCP {c:.2} k"), c));
+    }
+    write_figures(cfg, &sys, &designs, &rounds, &limits, &references)?;
 
     let outcome = ReproduceOutcome {
         rl2_version: crate::VERSION.to_string(),
         scenario: scenario.name.clone(),
         command: cfg.command.clone(),
+        preset: cfg.preset.clone(),
         run_dir: cfg.run_dir.display().to_string(),
         seeds,
         episodes: cfg.episodes,
@@ -190,10 +199,17 @@ fn misocp_row(
     }
 }
 
+/// The AC cost of an optimal MISOCP result, if it is one.
+fn misocp_cost_k(m: &serde_json::Value) -> Option<f64> {
+    let optimal = m.get("optimal").and_then(serde_json::Value::as_bool) == Some(true);
+    m.get("ac_cost_k")
+        .and_then(serde_json::Value::as_f64)
+        .filter(|_| optimal)
+}
+
 fn misocp_table_row(sys: &str, m: &serde_json::Value) -> TableRow {
     let num = |k: &str| m.get(k).and_then(serde_json::Value::as_f64);
-    let optimal = m.get("optimal").and_then(serde_json::Value::as_bool) == Some(true);
-    match num("ac_cost_k").filter(|_| optimal) {
+    match misocp_cost_k(m) {
         Some(ac) => TableRow {
             system: sys.into(),
             design: "MISOCP".into(),
@@ -226,6 +242,7 @@ fn write_figures(
     designs: &[DesignRuns],
     rounds: &[RoundRecord],
     limits: &crate::penalty::Limits,
+    references: &[(String, f64)],
 ) -> Result<(), RefineError> {
     let smooth = (cfg.episodes / 25).max(1);
     let series = |f: fn(&SeedRun) -> &Vec<f64>| -> Vec<(String, Vec<Vec<f64>>)> {
@@ -253,9 +270,25 @@ fn write_figures(
         &series(|s| &s.episode_vvr),
         smooth,
     );
+    let evaluation: Vec<report::SeedEvaluations> = designs
+        .iter()
+        .map(|d| {
+            let seeds = d.seeds.iter().map(|s| s.evaluation_test_cost_k.clone());
+            (d.name.clone(), seeds.collect())
+        })
+        .collect();
+    let test_cost = report::evaluation_chart(
+        &format!(
+            "Training on {sys}: test-day cost of the deterministic policy ({})",
+            cfg.preset.name
+        ),
+        "test-day operating cost (k)",
+        &evaluation,
+        references,
+    );
     write_atomic(
         &cfg.out_dir.join("training.svg"),
-        report::render(&[cost, vvr]).as_bytes(),
+        report::render(&[test_cost, cost, vvr]).as_bytes(),
     )?;
 
     let vcost = report::training_chart(

@@ -220,6 +220,26 @@ fn bad_json(answer: &str, open: usize, e: &serde_json::Error) -> PenaltyError {
     }
 }
 
+/// The default voltage penalty `β_V C_V(v)`: quadratic outside `[v_min, v_max]`.
+pub const DEFAULT_VOLTAGE_FORMULA: &str = "1000*(max(0, v_min - v)^2 + max(0, v - v_max)^2)";
+/// The default branch penalty `β_brch C_brch(s)`: quadratic above `s_max`.
+pub const DEFAULT_BRANCH_FORMULA: &str = "max(0, s - s_max)^2";
+
+/// The default L2 design (zero inside the limits, quadratic outside). It passes
+/// `penalty::verify` on any usable limits (a unit test checks it on the defaults).
+pub fn default_design() -> PenaltyDesign {
+    PenaltyDesign {
+        voltage_penalty: PenaltySpec {
+            formula: DEFAULT_VOLTAGE_FORMULA.into(),
+            rationale: "rl2 default: zero inside [v_min, v_max], quadratic in the violation".into(),
+        },
+        branch_penalty: PenaltySpec {
+            formula: DEFAULT_BRANCH_FORMULA.into(),
+            rationale: "rl2 default: zero up to s_max, quadratic in the overload".into(),
+        },
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -311,5 +331,28 @@ mod tests {
             PenaltyError::BadJson { line, .. } => assert_eq!(line, 2),
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn default_design_passes_verification() {
+        for limits in [
+            crate::penalty::Limits::new(0.95, 1.05, 5.0),
+            crate::penalty::Limits::new(0.9, 1.1, 1.0),
+            crate::penalty::Limits::new(0.97, 1.03, 20.0),
+        ] {
+            let r = crate::penalty::verify(&default_design(), &limits);
+            assert!(r.passed, "{r}");
+        }
+    }
+
+    #[test]
+    fn default_design_values() {
+        let limits = crate::penalty::Limits::new(0.95, 1.05, 5.0);
+        let c = crate::penalty::CompiledDesign::compile(&default_design(), &limits).unwrap();
+        assert_eq!(c.voltage.eval(1.0), 0.0);
+        assert!((c.voltage.eval(0.93) - 1000.0 * 0.02f64.powi(2)).abs() < 1e-9);
+        assert!((c.voltage.eval(1.06) - 1000.0 * 0.01f64.powi(2)).abs() < 1e-9);
+        assert_eq!(c.branch.eval(4.0), 0.0);
+        assert!((c.branch.eval(6.5) - 2.25).abs() < 1e-12);
     }
 }

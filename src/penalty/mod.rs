@@ -70,7 +70,10 @@ mod verify;
 
 use serde::{Deserialize, Serialize};
 
-pub use design::{extract_design, PenaltyDesign, PenaltySpec};
+pub use design::{
+    default_design, extract_design, PenaltyDesign, PenaltySpec, DEFAULT_BRANCH_FORMULA,
+    DEFAULT_VOLTAGE_FORMULA,
+};
 pub use error::{FormulaError, FormulaErrorKind, PenaltyError, Span};
 pub use parser::parse;
 pub use program::{Program, LANES, MAX_STACK};

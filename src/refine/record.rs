@@ -24,6 +24,8 @@ pub struct RunRecord {
     pub designer: String,
     pub request: String,
     pub prompts: String,
+    /// The training preset (`sac::Preset`; runs before presets hold a bare `SacConfig`,
+    /// which ran with the paper's reward and observation).
     pub sac: serde_json::Value,
 }
 

@@ -7,11 +7,11 @@ use std::time::Instant;
 use crate::env::{AdnEnv, DayMetrics, SafetyPenalty, Scenario};
 use crate::llm::{self, Designer, DialogueLine, Label, Message, PromptSet, Role, RoundFeedback};
 use crate::penalty::CompiledDesign;
-use crate::sac::{self, SacConfig, TrainConfig};
+use crate::sac::{self, Preset, TrainConfig};
 
 use super::persist::{read_json, write_atomic, write_json, RunDir};
 use super::record::{RoundRecord, RunRecord, TestRecord, ValidationSummary};
-use super::summary::{best_round, summary_markdown, summary_table};
+use super::summary::{best_round, summary_markdown};
 use super::RefineError;
 
 /// Everything a run needs; `run.json` records it.
@@ -30,7 +30,8 @@ pub struct RunConfig {
     /// Answers per round until one passes self-verification.
     pub max_design_attempts: usize,
     pub prompts_dir: Option<PathBuf>,
-    pub sac: SacConfig,
+    /// SAC hyperparameters, reward shaping and observation of every round's training.
+    pub preset: Preset,
     /// Checkpoint the agent every this many episodes (0: only at the end).
     pub checkpoint_every: usize,
     pub command: Vec<String>,
@@ -146,8 +147,8 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
             progress: cfg.progress,
             ..TrainConfig::default()
         };
-        let mut env = AdnEnv::new(scenario.clone(), penalty)?;
-        let outcome = sac::adn::train(&mut env, &cfg.sac, &train_cfg)?;
+        let mut env = AdnEnv::with_observation(scenario.clone(), penalty, cfg.preset.observation)?;
+        let outcome = sac::adn::train(&mut env, &cfg.preset, &train_cfg)?;
         let train_seconds = started.elapsed().as_secs_f64();
 
         let test = sac::adn::test_day(&outcome.agent, &mut env, scenario.test_day());
@@ -224,10 +225,8 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
             return Err(RefineError::Stopped { after_round: k });
         }
     }
+    // The round table is the command's result: the caller prints it (once, on stdout).
     write_summary(&dir, &scenario, designer.label().as_str(), &rounds, &limits)?;
-    if cfg.progress {
-        eprint!("{}", summary_table(&rounds));
-    }
     Ok(RunOutcome {
         dir: cfg.out_dir.clone(),
         best_round: best_round(&rounds).map(|r| r.round),
@@ -259,7 +258,7 @@ fn run_record(cfg: &RunConfig, scenario: &Scenario, designer: &dyn Designer) -> 
             .prompts_dir
             .as_ref()
             .map_or("built-in".to_string(), |d| d.display().to_string()),
-        sac: serde_json::to_value(&cfg.sac).unwrap_or(serde_json::Value::Null),
+        sac: serde_json::to_value(&cfg.preset).unwrap_or(serde_json::Value::Null),
     }
 }
 

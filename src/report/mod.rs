@@ -10,6 +10,9 @@ pub mod stats;
 pub mod svg;
 pub mod table;
 
-pub use figures::{penalty_evolution_chart, training_chart, PenaltyCurve};
+pub use figures::{
+    dispatch_charts, evaluation_chart, penalty_evolution_chart, training_chart, DispatchDay,
+    PenaltyCurve, SeedEvaluations,
+};
 pub use svg::{render, Chart, Series};
 pub use table::{csv, markdown, TableRow};

@@ -6,14 +6,27 @@ use std::path::Path;
 
 use rand::rngs::StdRng;
 
-use crate::env::{AdnEnv, Day, DayChoice, DayMetrics};
+use std::sync::Arc;
 
-use super::{Environment, SacAgent, SacConfig, SacError, StepOutcome, TrainConfig, TrainOutcome};
+use crate::env::{
+    AdnEnv, Day, DayChoice, DayMetrics, DaysSummary, ObservationSet, SafetyPenalty, Scenario,
+    TraceRow,
+};
+
+use super::reward_shaping::storage_potential_k;
+use super::{
+    Environment, Preset, RewardShaping, SacAgent, SacError, StepOutcome, TrainConfig, TrainOutcome,
+};
 
 /// `AdnEnv` seen by the learner: training episodes are random training days with the
-/// scenario's load noise; the reward is the final reward r' of eq. (24).
+/// scenario's load noise; the reward is the final reward r' of eq. (24), transformed by
+/// the [`RewardShaping`] (identity for the paper's preset). `evaluate` runs the test day.
 pub struct AdnTask<'a> {
     env: &'a mut AdnEnv,
+    shaping: RewardShaping,
+    gamma: f64,
+    /// φ of the state before the next step (0 unless `storage_potential`).
+    potential_k: f64,
     action: Vec<f64>,
     voltage_penalty_sum: f64,
     branch_penalty_sum: f64,
@@ -21,13 +34,31 @@ pub struct AdnTask<'a> {
 }
 
 impl<'a> AdnTask<'a> {
+    /// The task with the paper's plain reward r'.
     pub fn new(env: &'a mut AdnEnv) -> Self {
+        Self::with_shaping(env, RewardShaping::default(), 0.99)
+    }
+
+    /// The task with a shaped learning reward; `gamma` is the learner's discount (the
+    /// potential term is `γ φ' − φ`).
+    pub fn with_shaping(env: &'a mut AdnEnv, shaping: RewardShaping, gamma: f64) -> Self {
         AdnTask {
             action: vec![0.0; env.action_dim()],
             env,
+            shaping,
+            gamma,
+            potential_k: 0.0,
             voltage_penalty_sum: 0.0,
             branch_penalty_sum: 0.0,
             reward_sum: 0.0,
+        }
+    }
+
+    fn potential_now(&self) -> f64 {
+        if self.shaping.storage_potential {
+            storage_potential_k(self.env)
+        } else {
+            0.0
         }
     }
     pub fn env(&self) -> &AdnEnv {
@@ -54,22 +85,34 @@ impl Environment for AdnTask<'_> {
         self.reward_sum = 0.0;
         let o = self.env.reset(DayChoice::Training, rng);
         copy_obs(o, obs);
+        self.potential_k = self.potential_now();
     }
     fn step(&mut self, action: &[f32], next_obs: &mut [f32]) -> StepOutcome {
         for (a, x) in self.action.iter_mut().zip(action) {
             *a = f64::from(*x);
         }
         let r = self.env.step(&self.action);
-        let outcome = StepOutcome {
-            reward: r.final_reward,
-            terminated: r.terminated,
-            truncated: r.truncated,
-        };
+        let sh = &self.shaping;
+        let mut learn = r.final_reward;
+        if sh.exogenous_baseline {
+            learn += r.exogenous_cost_k;
+        }
+        let day_over = sh.day_end_terminal && r.truncated;
+        let (terminated, truncated) = (r.terminated || day_over, r.truncated && !day_over);
         self.voltage_penalty_sum += r.voltage_penalty;
         self.branch_penalty_sum += r.branch_penalty;
         self.reward_sum += r.reward;
         copy_obs(self.env.observation(), next_obs);
-        outcome
+        if sh.storage_potential {
+            let next = self.potential_now();
+            learn += self.gamma * next - self.potential_k;
+            self.potential_k = next;
+        }
+        StepOutcome {
+            reward: self.shaping.scale * learn,
+            terminated,
+            truncated,
+        }
     }
     fn episode_summary(&self) -> Vec<(&'static str, f64)> {
         let m = self.env.day_metrics();
@@ -85,27 +128,77 @@ impl Environment for AdnTask<'_> {
             ("pf_failures", f64::from(m.pf_failures)),
         ]
     }
+    fn evaluate(&mut self, policy: &mut dyn FnMut(&[f32], &mut [f32])) -> Vec<(&'static str, f64)> {
+        let day = self.env.scenario().test_day();
+        let t = run_deterministic(self.env, day, policy);
+        vec![
+            ("test_cost_k", t.metrics.cost_k),
+            ("test_vvr", t.metrics.vvr_mean),
+            (
+                "test_voltage_violations",
+                f64::from(t.metrics.voltage_violations),
+            ),
+        ]
+    }
 }
 
-/// Trains SAC on `env` (its scenario and penalty design, eq. 24).
+/// The environment an agent acts on: the scenario with the observation set whose length
+/// is the agent's (the sets differ in length), so checkpoints of either set load.
+pub fn env_for_agent(
+    scenario: Arc<Scenario>,
+    penalty: Arc<dyn SafetyPenalty>,
+    agent: &SacAgent,
+) -> Result<AdnEnv, SacError> {
+    let set = ObservationSet::ALL
+        .into_iter()
+        .find(|&s| AdnEnv::observation_dim_of(&scenario, s) == agent.obs_dim())
+        .unwrap_or_default();
+    let env = AdnEnv::with_observation(scenario, penalty, set)
+        .map_err(|e| SacError::Mismatch(e.to_string()))?;
+    check_agent(agent, &env)?;
+    Ok(env)
+}
+
+/// `env` for `preset`: an error when its observation set is not the preset's.
+fn check_preset(env: &AdnEnv, preset: &Preset) -> Result<(), SacError> {
+    preset.validate()?;
+    if env.observation_set() != preset.observation {
+        return Err(SacError::Mismatch(format!(
+            "the preset `{}` observes `{}`, the environment `{}` (build it with \
+             AdnEnv::with_observation)",
+            preset.name,
+            preset.observation.name(),
+            env.observation_set().name()
+        )));
+    }
+    Ok(())
+}
+
+/// Trains SAC on `env` (its scenario and penalty design, eq. 24) with `preset`'s
+/// hyperparameters and reward shaping; `env` must have the preset's observation set.
 pub fn train(
     env: &mut AdnEnv,
-    sac: &SacConfig,
+    preset: &Preset,
     cfg: &TrainConfig,
 ) -> Result<TrainOutcome, SacError> {
-    let mut task = AdnTask::new(env);
-    super::train(&mut task, sac, cfg)
+    check_preset(env, preset)?;
+    let mut task = AdnTask::with_shaping(env, preset.reward.clone(), preset.sac.gamma);
+    super::train(&mut task, &preset.sac, cfg)
 }
 
 /// Continues the training run saved in `checkpoint` on `env` up to `cfg.episodes`
 /// (same seed; see [`super::resume`]). `env` must carry the same scenario and penalty
 /// design as the interrupted run for the continuation to be the same.
+/// `preset` must be the one the run started with (its reward shaping is not in the
+/// checkpoint; the SAC hyperparameters are, and those of the checkpoint are used).
 pub fn resume(
     env: &mut AdnEnv,
+    preset: &Preset,
     checkpoint: &Path,
     cfg: &TrainConfig,
 ) -> Result<TrainOutcome, SacError> {
-    let mut task = AdnTask::new(env);
+    check_preset(env, preset)?;
+    let mut task = AdnTask::with_shaping(env, preset.reward.clone(), preset.sac.gamma);
     super::resume(&mut task, checkpoint, cfg)
 }
 
@@ -122,6 +215,8 @@ pub struct DayTest {
     pub voltage_penalty: f64,
     /// Σ_t Σ_ij β_brch C_brch(S_ij) / |E|.
     pub branch_penalty: f64,
+    /// Every step of the day (the columns of `rl2 simulate --csv`).
+    pub trace: Vec<TraceRow>,
 }
 
 /// `Ok` when `agent` acts on `env`'s observations and actions.
@@ -145,6 +240,17 @@ pub fn check_agent(agent: &SacAgent, env: &AdnEnv) -> Result<(), SacError> {
 /// reward sums (an episode that ends early on a power-flow failure counts as such).
 pub fn test_day_detail(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> Result<DayTest, SacError> {
     check_agent(agent, env)?;
+    Ok(run_deterministic(env, day, &mut |o, a| {
+        agent.act_deterministic(o, a)
+    }))
+}
+
+/// `policy` (observation → action in [−1, 1]) through `day`, noise-free.
+fn run_deterministic(
+    env: &mut AdnEnv,
+    day: Day,
+    policy: &mut dyn FnMut(&[f32], &mut [f32]),
+) -> DayTest {
     // A named day draws no noise: the generator is only there to satisfy `reset`.
     let mut rng = <StdRng as rand::SeedableRng>::seed_from_u64(0);
     let mut obs = vec![0f32; env.observation_dim()];
@@ -153,12 +259,15 @@ pub fn test_day_detail(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> Result<D
     let (mut final_reward, mut reward, mut voltage_penalty, mut branch_penalty) =
         (0.0, 0.0, 0.0, 0.0);
     copy_obs(env.reset(DayChoice::Named(day), &mut rng), &mut obs);
+    let mut trace = Vec::with_capacity(env.scenario().steps);
     loop {
-        agent.act_deterministic(&obs, &mut act32);
+        policy(&obs, &mut act32);
         for (a, x) in act.iter_mut().zip(&act32) {
             *a = f64::from(*x);
         }
-        let r = env.step(&act);
+        env.step(&act);
+        let r = env.last_result();
+        trace.push(TraceRow::from_step(r, env.scenario()));
         final_reward += r.final_reward;
         reward += r.reward;
         voltage_penalty += r.voltage_penalty;
@@ -169,13 +278,14 @@ pub fn test_day_detail(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> Result<D
             break;
         }
     }
-    Ok(DayTest {
+    DayTest {
         metrics: env.day_metrics(),
         final_reward,
         reward,
         voltage_penalty,
         branch_penalty,
-    })
+        trace,
+    }
 }
 
 /// Runs the deterministic policy (tanh of the mean) through `day` and returns the day's
@@ -188,5 +298,92 @@ pub fn test_day(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> DayMetrics {
     match test_day_detail(agent, env, day) {
         Ok(t) => t.metrics,
         Err(e) => panic!("test_day: {e}"),
+    }
+}
+
+/// The deterministic policy on every validation day of `env`'s scenario.
+pub fn validation_summary(agent: &SacAgent, env: &mut AdnEnv) -> Result<DaysSummary, SacError> {
+    check_agent(agent, env)?;
+    let days = env.scenario().validation_days().to_vec();
+    let metrics: Vec<DayMetrics> = days
+        .into_iter()
+        .map(|d| run_deterministic(env, d, &mut |o, a| agent.act_deterministic(o, a)).metrics)
+        .collect();
+    Ok(DaysSummary::of(&metrics))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::NoPenalty;
+    use rand::SeedableRng;
+
+    fn scenario() -> Arc<Scenario> {
+        Arc::new(Scenario::load(Path::new("cases/ieee33")).unwrap())
+    }
+
+    /// The shaped reward is `scale · (r' + b + γ φ' − φ)` step by step, and the day's
+    /// last step is terminal; checked against a second, plain environment on the same
+    /// training day and actions.
+    #[test]
+    fn shaped_reward_is_the_documented_sum() {
+        let s = scenario();
+        let shaping = RewardShaping {
+            scale: 3.0,
+            exogenous_baseline: true,
+            storage_potential: true,
+            day_end_terminal: true,
+        };
+        let gamma = 0.9;
+        let mut env = AdnEnv::new(s.clone(), Arc::new(NoPenalty)).unwrap();
+        let mut plain = AdnEnv::new(s.clone(), Arc::new(NoPenalty)).unwrap();
+        let mut task = AdnTask::with_shaping(&mut env, shaping, gamma);
+        let mut obs = vec![0f32; task.observation_dim()];
+        task.reset(&mut StdRng::seed_from_u64(5), &mut obs);
+        plain.reset(DayChoice::Training, &mut StdRng::seed_from_u64(5));
+        let mut next = obs.clone();
+        let (mut shaped_sum, mut potential_sum) = (0.0, 0.0);
+        for t in 0..s.steps {
+            // Charge in the first half of the day, discharge after: SOC moves both ways.
+            let bess = if t < 48 { -1.0 } else { 1.0 };
+            let action = [0.3f32, -0.2, 0.0, 0.1, bess, bess, 0.2, -0.4];
+            let phi = storage_potential_k(&plain);
+            let r = plain.step(&action.map(f64::from)).clone();
+            let phi_next = storage_potential_k(&plain);
+            let out = task.step(&action, &mut next);
+            let want = 3.0 * (r.final_reward + r.exogenous_cost_k + gamma * phi_next - phi);
+            assert!(
+                (out.reward - want).abs() < 1e-9,
+                "step {t}: {} vs {want}",
+                out.reward
+            );
+            assert_eq!(out.terminated, t + 1 == s.steps);
+            assert!(!out.truncated);
+            shaped_sum += out.reward;
+            potential_sum += gamma * phi_next - phi;
+        }
+        assert_eq!(storage_potential_k(&plain), 0.0);
+        assert!(
+            potential_sum.abs() > 0.1,
+            "the potential term did something"
+        );
+        assert!(shaped_sum.is_finite());
+    }
+
+    #[test]
+    fn identity_shaping_is_the_papers_reward() {
+        let s = scenario();
+        let mut env = AdnEnv::new(s.clone(), Arc::new(NoPenalty)).unwrap();
+        let mut plain = AdnEnv::new(s.clone(), Arc::new(NoPenalty)).unwrap();
+        let mut task = AdnTask::new(&mut env);
+        let mut obs = vec![0f32; task.observation_dim()];
+        task.reset(&mut StdRng::seed_from_u64(1), &mut obs);
+        plain.reset(DayChoice::Training, &mut StdRng::seed_from_u64(1));
+        for t in 0..s.steps {
+            let out = task.step(&[0.5; 8], &mut obs);
+            let r = plain.step(&[0.5; 8]);
+            assert_eq!(out.reward, r.final_reward);
+            assert_eq!((out.terminated, out.truncated), (false, t + 1 == s.steps));
+        }
     }
 }

@@ -41,7 +41,9 @@ pub mod adn;
 mod agent;
 mod checkpoint;
 mod critic;
+mod preset;
 mod replay;
+pub mod reward_shaping;
 mod train;
 mod update;
 
@@ -56,7 +58,9 @@ use crate::nn::{AdamConfig, NnError};
 pub use actor::{squashed_gaussian, Actor};
 pub use agent::SacAgent;
 pub use critic::Critic;
+pub use preset::Preset;
 pub use replay::{Batch, ReplayBuffer};
+pub use reward_shaping::RewardShaping;
 pub use train::{resume, train, EpisodeLog, TrainConfig, TrainOutcome, CHECKPOINT_FILE, LOG_FILE};
 pub use update::UpdateStats;
 
@@ -85,6 +89,15 @@ pub trait Environment {
     /// Extra columns of the per-episode log and progress bar (cost, VVR, …), read at
     /// the end of each episode.
     fn episode_summary(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
+    /// Scores of a policy (`policy(obs, action)`), logged every
+    /// `TrainConfig::evaluate_every` episodes: for the ADN, the deterministic policy on
+    /// the test day. May use the environment freely; the next episode resets it.
+    fn evaluate(
+        &mut self,
+        _policy: &mut dyn FnMut(&[f32], &mut [f32]),
+    ) -> Vec<(&'static str, f64)> {
         Vec::new()
     }
 }

@@ -47,6 +47,9 @@ pub struct TrainConfig {
     /// Stop this session after this many episodes (a checkpoint is written), leaving the
     /// rest of the run to [`resume`]; `None` runs to `episodes`.
     pub stop_after: Option<usize>,
+    /// Run [`Environment::evaluate`] after every this many episodes and after the last
+    /// (0 = never); its scores join that episode's log line.
+    pub evaluate_every: usize,
 }
 
 impl Default for TrainConfig {
@@ -59,6 +62,7 @@ impl Default for TrainConfig {
             progress: false,
             max_episode_steps: 100_000,
             stop_after: None,
+            evaluate_every: 10,
         }
     }
 }
@@ -307,16 +311,23 @@ fn run<E: Environment>(
         st.episodes_done += 1;
         st.wall_s = wall0 + started.elapsed().as_secs_f64();
         let mean = |s: f64, n: u32| (n > 0).then(|| s / n as f64);
+        let mut summary: Vec<(String, f64)> = env
+            .episode_summary()
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect();
+        let every = cfg.evaluate_every;
+        if every > 0 && (st.episodes_done % every == 0 || st.episodes_done == cfg.episodes) {
+            let agent = &st.agent;
+            let scores = env.evaluate(&mut |o, a| agent.act_deterministic(o, a));
+            summary.extend(scores.into_iter().map(|(k, v)| (k.to_string(), v)));
+        }
         let entry = super::EpisodeLog {
             episode: st.episodes_done,
             steps,
             reward,
             terminated,
-            summary: env
-                .episode_summary()
-                .into_iter()
-                .map(|(k, v)| (k.to_string(), v))
-                .collect(),
+            summary,
             critic_loss: mean(critic_sum, n_critic),
             actor_loss: mean(actor_sum, n_actor),
             alpha: st.agent.alpha(),

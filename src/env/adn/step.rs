@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use crate::grid::{GridError, Start};
 
-use super::super::cost::{step_cost, StepCost};
+use super::super::cost::{grid_cost_k, step_cost, StepCost};
 use super::super::mapping::{DeviceState, Setpoints};
 use super::AdnEnv;
 
@@ -21,6 +21,11 @@ pub struct StepResult {
     pub cost: StepCost,
     /// r = −cost_k (eq. 23).
     pub reward: f64,
+    /// What buying the step's net load (Σ P_L − Σ P_av,PV, losses left out) at the
+    /// step's price would cost with every device idle, k. No action changes it: the
+    /// loads, the PV and the tariff are exogenous, so a learner may subtract it from
+    /// the cost (an input-driven baseline) without changing which policy is best.
+    pub exogenous_cost_k: f64,
     /// Σ_i β_V C_V(V_i) / |N|, as subtracted in eq. (24).
     pub voltage_penalty: f64,
     /// Σ_ij β_brch C_brch(S_ij) / |E| over in-service branches.
@@ -100,8 +105,10 @@ impl AdnEnv {
             .copied()
             .unwrap_or(0.0);
         let solved = self.pf.solve(Start::Warm);
+        let net_load_mw = self.pd_mw.iter().sum::<f64>() - self.pv_avail_mw.iter().sum::<f64>();
         let r = &mut self.result;
         r.step = t;
+        r.exogenous_cost_k = grid_cost_k(net_load_mw, buy, sell, dt_h);
         match solved {
             Ok(conv) => {
                 r.pf_failed = false;

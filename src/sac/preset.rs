@@ -1,0 +1,199 @@
+//! Training presets for the energy-management task: the SAC hyperparameters, the reward
+//! shaping and the observation set, as one value recorded in every result file.
+//!
+//! - [`Preset::paper`] is the paper's Table II exactly, on the plain reward r' (eq. 24)
+//!   and the observation of eq. (21) plus time and price. `rl2 reproduce --preset paper`
+//!   shows it as the paper's method.
+//! - [`Preset::rl2`] (the default) is the best configuration of the policy-quality study
+//!   (`results/study/`); its choices and their measured effect are listed on the
+//!   function.
+//!
+//! A preset file (`rl2 train --preset FILE`) overlays a named base:
+//! `{"base": "rl2", "name": "my-variant", "sac": {"gamma": 0.95}, "reward": {"scale": 10}}`;
+//! every field left out keeps the base's value.
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::ObservationSet;
+
+use super::{RewardShaping, SacConfig, SacError};
+
+/// What a training of the ADN task is configured with (see the module doc).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Preset {
+    pub name: String,
+    pub sac: SacConfig,
+    #[serde(default)]
+    pub reward: RewardShaping,
+    #[serde(default = "paper_observation")]
+    pub observation: ObservationSet,
+}
+
+fn paper_observation() -> ObservationSet {
+    ObservationSet::Paper
+}
+
+impl Default for Preset {
+    fn default() -> Self {
+        Preset::rl2()
+    }
+}
+
+impl Preset {
+    /// The names [`Preset::named`] knows.
+    pub const NAMES: [&'static str; 2] = ["rl2", "paper"];
+
+    /// Table II, plain r', the paper's observation.
+    pub fn paper() -> Preset {
+        Preset {
+            name: "paper".into(),
+            sac: SacConfig::default(),
+            reward: RewardShaping::default(),
+            observation: ObservationSet::Paper,
+        }
+    }
+
+    /// rl2's default: the study's best configuration (results/study/README.md).
+    ///
+    /// Against `paper` it changes:
+    /// - the reward: the exogenous cost baseline, the storage potential and a terminal
+    ///   day end (see [`RewardShaping`]);
+    /// - the observation: the tariff ahead ([`ObservationSet::Tariff`]);
+    /// - α = 4e-4 instead of 0.04 (with rewards in k per step, Table II's α outweighs
+    ///   the saving of a full-power DG in the dearest hours by several times, so the
+    ///   policy hedges mid-range where its entropy is largest);
+    /// - a constant learning rate of 1e-3 (the decay to 1e-4 froze the policy before
+    ///   the critic had resolved the battery's timing).
+    pub fn rl2() -> Preset {
+        Preset {
+            name: "rl2".into(),
+            sac: SacConfig {
+                alpha: 4e-4,
+                lr_end: 1e-3,
+                ..SacConfig::default()
+            },
+            reward: RewardShaping {
+                scale: 1.0,
+                exogenous_baseline: true,
+                storage_potential: true,
+                day_end_terminal: true,
+            },
+            observation: ObservationSet::Tariff,
+        }
+    }
+
+    /// A built-in preset by name.
+    pub fn named(name: &str) -> Option<Preset> {
+        match name {
+            "rl2" | "default" => Some(Preset::rl2()),
+            "paper" => Some(Preset::paper()),
+            _ => None,
+        }
+    }
+
+    /// A preset file: an overlay on `"base"` (default `rl2`); `origin` names the file in
+    /// errors.
+    pub fn from_overlay_json(text: &str, origin: &str) -> Result<Preset, SacError> {
+        let bad = |m: String| SacError::Config(format!("{origin}: {m}"));
+        let overlay: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| bad(format!("not valid JSON: {e}")))?;
+        let serde_json::Value::Object(mut fields) = overlay else {
+            return Err(bad("a preset file is a JSON object".into()));
+        };
+        let base_name = match fields.remove("base") {
+            None => "rl2".to_string(),
+            Some(serde_json::Value::String(s)) => s,
+            Some(other) => return Err(bad(format!("field `base`: expected a name, got {other}"))),
+        };
+        let base = Preset::named(&base_name).ok_or_else(|| {
+            bad(format!(
+                "field `base`: unknown preset `{base_name}` (known: {})",
+                Preset::NAMES.join(", ")
+            ))
+        })?;
+        let mut merged = serde_json::to_value(&base).map_err(|e| bad(e.to_string()))?;
+        merge(&mut merged, serde_json::Value::Object(fields));
+        let preset: Preset = serde_json::from_value(merged).map_err(|e| bad(e.to_string()))?;
+        preset.validate().map_err(|e| bad(e.to_string()))?;
+        Ok(preset)
+    }
+
+    pub fn validate(&self) -> Result<(), SacError> {
+        self.sac.validate()?;
+        self.reward.validate()
+    }
+}
+
+/// `patch` into `target`: objects merge key by key, anything else replaces.
+fn merge(target: &mut serde_json::Value, patch: serde_json::Value) {
+    match (target, patch) {
+        (serde_json::Value::Object(t), serde_json::Value::Object(p)) => {
+            for (k, v) in p {
+                match t.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        t.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, v) => *slot = v,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_preset_is_table_ii() {
+        let p = Preset::paper();
+        let s = &p.sac;
+        assert_eq!(
+            (s.hidden_layers, s.hidden_units, s.batch_size),
+            (3, 256, 256)
+        );
+        assert_eq!((s.gamma, s.tau, s.alpha), (0.99, 5e-3, 0.04));
+        assert_eq!((s.lr_start, s.lr_end), (1e-3, 1e-4));
+        assert_eq!((s.updates_per_step, s.policy_update_every), (1, 2));
+        assert_eq!(s.replay_capacity, 10_000);
+        assert!(p.reward.is_identity());
+        assert_eq!(p.observation, ObservationSet::Paper);
+    }
+
+    #[test]
+    fn overlay_keeps_the_base_and_changes_the_named_fields() {
+        let p = Preset::from_overlay_json(
+            r#"{"base": "paper", "name": "g95", "sac": {"gamma": 0.95}, "reward": {"scale": 10}}"#,
+            "v.json",
+        )
+        .unwrap();
+        assert_eq!(p.name, "g95");
+        assert_eq!(p.sac.gamma, 0.95);
+        assert_eq!(p.sac.alpha, 0.04);
+        assert_eq!(p.reward.scale, 10.0);
+        assert!(!p.reward.exogenous_baseline);
+        assert_eq!(p.observation, ObservationSet::Paper);
+        let d = Preset::from_overlay_json("{}", "d.json").unwrap();
+        assert_eq!(d, Preset::rl2());
+    }
+
+    #[test]
+    fn overlay_errors_name_the_file_and_field() {
+        for (text, want) in [
+            (r#"{"base": "nope"}"#, "unknown preset `nope`"),
+            (r#"{"sac": {"gama": 0.9}}"#, "gama"),
+            (r#"{"reward": {"scale": -1}}"#, "RewardShaping.scale"),
+            (r#"{"sac": {"gamma": 2}}"#, "SacConfig.gamma"),
+            (r#"{"observation": "all"}"#, "unknown variant"),
+            ("[1]", "JSON object"),
+            ("{", "not valid JSON"),
+        ] {
+            let e = Preset::from_overlay_json(text, "p.json")
+                .unwrap_err()
+                .to_string();
+            assert!(e.starts_with("p.json: ") && e.contains(want), "{text}: {e}");
+        }
+    }
+}
