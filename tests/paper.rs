@@ -152,8 +152,27 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     let training = fs::read_to_string(out.join("training.svg")).unwrap();
     assert_well_formed_xml(&training);
     let names = series_names(&training);
-    // Two panels (cost, VVR), one series per design in each.
-    assert_eq!(names.len(), 6, "{names:?}");
+    // Three panels: the deterministic policy's test-day cost at the evaluation episodes
+    // (here only the last, episode 2) with the rule policy's line (and the MISOCP's when
+    // the solver found the optimum, which 2 s do not), then cost and VVR per episode;
+    // one series per design in each.
+    assert_eq!(names.len(), 10, "{names:?}");
+    assert!(names[3].starts_with("rule policy 19.18 k"), "{names:?}");
+    assert!(training.contains("test-day cost of the deterministic policy (rl2)"));
+    let results: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(results["preset"]["name"], "rl2");
+    let evaluations = &results["designs"][0]["seeds"][0]["evaluation_test_cost_k"];
+    assert_eq!(
+        evaluations.as_array().map(Vec::len),
+        Some(1),
+        "{evaluations}"
+    );
+    assert_eq!(evaluations[0][0], 2.0);
+    assert_eq!(
+        evaluations[0][1], results["designs"][0]["seeds"][0]["test"]["cost_k"],
+        "the last evaluation is the final test"
+    );
     assert!(
         names.iter().any(|n| n.starts_with("Init.")) && names.iter().any(|n| n.starts_with("Fin."))
     );

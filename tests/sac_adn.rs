@@ -1,18 +1,23 @@
 //! SAC on the ieee33 energy-management environment (`rl2::sac::adn`): a short training
-//! with the fixed L2 penalty design beats the two policies that need no learning on the
-//! test day, and a resumed training continues exactly like an uninterrupted one.
+//! with the fixed L2 penalty design and the default `rl2` preset comes within 10 % of the
+//! hand-written rule policy on the test day, and a resumed training continues exactly
+//! like an uninterrupted one.
 //!
-//! The CI budget: the learning test uses a smaller network than the paper's (2 × 64
-//! units, batch 128; Table II's 3 × 256 / batch 256 is the 500-episode run of
-//! `rl2 train`) so that 40 episodes (3,840 steps, 3,340 updates) fit in well under a
-//! minute of the dev profile. Figures got here (seed 1, 2016-02-04):
-//! idle 26.124 k (246 voltage-violation bus-steps), constant 0 24.454 k (0),
-//! SAC 21.715 k (0). Seeds 2–4 gave 21.89, 21.45 and 21.52 k, all with 0 violations.
+//! The CI budget: the learning test uses a smaller network than the preset's (2 × 64
+//! units, batch 128, 500 warm-up steps; 3 × 256 / batch 256 is the 500-episode run of
+//! `rl2 train`) so that 80 episodes (7,680 steps) fit in well under a minute of the dev
+//! profile. Figures got with exactly this configuration (`rl2 train --preset` with that
+//! overlay, 2016-02-04; rule policy 19.18 k, constant 0 24.45 k, idle 26.12 k):
+//! seed 1 19.42 k (0 violations), seed 2 20.66 k (1), seed 3 19.09 k (2); at 40
+//! episodes 20.79 (21 violations), 21.93 (2), 19.91 (2). No CI-sized budget beats the
+//! rule on every seed (seed 3 does), so the test asks for less than 1.10 × the rule's
+//! cost (21.10 k) and 3 k below constant 0: an untrained network acts near constant 0,
+//! and the paper's preset reached only 21.7 k at 40 episodes of this size.
 
 use std::path::Path;
 use std::sync::Arc;
 
-use rl2::env::{run_day, AdnEnv, ConstantPolicy, IdlePolicy, Scenario};
+use rl2::env::{run_day, AdnEnv, ConstantPolicy, IdlePolicy, RulePolicy, Scenario};
 use rl2::penalty::{default_design, CompiledDesign};
 use rl2::sac::{self, EpisodeLog, Preset, SacConfig, TrainConfig, CHECKPOINT_FILE};
 
@@ -25,11 +30,12 @@ fn l2_env() -> AdnEnv {
 }
 
 #[test]
-fn short_training_beats_idle_and_constant_zero_on_the_test_day() {
+fn short_training_comes_within_ten_percent_of_the_rule_policy() {
     let mut env = l2_env();
     let day = env.scenario().day("2016-02-04").unwrap();
     let (idle, _) = run_day(&mut env, &mut IdlePolicy, day).unwrap();
     let (zero, _) = run_day(&mut env, &mut ConstantPolicy(0.0), day).unwrap();
+    let (rule, _) = run_day(&mut env, &mut RulePolicy::new(), day).unwrap();
 
     let base = Preset::rl2();
     let sac = Preset {
@@ -43,14 +49,14 @@ fn short_training_beats_idle_and_constant_zero_on_the_test_day() {
         ..base
     };
     let cfg = TrainConfig {
-        episodes: 40,
+        episodes: 80,
         seed: 1,
         checkpoint_every: 0,
         out_dir: None,
         ..TrainConfig::default()
     };
     let out = sac::adn::train(&mut env, &sac, &cfg).unwrap();
-    assert_eq!(out.log.len(), 40);
+    assert_eq!(out.log.len(), 80);
     let t = sac::adn::test_day_detail(&out.agent, &mut env, day).unwrap();
     let m = &t.metrics;
     eprintln!(
@@ -74,12 +80,18 @@ fn short_training_beats_idle_and_constant_zero_on_the_test_day() {
         idle.cost_k
     );
     // An untrained network already acts near 0 (about constant 0's cost): ask for a
-    // clear margin, so that passing needs learning.
+    // clear margin, so that passing needs learning (see the module doc for the figures).
     assert!(
-        m.cost_k < zero.cost_k - 1.0,
-        "SAC {} k is not 1 k below constant 0's {} k",
+        m.cost_k < zero.cost_k - 3.0,
+        "SAC {} k is not 3 k below constant 0's {} k",
         m.cost_k,
         zero.cost_k
+    );
+    assert!(
+        m.cost_k < 1.10 * rule.cost_k,
+        "SAC {} k is not within 10 % of the rule policy's {} k",
+        m.cost_k,
+        rule.cost_k
     );
     assert!(
         m.voltage_violations <= 10,
