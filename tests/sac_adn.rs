@@ -29,6 +29,15 @@ fn l2_env() -> AdnEnv {
     AdnEnv::new(scenario, Arc::new(penalty)).expect("the environment builds")
 }
 
+/// The default preset with smaller networks (CI-sized) via `change`.
+fn rl2_with(change: impl FnOnce(SacConfig) -> SacConfig) -> Preset {
+    let base = Preset::rl2();
+    Preset {
+        sac: change(base.sac.clone()),
+        ..base
+    }
+}
+
 #[test]
 fn short_training_comes_within_ten_percent_of_the_rule_policy() {
     let mut env = l2_env();
@@ -37,17 +46,13 @@ fn short_training_comes_within_ten_percent_of_the_rule_policy() {
     let (zero, _) = run_day(&mut env, &mut ConstantPolicy(0.0), day).unwrap();
     let (rule, _) = run_day(&mut env, &mut RulePolicy::new(), day).unwrap();
 
-    let base = Preset::rl2();
-    let sac = Preset {
-        sac: SacConfig {
-            hidden_layers: 2,
-            hidden_units: 64,
-            batch_size: 128,
-            warmup_steps: 500,
-            ..base.sac.clone()
-        },
-        ..base
-    };
+    let sac = rl2_with(|s| SacConfig {
+        hidden_layers: 2,
+        hidden_units: 64,
+        batch_size: 128,
+        warmup_steps: 500,
+        ..s
+    });
     let cfg = TrainConfig {
         episodes: 80,
         seed: 1,
@@ -117,18 +122,14 @@ fn without_wall(log: &[EpisodeLog]) -> Vec<EpisodeLog> {
 fn resume_on_the_adn_env_continues_like_an_uninterrupted_run() {
     // Small networks: the property does not depend on their size, and it runs in seconds.
     // The rl2 preset: its reward shaping (not in the checkpoint) must be carried over too.
-    let base = Preset::rl2();
-    let sac = Preset {
-        sac: SacConfig {
-            hidden_layers: 2,
-            hidden_units: 32,
-            batch_size: 32,
-            replay_capacity: 1000,
-            warmup_steps: 150,
-            ..base.sac.clone()
-        },
-        ..base
-    };
+    let sac = rl2_with(|s| SacConfig {
+        hidden_layers: 2,
+        hidden_units: 32,
+        batch_size: 32,
+        replay_capacity: 1000,
+        warmup_steps: 150,
+        ..s
+    });
     let tmp = tempfile::tempdir().unwrap();
     let whole_dir = tmp.path().join("whole");
     let cut_dir = tmp.path().join("cut");

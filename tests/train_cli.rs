@@ -416,6 +416,14 @@ fn test_finds_the_design_of_an_rl2_run_round() {
     assert_eq!(v["penalty"], s(&design));
 }
 
+/// `rl2 test` of the policy in `out` with a dispatch figure and a MISOCP schedule file.
+fn figure_args<'a>(out: &'a Path, fig: &'a Path, misocp: &'a Path) -> Vec<&'a str> {
+    let (out, fig, misocp) = (s(out), s(fig), s(misocp));
+    vec![
+        "test", "--case", CASE, "--policy", out, "--figure", fig, "--misocp", misocp,
+    ]
+}
+
 /// `rl2 test --csv` writes the policy's per-step trace with the columns of
 /// `rl2 simulate --csv`, its cost adds up to the summary's, and `--figure` draws the
 /// dispatch beside the rule policy (and a MISOCP schedule given as a result file).
@@ -510,17 +518,7 @@ fn test_writes_the_trace_and_the_dispatch_figure_with_yardsticks() {
         serde_json::json!({"day": "2016-02-04", "schedule": {"setpoints": setpoints}}).to_string(),
     )
     .unwrap();
-    ok(&[
-        "test",
-        "--case",
-        CASE,
-        "--policy",
-        s(&out),
-        "--figure",
-        s(&fig),
-        "--misocp",
-        s(&schedule),
-    ]);
+    ok(&figure_args(&out, &fig, &schedule));
     let svg = std::fs::read_to_string(&fig).unwrap();
     assert!(
         svg.contains("data-name=\"MISOCP #2\""),
@@ -534,17 +532,7 @@ fn test_writes_the_trace_and_the_dispatch_figure_with_yardsticks() {
         r#"{"day": "2016-02-04", "schedule": {"setpoints": 3}}"#,
     )
     .unwrap();
-    let err = fails(&[
-        "test",
-        "--case",
-        CASE,
-        "--policy",
-        s(&out),
-        "--figure",
-        s(&fig),
-        "--misocp",
-        s(&bad),
-    ]);
+    let err = fails(&figure_args(&out, &fig, &bad));
     assert!(
         err.contains("bad.result.json") && err.contains("schedule.setpoints"),
         "{err}"
@@ -583,29 +571,14 @@ fn presets_by_name_and_file() {
     assert_eq!(rec["preset"]["name"], "g95");
 
     std::fs::write(&file, r#"{"reward": {"scael": 2}}"#).unwrap();
-    let err = fails(&[
-        "train",
-        "--case",
-        CASE,
-        "--episodes",
-        "2",
-        "--out",
-        s(&tmp.path().join("x")),
-        "--preset",
-        s(&file),
-    ]);
+    let train_with = |preset: &str| {
+        let out = tmp.path().join("never");
+        let args = ["train", "--case", CASE, "--episodes", "2", "--out", s(&out)];
+        fails(&[&args[..], &["--preset", preset]].concat())
+    };
+    let err = train_with(s(&file));
     assert!(err.contains("g95.json") && err.contains("scael"), "{err}");
-    let err = fails(&[
-        "train",
-        "--case",
-        CASE,
-        "--episodes",
-        "2",
-        "--out",
-        s(&tmp.path().join("y")),
-        "--preset",
-        "fastest",
-    ]);
+    let err = train_with("fastest");
     assert!(
         err.contains("fastest") && err.contains("rl2, paper"),
         "{err}"

@@ -404,21 +404,32 @@ pub(crate) fn print_yardsticks(test: &DayMetrics, validation: &DaysSummary, y: &
         "  yardsticks          {:>14} {:>10} {:>10}   (cost k · VVR; validation: mean of {} days)",
         "agent", "rule", "idle", validation.days
     );
-    println!(
-        "    test day cost     {:>14.2} {:>10.2} {:>10.2}",
-        test.cost_k, y.rule.cost_k, y.idle.cost_k
+    let row = |label: &str, v: [f64; 3], digits: usize| {
+        println!(
+            "    {label:<17} {:>14.digits$} {:>10.digits$} {:>10.digits$}",
+            v[0], v[1], v[2]
+        );
+    };
+    row(
+        "test day cost",
+        [test.cost_k, y.rule.cost_k, y.idle.cost_k],
+        2,
     );
-    println!(
-        "    test day VVR      {:>14.5} {:>10.5} {:>10.5}",
-        test.vvr_mean, y.rule.vvr_mean, y.idle.vvr_mean
+    row(
+        "test day VVR",
+        [test.vvr_mean, y.rule.vvr_mean, y.idle.vvr_mean],
+        5,
     );
-    println!(
-        "    validation cost   {:>14.2} {:>10.2} {:>10.2}",
-        validation.mean_cost_k, y.rule_validation.mean_cost_k, y.idle_validation.mean_cost_k
+    let (rv, iv) = (&y.rule_validation, &y.idle_validation);
+    row(
+        "validation cost",
+        [validation.mean_cost_k, rv.mean_cost_k, iv.mean_cost_k],
+        2,
     );
-    println!(
-        "    validation VVR    {:>14.5} {:>10.5} {:>10.5}",
-        validation.mean_vvr, y.rule_validation.mean_vvr, y.idle_validation.mean_vvr
+    row(
+        "validation VVR",
+        [validation.mean_vvr, rv.mean_vvr, iv.mean_vvr],
+        5,
     );
 }
 

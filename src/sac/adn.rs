@@ -3,10 +3,9 @@
 //! and the deterministic test on a named day.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use rand::rngs::StdRng;
-
-use std::sync::Arc;
 
 use crate::env::{
     AdnEnv, Day, DayChoice, DayMetrics, DaysSummary, ObservationSet, SafetyPenalty, Scenario,

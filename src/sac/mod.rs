@@ -35,6 +35,16 @@
 //!
 //! One update, in paper order ([`SacAgent::update`]): targets `y` → both critic steps →
 //! (every second update) actor step and α step → soft target update.
+//!
+//! # Presets and the learning reward
+//!
+//! On the energy-management task a training is configured by a [`Preset`]: the
+//! hyperparameters above, the [`RewardShaping`] of the learner's reward and the
+//! observation set. `Preset::paper()` is Table II on the plain r' of eq. (24);
+//! `Preset::rl2()`, the default, is the configuration the policy-quality study found best
+//! (`results/study/README.md`); its choices and their measured effect are documented on
+//! [`Preset::rl2`]. The shaping changes only what the learner is rewarded with (never
+//! the ranking of policies); every test and table reports the physical cost.
 
 mod actor;
 pub mod adn;

@@ -56,21 +56,33 @@ impl Preset {
 
     /// rl2's default: the study's best configuration (results/study/README.md).
     ///
-    /// Against `paper` it changes:
-    /// - the reward: the exogenous cost baseline, the storage potential and a terminal
-    ///   day end (see [`RewardShaping`]);
-    /// - the observation: the tariff ahead ([`ObservationSet::Tariff`]);
-    /// - α = 4e-4 instead of 0.04 (with rewards in k per step, Table II's α outweighs
-    ///   the saving of a full-power DG in the dearest hours by several times, so the
-    ///   policy hedges mid-range where its entropy is largest);
-    /// - a constant learning rate of 1e-3 (the decay to 1e-4 froze the policy before
-    ///   the critic had resolved the battery's timing).
+    /// Against `paper` it changes, each with its measured effect (ieee33 test-day cost,
+    /// 150 episodes, mean of seeds 1–2; `paper` 23.17 k, the rule policy 19.18 k):
+    /// - α = 4e-4 instead of 0.04 and a constant learning rate of 1e-3 instead of the
+    ///   decay to 1e-4: 22.25 k. With rewards in k per step, Table II's α outweighs the
+    ///   saving of a full-power DG in the dearest hours several times over, so the
+    ///   policy hedges mid-range, where its entropy is largest;
+    /// - on top of that, each alone: the day end terminal 21.81 k, the exogenous-cost
+    ///   baseline 21.85 k, the storage potential 21.10 k, the tariff-ahead observation
+    ///   ([`ObservationSet::Tariff`]) 21.85 k; all four together 19.78 k (see
+    ///   [`RewardShaping`]): the levers compound;
+    /// - 5,000 random warm-up steps (about 52 days) instead of 1,000: 18.72 k, and
+    ///   ± 0.03 k over the two seeds instead of ± 0.95 k. Our reading: a replay buffer
+    ///   that starts with half its capacity of random set-points shows the critic the
+    ///   bounds of every device (a full DG at the peak, a full battery at dusk), which
+    ///   the policy's own exploration rarely reaches; it also saves 4,000 updates.
+    ///
+    /// What did not help there: γ 0.95, 0.9 or 0.8 (20.23, 19.99, 19.80 k), α 0.004
+    /// (19.35 k, but validation VVR 1.1e-3), a learning rate of 3e-4 (19.68 k, with
+    /// violations), 3 × 128 units with 3 updates per step (19.86 k, 30–40 violation
+    /// bus-steps), and combining the warm-up with γ 0.8 (19.75 k).
     pub fn rl2() -> Preset {
         Preset {
             name: "rl2".into(),
             sac: SacConfig {
                 alpha: 4e-4,
                 lr_end: 1e-3,
+                warmup_steps: 5000,
                 ..SacConfig::default()
             },
             reward: RewardShaping {
