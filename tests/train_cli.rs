@@ -120,6 +120,9 @@ fn train_writes_its_files_and_test_prints_the_simulate_keys() {
     assert_eq!(lines.len(), 2);
     assert_eq!(lines[1]["episode"], 2);
     assert!(lines[0]["cost_k"].as_f64().unwrap() > 0.0);
+    // The deterministic policy's test day is logged every 10 episodes and after the last.
+    assert!(lines[0].get("test_cost_k").is_none());
+    let evaluated = lines[1]["test_cost_k"].as_f64().unwrap();
 
     let rec: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("train.json")).unwrap()).unwrap();
@@ -134,6 +137,7 @@ fn train_writes_its_files_and_test_prints_the_simulate_keys() {
     assert!(rec["converged_reward"].as_f64().unwrap() < 0.0);
     assert_eq!(rec["test"]["day"], "2016-02-04");
     assert_eq!(rec["test"]["steps"], 96);
+    assert_eq!(rec["test"]["cost_k"].as_f64().unwrap(), evaluated);
 
     // `--policy` takes the directory or the checkpoint itself.
     for policy in [out.clone(), out.join("checkpoint.rl2")] {
