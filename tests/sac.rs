@@ -420,3 +420,32 @@ fn a_warmed_up_update_and_inference_allocate_nothing() {
         "allocations in warmed-up updates"
     );
 }
+
+/// A warm-up longer than the run stops at `warmup_max_fraction` of its episodes: with
+/// a cap of a half, the second half of 4 episodes updates (20 steps each); with no cap
+/// (the paper preset's 1.0) nothing does.
+#[test]
+fn the_warm_up_ends_at_its_fraction_of_the_run() {
+    let run = |fraction: f64| {
+        let sac = SacConfig {
+            warmup_steps: 1_000_000,
+            warmup_max_fraction: fraction,
+            ..tiny_sac()
+        };
+        let cfg = TrainConfig {
+            episodes: 4,
+            out_dir: None,
+            ..TrainConfig::default()
+        };
+        train(&mut PointMass::new(), &sac, &cfg).unwrap()
+    };
+    assert_eq!(run(1.0).agent.updates(), 0);
+    // Updates start once the buffer holds a batch: every step of episodes 3 and 4.
+    assert_eq!(run(0.5).agent.updates(), 2 * PointMass::STEPS as u64);
+    let bad = SacConfig {
+        warmup_max_fraction: 0.0,
+        ..tiny_sac()
+    };
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(e.contains("warmup_max_fraction"), "{e}");
+}

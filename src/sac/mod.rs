@@ -146,6 +146,10 @@ pub struct SacConfig {
     /// Environment steps with uniformly random actions and no updates at the start
     /// (not in the paper; 1000 ≈ ten 96-step days fills a tenth of the buffer).
     pub warmup_steps: usize,
+    /// The warm-up ends after this fraction of the run's episodes at the latest (1 = no
+    /// cap, the paper preset). Keeps a long warm-up from eating a short run: 5,000 steps
+    /// are a tenth of a 500-episode run but all of `rl2 run --quick`'s 40 episodes.
+    pub warmup_max_fraction: f64,
     /// Bounds of log σ (the usual SAC choice; not in the paper).
     pub log_std_min: f64,
     pub log_std_max: f64,
@@ -174,6 +178,7 @@ impl Default for SacConfig {
             updates_per_step: 1,
             policy_update_every: 2,
             warmup_steps: 1000,
+            warmup_max_fraction: 1.0,
             log_std_min: -5.0,
             log_std_max: 2.0,
             adam: AdamConfig::default(),
@@ -210,6 +215,9 @@ impl SacConfig {
         }
         if self.updates_per_step == 0 || self.policy_update_every == 0 {
             return bad("updates_per_step/policy_update_every", "must be at least 1");
+        }
+        if !(self.warmup_max_fraction > 0.0 && self.warmup_max_fraction <= 1.0) {
+            return bad("warmup_max_fraction", "must be in (0, 1]");
         }
         if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less) {
             return bad("log_std_min", "must be below log_std_max");

@@ -71,6 +71,9 @@ impl Preset {
     ///   that starts with half its capacity of random set-points shows the critic the
     ///   bounds of every device (a full DG at the peak, a full battery at dusk), which
     ///   the policy's own exploration rarely reaches; it also saves 4,000 updates.
+    ///   The warm-up ends after a quarter of the run's episodes at the latest
+    ///   (`warmup_max_fraction`), which a 500-episode run never reaches (it ends at
+    ///   episode 53) but which leaves `rl2 run --quick`'s 40 episodes 30 to learn in.
     ///
     /// What did not help there: γ 0.95, 0.9 or 0.8 (20.23, 19.99, 19.80 k), α 0.004
     /// (19.35 k, but validation VVR 1.1e-3), a learning rate of 3e-4 (19.68 k, with
@@ -83,6 +86,7 @@ impl Preset {
                 alpha: 4e-4,
                 lr_end: 1e-3,
                 warmup_steps: 5000,
+                warmup_max_fraction: 0.25,
                 ..SacConfig::default()
             },
             reward: RewardShaping {

@@ -261,6 +261,8 @@ fn run<E: Environment>(
     let (mut obs, mut next_obs, mut action) = (vec![0.0f32; o], vec![0.0f32; o], vec![0.0f32; a]);
     let mut batch = Batch::default();
     let mut saved_at = None;
+    // Episodes from this index on never warm up (see `SacConfig::warmup_max_fraction`).
+    let warmup_episode_cap = (sac.warmup_max_fraction * cfg.episodes as f64).ceil() as usize;
     while st.episodes_done < end {
         let e = st.episodes_done;
         let mut rng = stream_rng(st.seed, e as u64);
@@ -270,7 +272,8 @@ fn run<E: Environment>(
         let (mut reward, mut steps) = (0.0, 0usize);
         let (mut critic_sum, mut actor_sum, mut n_critic, mut n_actor) = (0.0, 0.0, 0u32, 0u32);
         let terminated = loop {
-            if st.total_steps < sac.warmup_steps as u64 {
+            let warming = e < warmup_episode_cap;
+            if warming && st.total_steps < sac.warmup_steps as u64 {
                 action
                     .iter_mut()
                     .for_each(|x| *x = rng.random_range(-1.0..=1.0));
@@ -291,7 +294,8 @@ fn run<E: Environment>(
             reward += out.reward;
             st.replay
                 .push(&obs, &action, out.reward, &next_obs, out.terminated);
-            if st.total_steps > sac.warmup_steps as u64 && st.replay.len() >= sac.batch_size {
+            let warmed = !warming || st.total_steps > sac.warmup_steps as u64;
+            if warmed && st.replay.len() >= sac.batch_size {
                 for _ in 0..sac.updates_per_step {
                     st.replay.sample(&mut rng, sac.batch_size, &mut batch);
                     let s = st.agent.update(&batch, &mut rng, lr);
