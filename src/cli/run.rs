@@ -179,11 +179,11 @@ fn config_from_args(args: &Args) -> Result<(RunConfig, Option<String>), CliError
 /// A resumed run takes its settings from its own run.json, not from today's flags.
 fn config_from_run(args: &Args, dir: &Path) -> Result<(RunConfig, Option<String>), CliError> {
     let rec: RunRecord = read_json(&dir.join("run.json"))?;
-    let preset = match serde_json::from_value::<Preset>(rec.sac.clone()) {
+    let preset = match serde_json::from_value::<Preset>(rec.preset.clone()) {
         Ok(p) => p,
         Err(_) => Preset {
-            sac: serde_json::from_value::<SacConfig>(rec.sac.clone()).map_err(|e| {
-                CliError::Usage(format!("{}/run.json: field `sac`: {e}", dir.display()))
+            sac: serde_json::from_value::<SacConfig>(rec.preset.clone()).map_err(|e| {
+                CliError::Usage(format!("{}/run.json: field `preset`: {e}", dir.display()))
             })?,
             ..Preset::paper()
         },

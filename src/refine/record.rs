@@ -24,9 +24,10 @@ pub struct RunRecord {
     pub designer: String,
     pub request: String,
     pub prompts: String,
-    /// The training preset (`sac::Preset`; runs before presets hold a bare `SacConfig`,
-    /// which ran with the paper's reward and observation).
-    pub sac: serde_json::Value,
+    /// The training preset (`sac::Preset`). Runs before presets wrote a bare `SacConfig`
+    /// under `sac`, which ran with the paper's reward and observation.
+    #[serde(alias = "sac")]
+    pub preset: serde_json::Value,
 }
 
 /// The policy's figures over the validation days.

@@ -258,7 +258,7 @@ fn run_record(cfg: &RunConfig, scenario: &Scenario, designer: &dyn Designer) -> 
             .prompts_dir
             .as_ref()
             .map_or("built-in".to_string(), |d| d.display().to_string()),
-        sac: serde_json::to_value(&cfg.preset).unwrap_or(serde_json::Value::Null),
+        preset: serde_json::to_value(&cfg.preset).unwrap_or(serde_json::Value::Null),
     }
 }
 

@@ -129,7 +129,7 @@ impl Environment for AdnTask<'_> {
     }
     fn evaluate(&mut self, policy: &mut dyn FnMut(&[f32], &mut [f32])) -> Vec<(&'static str, f64)> {
         let day = self.env.scenario().test_day();
-        let t = run_deterministic(self.env, day, policy);
+        let t = run_deterministic(self.env, day, false, policy);
         vec![
             ("test_cost_k", t.metrics.cost_k),
             ("test_vvr", t.metrics.vvr_mean),
@@ -214,7 +214,8 @@ pub struct DayTest {
     pub voltage_penalty: f64,
     /// Σ_t Σ_ij β_brch C_brch(S_ij) / |E|.
     pub branch_penalty: f64,
-    /// Every step of the day (the columns of `rl2 simulate --csv`).
+    /// Every step of the day (the columns of `rl2 simulate --csv`); filled by
+    /// [`test_day_detail`].
     pub trace: Vec<TraceRow>,
 }
 
@@ -239,15 +240,17 @@ pub fn check_agent(agent: &SacAgent, env: &AdnEnv) -> Result<(), SacError> {
 /// reward sums (an episode that ends early on a power-flow failure counts as such).
 pub fn test_day_detail(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> Result<DayTest, SacError> {
     check_agent(agent, env)?;
-    Ok(run_deterministic(env, day, &mut |o, a| {
+    Ok(run_deterministic(env, day, true, &mut |o, a| {
         agent.act_deterministic(o, a)
     }))
 }
 
-/// `policy` (observation → action in [−1, 1]) through `day`, noise-free.
+/// `policy` (observation → action in [−1, 1]) through `day`, noise-free; the per-step
+/// trace only with `keep_trace` (the evaluations and validation days need none).
 fn run_deterministic(
     env: &mut AdnEnv,
     day: Day,
+    keep_trace: bool,
     policy: &mut dyn FnMut(&[f32], &mut [f32]),
 ) -> DayTest {
     // A named day draws no noise: the generator is only there to satisfy `reset`.
@@ -258,7 +261,7 @@ fn run_deterministic(
     let (mut final_reward, mut reward, mut voltage_penalty, mut branch_penalty) =
         (0.0, 0.0, 0.0, 0.0);
     copy_obs(env.reset(DayChoice::Named(day), &mut rng), &mut obs);
-    let mut trace = Vec::with_capacity(env.scenario().steps);
+    let mut trace = Vec::with_capacity(if keep_trace { env.scenario().steps } else { 0 });
     loop {
         policy(&obs, &mut act32);
         for (a, x) in act.iter_mut().zip(&act32) {
@@ -266,7 +269,9 @@ fn run_deterministic(
         }
         env.step(&act);
         let r = env.last_result();
-        trace.push(TraceRow::from_step(r, env.scenario()));
+        if keep_trace {
+            trace.push(TraceRow::from_step(r, env.scenario()));
+        }
         final_reward += r.final_reward;
         reward += r.reward;
         voltage_penalty += r.voltage_penalty;
@@ -294,10 +299,10 @@ fn run_deterministic(
 /// If the agent was built for other observation or action sizes than `env`'s (use
 /// [`check_agent`] or [`test_day_detail`] on agents read from files).
 pub fn test_day(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> DayMetrics {
-    match test_day_detail(agent, env, day) {
-        Ok(t) => t.metrics,
-        Err(e) => panic!("test_day: {e}"),
+    if let Err(e) = check_agent(agent, env) {
+        panic!("test_day: {e}");
     }
+    run_deterministic(env, day, false, &mut |o, a| agent.act_deterministic(o, a)).metrics
 }
 
 /// The deterministic policy on every validation day of `env`'s scenario.
@@ -306,7 +311,9 @@ pub fn validation_summary(agent: &SacAgent, env: &mut AdnEnv) -> Result<DaysSumm
     let days = env.scenario().validation_days().to_vec();
     let metrics: Vec<DayMetrics> = days
         .into_iter()
-        .map(|d| run_deterministic(env, d, &mut |o, a| agent.act_deterministic(o, a)).metrics)
+        .map(|d| {
+            run_deterministic(env, d, false, &mut |o, a| agent.act_deterministic(o, a)).metrics
+        })
         .collect();
     Ok(DaysSummary::of(&metrics))
 }
