@@ -62,7 +62,7 @@ fn short_training_comes_within_ten_percent_of_the_rule_policy() {
     };
     let out = sac::adn::train(&mut env, &sac, &cfg).unwrap();
     assert_eq!(out.log.len(), 80);
-    let t = sac::adn::test_day_detail(&out.agent, &mut env, day).unwrap();
+    let t = sac::adn::test_day_detail(&out.agent, &mut env, day, None).unwrap();
     let m = &t.metrics;
     eprintln!(
         "test day {day}: idle {:.3} k ({} V viol.), constant 0 {:.3} k ({}), SAC {:.3} k ({} V, {} branch viol., VVR {:.2e}); converged reward {:.3}",

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use super::CliError;
 use crate::env::{
     run_day, write_trace_csv, AdnEnv, ConstantPolicy, DayMetrics, IdlePolicy, NoPenalty, Policy,
-    RulePolicy, Scenario, TraceRow,
+    RulePolicy, Scenario, Shield, ShieldConfig, ShieldedPolicy, TraceRow,
 };
 
 #[derive(Debug, clap::Args)]
@@ -30,6 +30,10 @@ pub struct Args {
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Run the policy behind the AC power-flow safety shield; the summary adds what the
+    /// shield did (interventions, unsafe steps, the cost it added).
+    #[arg(long)]
+    pub shield: bool,
 }
 
 /// A policy from its command-line name.
@@ -54,14 +58,34 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         None => scenario.test_day(),
     };
     let mut env = AdnEnv::new(Arc::clone(&scenario), Arc::new(NoPenalty))?;
-    let (m, rows) = run_day(&mut env, policy.as_mut(), day)?;
+    let (m, rows, shield) = if args.shield {
+        let shield = Shield::new(Arc::clone(&scenario), ShieldConfig::default())?;
+        let mut shielded = ShieldedPolicy::new(policy, shield);
+        let (m, rows) = run_day(&mut env, &mut shielded, day)?;
+        (m, rows, Some(shielded.summary()))
+    } else {
+        let (m, rows) = run_day(&mut env, policy.as_mut(), day)?;
+        (m, rows, None)
+    };
     if let Some(path) = &args.csv {
         write_trace_file(path, &scenario, &rows)?;
     }
+    let label = format!(
+        "{}{}",
+        args.policy,
+        if args.shield { "+shield" } else { "" }
+    );
     if args.json {
-        println!("{}", summary_json(&scenario, &args.policy, &m)?);
+        let mut v = summary_json(&scenario, &label, &m)?;
+        if let (Some(obj), Some(s)) = (v.as_object_mut(), &shield) {
+            obj.insert("shield".into(), serde_json::to_value(s)?);
+        }
+        println!("{v}");
     } else {
-        print_summary(&scenario, &args.policy, &m);
+        print_summary(&scenario, &label, &m);
+        if let Some(s) = &shield {
+            super::train::print_shield("day", s);
+        }
     }
     Ok(())
 }

@@ -12,11 +12,11 @@ use std::sync::Arc;
 
 use super::simulate::{print_summary, summary_json, write_trace_file};
 use super::train::{
-    default_design, fail, flat, print_yardsticks, read_design_file, verified_penalty, DESIGN_FILE,
-    RECORD_FILE,
+    default_design, fail, flat, print_shield, print_yardsticks, read_design_file, verified_penalty,
+    DESIGN_FILE, RECORD_FILE,
 };
 use super::CliError;
-use crate::env::{Scenario, Yardsticks};
+use crate::env::{Scenario, Shield, ShieldConfig, Yardsticks};
 use crate::penalty::PenaltyDesign;
 use crate::sac::{self, SacAgent, CHECKPOINT_FILE};
 
@@ -53,6 +53,11 @@ pub struct Args {
     /// the figure.
     #[arg(long, value_name = "RESULT_JSON", requires = "figure")]
     pub misocp: Option<PathBuf>,
+    /// Run the policy behind the AC power-flow safety shield (every action checked with
+    /// the step's power flow and corrected when a limit would break); the summary adds
+    /// the shield's interventions, its unsafe steps and the cost it added.
+    #[arg(long)]
+    pub shield: bool,
 }
 
 /// The checkpoint file named by `--policy`.
@@ -107,7 +112,11 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let penalty = verified_penalty(&design, &source, &scenario)?;
     let mut env = sac::adn::env_for_agent(Arc::clone(&scenario), Arc::new(penalty), &agent)
         .map_err(|e| fail(format!("{}: {e}", checkpoint.display())))?;
-    let t = sac::adn::test_day_detail(&agent, &mut env, day).map_err(flat)?;
+    let mut shield = match args.shield {
+        true => Some(Shield::new(Arc::clone(&scenario), ShieldConfig::default())?),
+        false => None,
+    };
+    let t = sac::adn::test_day_detail(&agent, &mut env, day, shield.as_mut()).map_err(flat)?;
     if let Some(path) = &args.csv {
         write_trace_file(path, &scenario, &t.trace)?;
     }
@@ -121,9 +130,14 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         crate::atomic::write_file(path, svg.as_bytes())
             .map_err(|e| fail(format!("cannot write {}: {e}", path.display())))?;
     }
-    let validation = sac::adn::validation_summary(&agent, &mut env).map_err(flat)?;
+    let (validation, validation_shield) =
+        sac::adn::validation_days(&agent, &mut env, shield.as_mut()).map_err(flat)?;
     let yardsticks = Yardsticks::compute(Arc::clone(&scenario), day)?;
-    let policy = format!("sac:{}", checkpoint.display());
+    let policy = format!(
+        "sac:{}{}",
+        checkpoint.display(),
+        if args.shield { "+shield" } else { "" }
+    );
     if args.json {
         let mut v = summary_json(&scenario, &policy, &t.metrics)?;
         if let Some(obj) = v.as_object_mut() {
@@ -135,6 +149,13 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             obj.insert("checkpoint".into(), checkpoint.display().to_string().into());
             obj.insert("validation".into(), serde_json::to_value(&validation)?);
             obj.insert("yardsticks".into(), serde_json::to_value(&yardsticks)?);
+            if shield.is_some() {
+                obj.insert("shield".into(), serde_json::to_value(&t.shield)?);
+                obj.insert(
+                    "validation_shield".into(),
+                    serde_json::to_value(&validation_shield)?,
+                );
+            }
         }
         println!("{v}");
     } else {
@@ -144,6 +165,10 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             t.final_reward, t.reward, t.voltage_penalty, t.branch_penalty
         );
         print_yardsticks(&t.metrics, &validation, &yardsticks);
+        if let (Some(ts), Some(vs)) = (&t.shield, &validation_shield) {
+            print_shield("test day", ts);
+            print_shield("validation days", vs);
+        }
     }
     Ok(())
 }

@@ -24,7 +24,9 @@ use serde::{Deserialize, Serialize};
 use super::simulate::print_summary;
 use super::CliError;
 use crate::atomic::write_file as write_atomic;
-use crate::env::{AdnEnv, DayMetrics, DaysSummary, Scenario, Yardsticks};
+use crate::env::{
+    AdnEnv, DayMetrics, DaysSummary, Scenario, Shield, ShieldConfig, ShieldSummary, Yardsticks,
+};
 pub use crate::penalty::default_design;
 use crate::penalty::{extract_design, verify, CompiledDesign, PenaltyDesign};
 use crate::sac::{self, Preset, SacConfig, TrainConfig, CHECKPOINT_FILE, LOG_FILE};
@@ -74,6 +76,11 @@ pub struct Args {
     /// Random-action steps before the first update [default: 1000, or the --sac file's].
     #[arg(long, conflicts_with = "resume")]
     pub warmup_steps: Option<usize>,
+    /// Safe exploration: every action passes the AC power-flow safety shield before it
+    /// is applied (and stored for learning); the test and validation days run shielded.
+    /// Not with --resume: the recorded setting is used.
+    #[arg(long, conflicts_with = "resume")]
+    pub shield: bool,
     /// No progress bar or progress messages (the final summary is still printed).
     #[arg(long)]
     pub quiet: bool,
@@ -108,6 +115,14 @@ pub struct TrainRecord {
     pub validation: DaysSummary,
     /// The idle and rule policies on the same days.
     pub yardsticks: Yardsticks,
+    /// The safety shield of `--shield` (None: trained and tested unshielded).
+    #[serde(default)]
+    pub shield: Option<ShieldConfig>,
+    /// What the shield did on the test day and over the validation days.
+    #[serde(default)]
+    pub test_shield: Option<ShieldSummary>,
+    #[serde(default)]
+    pub validation_shield: Option<ShieldSummary>,
 }
 
 /// An error whose message already names the file, field and cause: printed as is.
@@ -285,6 +300,22 @@ fn recorded_preset(out: &Path) -> Result<Preset, CliError> {
     }
 }
 
+/// The shield setting recorded in `design.json` of a training being resumed.
+fn recorded_shield(out: &Path) -> Result<Option<ShieldConfig>, CliError> {
+    let path = out.join(DESIGN_FILE);
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(None);
+    };
+    let rec: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| fail(format!("{}: not valid JSON: {e}", path.display())))?;
+    match rec.get("shield") {
+        None | Some(serde_json::Value::Null) => Ok(None),
+        Some(v) => serde_json::from_value(v.clone())
+            .map(Some)
+            .map_err(|e| fail(format!("{}: field `shield`: {e}", path.display()))),
+    }
+}
+
 pub fn run(args: &Args) -> Result<(), CliError> {
     if args.episodes == 0 {
         return Err(CliError::Usage("--episodes must be at least 1".into()));
@@ -309,10 +340,16 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     }
     let (design, source, seed) = choose_design(args, &scenario)?;
     let penalty = verified_penalty(&design, &source, &scenario)?;
-    let preset = if args.resume {
-        recorded_preset(&args.out)?
+    let (preset, shield_config) = if args.resume {
+        (recorded_preset(&args.out)?, recorded_shield(&args.out)?)
     } else {
-        preset_for(args)?
+        (preset_for(args)?, args.shield.then(ShieldConfig::default))
+    };
+    let new_shield = || -> Result<Option<Shield>, CliError> {
+        Ok(match shield_config {
+            Some(c) => Some(Shield::new(Arc::clone(&scenario), c)?),
+            None => None,
+        })
     };
     std::fs::create_dir_all(&args.out)
         .map_err(|e| fail(format!("cannot create {}: {e}", args.out.display())))?;
@@ -327,6 +364,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
                 "design_source": source,
                 "design": design,
                 "preset": preset,
+                "shield": shield_config,
             }),
         )?;
     }
@@ -350,14 +388,21 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let mut env =
         AdnEnv::with_observation(Arc::clone(&scenario), Arc::new(penalty), preset.observation)?;
     let outcome = if args.resume {
-        sac::adn::resume(&mut env, &preset, &checkpoint, &cfg)
+        sac::adn::resume_shielded(&mut env, &preset, &checkpoint, &cfg, new_shield()?)
     } else {
-        sac::adn::train(&mut env, &preset, &cfg)
+        sac::adn::train_shielded(&mut env, &preset, &cfg, new_shield()?)
     }
     .map_err(flat)?;
-    let test =
-        sac::adn::test_day_detail(&outcome.agent, &mut env, scenario.test_day()).map_err(flat)?;
-    let validation = sac::adn::validation_summary(&outcome.agent, &mut env).map_err(flat)?;
+    let mut shield = new_shield()?;
+    let test = sac::adn::test_day_detail(
+        &outcome.agent,
+        &mut env,
+        scenario.test_day(),
+        shield.as_mut(),
+    )
+    .map_err(flat)?;
+    let (validation, validation_shield) =
+        sac::adn::validation_days(&outcome.agent, &mut env, shield.as_mut()).map_err(flat)?;
     let yardsticks = Yardsticks::compute(Arc::clone(&scenario), scenario.test_day())?;
     let env_steps: u64 = outcome.log.iter().map(|e| e.steps as u64).sum();
     let wall_s = outcome.log.last().map_or(0.0, |e| e.wall_s);
@@ -379,6 +424,9 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         test_final_reward: test.final_reward,
         validation,
         yardsticks,
+        shield: shield_config,
+        test_shield: test.shield.clone(),
+        validation_shield,
     };
     write_json(&args.out.join(RECORD_FILE), &record)?;
     println!(
@@ -391,11 +439,23 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         &test.metrics,
     );
     print_yardsticks(&test.metrics, &record.validation, &record.yardsticks);
+    if let (Some(t), Some(v)) = (&record.test_shield, &record.validation_shield) {
+        print_shield("test day", t);
+        print_shield("validation days", v);
+    }
     println!(
         "results: {} ({LOG_FILE}, {CHECKPOINT_FILE}, {RECORD_FILE})",
         args.out.display()
     );
     Ok(())
+}
+
+/// What the shield did, in one line.
+pub(crate) fn print_shield(label: &str, s: &ShieldSummary) {
+    println!(
+        "  shield ({label}) {} interventions in {} steps, {} unsafe; mean move {:.3} (action units), cost change {:+.3} k",
+        s.interventions, s.steps, s.unsafe_steps, s.mean_action_distance, s.cost_change_k
+    );
 }
 
 /// The agent beside the idle and rule policies, on the test day and the validation days.

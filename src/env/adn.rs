@@ -240,22 +240,10 @@ impl AdnEnv {
 
     /// Writes the injections of `self.last` into the power flow's generation arrays.
     fn set_injections_from_last(&mut self) {
-        let dev = &self.scenario.devices;
-        let sp = &self.last;
         let (pg, qg) = self.pf.generation_mut();
         pg.fill(0.0);
         qg.fill(0.0);
-        for (k, d) in dev.dgs.iter().enumerate() {
-            pg[d.bus.0] += sp.dg_p_mw[k];
-            qg[d.bus.0] += sp.dg_q_mvar[k];
-        }
-        for (k, p) in dev.pvs.iter().enumerate() {
-            pg[p.bus.0] += sp.pv_p_mw[k];
-            qg[p.bus.0] += sp.pv_q_mvar[k];
-        }
-        for (k, b) in dev.batteries.iter().enumerate() {
-            pg[b.bus.0] += sp.bess_p_mw[k];
-        }
+        self.scenario.devices.add_injections(&self.last, pg, qg);
     }
 
     fn fill_observation(&mut self) {

@@ -173,6 +173,22 @@ impl Devices {
         }
     }
 
+    /// Adds the injections of the set-points to per-bus generation arrays (MW, MVAr):
+    /// DG P and Q, PV P and Q, battery P (positive = discharge = generation).
+    pub fn add_injections(&self, sp: &Setpoints, pg_mw: &mut [f64], qg_mvar: &mut [f64]) {
+        for (k, d) in self.dgs.iter().enumerate() {
+            pg_mw[d.bus.0] += sp.dg_p_mw[k];
+            qg_mvar[d.bus.0] += sp.dg_q_mvar[k];
+        }
+        for (k, p) in self.pvs.iter().enumerate() {
+            pg_mw[p.bus.0] += sp.pv_p_mw[k];
+            qg_mvar[p.bus.0] += sp.pv_q_mvar[k];
+        }
+        for (k, b) in self.batteries.iter().enumerate() {
+            pg_mw[b.bus.0] += sp.bess_p_mw[k];
+        }
+    }
+
     /// Applies the equipment constraints (eqs. 9–15) to `sp` in place; sets
     /// `pv_p_mw` to the available power. Non-finite requests become the lower bound
     /// of their window, never NaN.

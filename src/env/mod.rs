@@ -22,7 +22,8 @@
 //!   ([`observation`]).
 //! - **Metrics** (eqs. 32–33): VVR, BVR, violation times, extreme voltages ([`metrics`]).
 //!
-//! Reference policies and [`run_day`] are in [`policy`]; traces in [`trace`].
+//! Reference policies and [`run_day`] are in [`policy`]; traces in [`trace`]; the
+//! safety layer that corrects an action with the step's AC power flow in [`shield`].
 
 pub mod adn;
 pub mod cost;
@@ -37,6 +38,7 @@ pub mod profiles;
 pub mod safety;
 pub mod scenario;
 mod scenario_file;
+pub mod shield;
 pub mod trace;
 
 pub use adn::{AdnEnv, DayChoice, StepResult};
@@ -52,4 +54,5 @@ pub use profiles::Clock;
 pub use safety::{FnPenalty, NoPenalty, SafetyPenalty};
 pub use scenario::{DayProfile, LoadNoise, Scenario};
 pub use scenario_file::Scaling;
+pub use shield::{Shield, ShieldConfig, ShieldDecision, ShieldSummary, ShieldedPolicy, StepState};
 pub use trace::{write_trace_csv, TraceRow};

@@ -37,6 +37,15 @@ pub trait Policy {
     fn name(&self) -> &str;
 }
 
+impl<P: Policy + ?Sized> Policy for Box<P> {
+    fn act(&mut self, env: &AdnEnv, action: &mut [f64]) {
+        (**self).act(env, action)
+    }
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+}
+
 /// DGs off, batteries idle, PV at unity power factor.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct IdlePolicy;

@@ -73,6 +73,9 @@ pub enum GridError {
         iterations: usize,
         max_mismatch_pu: f64,
     },
+    /// A quantity of the converged point (a sensitivity) asked of a power flow whose
+    /// last solve failed or that was never solved.
+    NotSolved,
 }
 
 impl fmt::Display for GridError {
@@ -120,6 +123,10 @@ impl fmt::Display for GridError {
                 "power flow did not converge after {iterations} iterations \
                  (largest mismatch {max_mismatch_pu:.3e} pu); the load may be beyond the \
                  feeder's collapse point"
+            ),
+            NotSolved => write!(
+                f,
+                "the power flow has no converged solution to linearise; solve it first"
             ),
         }
     }

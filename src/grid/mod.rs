@@ -11,7 +11,9 @@
 //!   (`jacobian.rs` gives F and J, with J checked against finite differences in tests)
 //!   by the no-fill leaves-to-root block elimination on radial feeders (`radial.rs`) or
 //!   faer's sparse LU on meshed networks (`lu.rs`); results (`flows.rs`) are the bus
-//!   voltages, branch flows at both ends, losses and the slack injection P0 + jQ0.
+//!   voltages, branch flows at both ends, losses and the slack injection P0 + jQ0;
+//!   `sensitivity.rs` gives ∂|V|, ∂θ and ∂(branch loading) per MW or MVAr injected at
+//!   a bus, from the Jacobian of the solution (for the safety shield).
 //!
 //! Inside, everything is per unit; every public quantity is in MW, MVAr, MVA or pu.
 
@@ -24,9 +26,11 @@ mod lu;
 mod network;
 mod newton;
 mod radial;
+mod sensitivity;
 mod ybus;
 
 pub use error::GridError;
 pub use flows::BranchFlow;
 pub use network::{Branch, Bus, BusId, BusIdx, BusKind, CaseRead, Gen, Network};
 pub use newton::{Convergence, LinearSolver, PfOptions, PowerFlow, Start};
+pub use sensitivity::{Injection, InjectionSensitivity};

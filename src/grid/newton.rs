@@ -60,7 +60,7 @@ pub enum LinearSolver {
 }
 
 #[derive(Clone, Debug)]
-enum Linear {
+pub(super) enum Linear {
     Radial(RadialPattern),
     Lu(Box<GeneralLu>),
 }
@@ -69,11 +69,11 @@ enum Linear {
 #[derive(Clone, Debug)]
 pub struct PowerFlow {
     options: PfOptions,
-    base_mva: f64,
+    pub(super) base_mva: f64,
     slack: usize,
-    ybus: Ybus,
-    branch_y: Vec<BranchY>,
-    free: Unknowns,
+    pub(super) ybus: Ybus,
+    pub(super) branch_y: Vec<BranchY>,
+    pub(super) free: Unknowns,
     /// |V| of the flat start: 1 at PQ buses, the generator set-point elsewhere.
     vm_flat: Vec<f64>,
     va_flat_rad: f64,
@@ -86,22 +86,22 @@ pub struct PowerFlow {
     gen_q_mvar: Vec<f64>,
     p_spec: Vec<f64>,
     q_spec: Vec<f64>,
-    vm: Vec<f64>,
+    pub(super) vm: Vec<f64>,
     va: Vec<f64>,
     /// cos θ, sin θ and the rectangular voltages e = |V| cos θ, f = |V| sin θ.
-    cos_va: Vec<f64>,
-    sin_va: Vec<f64>,
-    e: Vec<f64>,
-    f: Vec<f64>,
-    p_calc: Vec<f64>,
-    q_calc: Vec<f64>,
+    pub(super) cos_va: Vec<f64>,
+    pub(super) sin_va: Vec<f64>,
+    pub(super) e: Vec<f64>,
+    pub(super) f: Vec<f64>,
+    pub(super) p_calc: Vec<f64>,
+    pub(super) q_calc: Vec<f64>,
     rhs: Vec<f64>,
-    blocks: Vec<[f64; 4]>,
-    linear: Linear,
+    pub(super) blocks: Vec<[f64; 4]>,
+    pub(super) linear: Linear,
     flows: Vec<BranchFlow>,
     losses: (f64, f64),
     slack_power: (f64, f64),
-    solved: bool,
+    pub(super) solved: bool,
 }
 
 impl PowerFlow {

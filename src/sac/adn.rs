@@ -9,7 +9,7 @@ use rand::rngs::StdRng;
 
 use crate::env::{
     AdnEnv, Day, DayChoice, DayMetrics, DaysSummary, ObservationSet, SafetyPenalty, Scenario,
-    TraceRow,
+    Shield, ShieldSummary, StepState, TraceRow,
 };
 
 use super::reward_shaping::storage_potential_k;
@@ -30,6 +30,9 @@ pub struct AdnTask<'a> {
     voltage_penalty_sum: f64,
     branch_penalty_sum: f64,
     reward_sum: f64,
+    /// The safety layer of `rl2 train --shield` (see [`AdnTask::with_shield`]).
+    shield: Option<Shield>,
+    shield_summary: ShieldSummary,
 }
 
 impl<'a> AdnTask<'a> {
@@ -50,7 +53,22 @@ impl<'a> AdnTask<'a> {
             voltage_penalty_sum: 0.0,
             branch_penalty_sum: 0.0,
             reward_sum: 0.0,
+            shield: None,
+            shield_summary: ShieldSummary::default(),
         }
+    }
+
+    /// Safe exploration: every action, the random warm-up ones included, passes the
+    /// shield before it is applied, and the replay buffer stores the corrected action
+    /// with the transition it caused. The critic so learns Q of what the environment
+    /// really did (storing the proposal would teach it that an unsafe action has the
+    /// outcome of a safe one); the actor, whose proposals are corrected, learns to
+    /// propose what the critic values, so its proposals drift towards the safe set
+    /// where the correction is small. The test day of the evaluations runs shielded
+    /// too.
+    pub fn with_shield(mut self, shield: Shield) -> Self {
+        self.shield = Some(shield);
+        self
     }
 
     fn potential_now(&self) -> f64 {
@@ -82,9 +100,25 @@ impl Environment for AdnTask<'_> {
         self.voltage_penalty_sum = 0.0;
         self.branch_penalty_sum = 0.0;
         self.reward_sum = 0.0;
+        self.shield_summary = ShieldSummary::default();
         let o = self.env.reset(DayChoice::Training, rng);
         copy_obs(o, obs);
         self.potential_k = self.potential_now();
+    }
+    fn correct_action(&mut self, action: &mut [f32]) {
+        let Some(shield) = self.shield.as_mut() else {
+            return;
+        };
+        for (a, x) in self.action.iter_mut().zip(action.iter()) {
+            *a = f64::from(*x);
+        }
+        let d = shield.apply(&StepState::of(self.env), &mut self.action);
+        if d.intervened {
+            for (x, a) in action.iter_mut().zip(&self.action) {
+                *x = *a as f32;
+            }
+        }
+        self.shield_summary.record(&d);
     }
     fn step(&mut self, action: &[f32], next_obs: &mut [f32]) -> StepOutcome {
         for (a, x) in self.action.iter_mut().zip(action) {
@@ -115,7 +149,7 @@ impl Environment for AdnTask<'_> {
     }
     fn episode_summary(&self) -> Vec<(&'static str, f64)> {
         let m = self.env.day_metrics();
-        vec![
+        let mut columns = vec![
             ("cost_k", m.cost_k),
             ("reward_r", self.reward_sum),
             ("voltage_penalty", self.voltage_penalty_sum),
@@ -125,11 +159,22 @@ impl Environment for AdnTask<'_> {
             ("voltage_violations", f64::from(m.voltage_violations)),
             ("branch_violations", f64::from(m.branch_violations)),
             ("pf_failures", f64::from(m.pf_failures)),
-        ]
+        ];
+        if self.shield.is_some() {
+            columns.push((
+                "shield_interventions",
+                self.shield_summary.interventions as f64,
+            ));
+            columns.push((
+                "shield_unsafe_steps",
+                self.shield_summary.unsafe_steps as f64,
+            ));
+        }
+        columns
     }
     fn evaluate(&mut self, policy: &mut dyn FnMut(&[f32], &mut [f32])) -> Vec<(&'static str, f64)> {
         let day = self.env.scenario().test_day();
-        let t = run_deterministic(self.env, day, false, policy);
+        let t = run_deterministic(self.env, day, false, self.shield.as_mut(), policy);
         vec![
             ("test_cost_k", t.metrics.cost_k),
             ("test_vvr", t.metrics.vvr_mean),
@@ -180,8 +225,22 @@ pub fn train(
     preset: &Preset,
     cfg: &TrainConfig,
 ) -> Result<TrainOutcome, SacError> {
+    train_shielded(env, preset, cfg, None)
+}
+
+/// [`train`], with every action passing `shield` first (safe exploration; see
+/// [`AdnTask::with_shield`]).
+pub fn train_shielded(
+    env: &mut AdnEnv,
+    preset: &Preset,
+    cfg: &TrainConfig,
+    shield: Option<Shield>,
+) -> Result<TrainOutcome, SacError> {
     check_preset(env, preset)?;
     let mut task = AdnTask::with_shaping(env, preset.reward.clone(), preset.sac.gamma);
+    if let Some(shield) = shield {
+        task = task.with_shield(shield);
+    }
     super::train(&mut task, &preset.sac, cfg)
 }
 
@@ -196,8 +255,22 @@ pub fn resume(
     checkpoint: &Path,
     cfg: &TrainConfig,
 ) -> Result<TrainOutcome, SacError> {
+    resume_shielded(env, preset, checkpoint, cfg, None)
+}
+
+/// [`resume`] of a [`train_shielded`] run (pass the same shield setting).
+pub fn resume_shielded(
+    env: &mut AdnEnv,
+    preset: &Preset,
+    checkpoint: &Path,
+    cfg: &TrainConfig,
+    shield: Option<Shield>,
+) -> Result<TrainOutcome, SacError> {
     check_preset(env, preset)?;
     let mut task = AdnTask::with_shaping(env, preset.reward.clone(), preset.sac.gamma);
+    if let Some(shield) = shield {
+        task = task.with_shield(shield);
+    }
     super::resume(&mut task, checkpoint, cfg)
 }
 
@@ -217,6 +290,8 @@ pub struct DayTest {
     /// Every step of the day (the columns of `rl2 simulate --csv`); filled by
     /// [`test_day_detail`].
     pub trace: Vec<TraceRow>,
+    /// What the shield did, on a shielded run.
+    pub shield: Option<ShieldSummary>,
 }
 
 /// `Ok` when `agent` acts on `env`'s observations and actions.
@@ -238,9 +313,14 @@ pub fn check_agent(agent: &SacAgent, env: &AdnEnv) -> Result<(), SacError> {
 
 /// Runs the deterministic policy (tanh of the mean) through `day`: the day's metrics and
 /// reward sums (an episode that ends early on a power-flow failure counts as such).
-pub fn test_day_detail(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> Result<DayTest, SacError> {
+pub fn test_day_detail(
+    agent: &SacAgent,
+    env: &mut AdnEnv,
+    day: Day,
+    shield: Option<&mut Shield>,
+) -> Result<DayTest, SacError> {
     check_agent(agent, env)?;
-    Ok(run_deterministic(env, day, true, &mut |o, a| {
+    Ok(run_deterministic(env, day, true, shield, &mut |o, a| {
         agent.act_deterministic(o, a)
     }))
 }
@@ -251,8 +331,10 @@ fn run_deterministic(
     env: &mut AdnEnv,
     day: Day,
     keep_trace: bool,
+    mut shield: Option<&mut Shield>,
     policy: &mut dyn FnMut(&[f32], &mut [f32]),
 ) -> DayTest {
+    let mut shield_summary = ShieldSummary::default();
     // A named day draws no noise: the generator is only there to satisfy `reset`.
     let mut rng = <StdRng as rand::SeedableRng>::seed_from_u64(0);
     let mut obs = vec![0f32; env.observation_dim()];
@@ -266,6 +348,9 @@ fn run_deterministic(
         policy(&obs, &mut act32);
         for (a, x) in act.iter_mut().zip(&act32) {
             *a = f64::from(*x);
+        }
+        if let Some(shield) = shield.as_deref_mut() {
+            shield_summary.record(&shield.apply(&StepState::of(env), &mut act));
         }
         env.step(&act);
         let r = env.last_result();
@@ -289,6 +374,7 @@ fn run_deterministic(
         voltage_penalty,
         branch_penalty,
         trace,
+        shield: shield.is_some().then_some(shield_summary),
     }
 }
 
@@ -302,20 +388,37 @@ pub fn test_day(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> DayMetrics {
     if let Err(e) = check_agent(agent, env) {
         panic!("test_day: {e}");
     }
-    run_deterministic(env, day, false, &mut |o, a| agent.act_deterministic(o, a)).metrics
+    run_deterministic(env, day, false, None, &mut |o, a| {
+        agent.act_deterministic(o, a)
+    })
+    .metrics
 }
 
 /// The deterministic policy on every validation day of `env`'s scenario.
 pub fn validation_summary(agent: &SacAgent, env: &mut AdnEnv) -> Result<DaysSummary, SacError> {
+    Ok(validation_days(agent, env, None)?.0)
+}
+
+/// [`validation_summary`], and with a shield what it did over all the days.
+pub fn validation_days(
+    agent: &SacAgent,
+    env: &mut AdnEnv,
+    mut shield: Option<&mut Shield>,
+) -> Result<(DaysSummary, Option<ShieldSummary>), SacError> {
     check_agent(agent, env)?;
     let days = env.scenario().validation_days().to_vec();
-    let metrics: Vec<DayMetrics> = days
-        .into_iter()
-        .map(|d| {
-            run_deterministic(env, d, false, &mut |o, a| agent.act_deterministic(o, a)).metrics
-        })
-        .collect();
-    Ok(DaysSummary::of(&metrics))
+    let mut total: Option<ShieldSummary> = shield.is_some().then(ShieldSummary::default);
+    let mut metrics = Vec::with_capacity(days.len());
+    for d in days {
+        let t = run_deterministic(env, d, false, shield.as_deref_mut(), &mut |o, a| {
+            agent.act_deterministic(o, a)
+        });
+        if let (Some(total), Some(s)) = (total.as_mut(), &t.shield) {
+            total.add(s);
+        }
+        metrics.push(t.metrics);
+    }
+    Ok((DaysSummary::of(&metrics), total))
 }
 
 #[cfg(test)]

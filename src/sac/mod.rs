@@ -94,6 +94,9 @@ pub trait Environment {
     fn action_dim(&self) -> usize;
     /// Start an episode; write the first observation.
     fn reset(&mut self, rng: &mut StdRng, obs: &mut [f32]);
+    /// A safety layer's chance to replace the action about to be applied (the ADN's
+    /// shield); the trainer applies and stores the corrected action. Default: none.
+    fn correct_action(&mut self, _action: &mut [f32]) {}
     /// Apply `action` (each component in `[−1, 1]`); write the next observation.
     fn step(&mut self, action: &[f32], next_obs: &mut [f32]) -> StepOutcome;
     /// Extra columns of the per-episode log and progress bar (cost, VVR, …), read at

@@ -280,6 +280,8 @@ fn run<E: Environment>(
             } else {
                 st.agent.act(&obs, &mut rng, &mut action);
             }
+            // The transition stored is the one that happened: the corrected action.
+            env.correct_action(&mut action);
             let out = env.step(&action, &mut next_obs);
             if !out.reward.is_finite() {
                 return Err(SacError::Mismatch(format!(

@@ -1,0 +1,328 @@
+//! The safety shield (`env::shield`): built states that violate, the brute-force check
+//! of its reactive correction, and whole test days under the shield.
+
+use std::path::PathBuf;
+use std::sync::{Arc, OnceLock};
+
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rl2::env::metrics::voltage_violations;
+use rl2::env::policy::{run_day, IdlePolicy, Policy, RulePolicy};
+use rl2::env::shield::{Shield, ShieldConfig, ShieldReason, ShieldStage, StepState};
+use rl2::env::{AdnEnv, DayChoice, NoPenalty, Scenario};
+use rl2::grid::{PfOptions, PowerFlow, Start};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn ieee33() -> Arc<Scenario> {
+    static S: OnceLock<Arc<Scenario>> = OnceLock::new();
+    S.get_or_init(|| Arc::new(Scenario::load(&root().join("cases/ieee33")).unwrap()))
+        .clone()
+}
+
+fn ieee69() -> Arc<Scenario> {
+    static S: OnceLock<Arc<Scenario>> = OnceLock::new();
+    S.get_or_init(|| Arc::new(Scenario::load(&root().join("cases/ieee69")).unwrap()))
+        .clone()
+}
+
+/// An owned copy of a step state, so a test can edit it.
+struct OwnedState {
+    pd_mw: Vec<f64>,
+    qd_mvar: Vec<f64>,
+    dg_p_prev_mw: Vec<f64>,
+    soc_frac: Vec<f64>,
+    pv_available_mw: Vec<f64>,
+    buy: f64,
+    sell: f64,
+}
+
+impl OwnedState {
+    fn of(env: &AdnEnv) -> OwnedState {
+        let s = StepState::of(env);
+        OwnedState {
+            pd_mw: s.pd_mw.to_vec(),
+            qd_mvar: s.qd_mvar.to_vec(),
+            dg_p_prev_mw: s.dg_p_prev_mw.to_vec(),
+            soc_frac: s.soc_frac.to_vec(),
+            pv_available_mw: s.pv_available_mw.to_vec(),
+            buy: s.buy_per_kwh,
+            sell: s.sell_per_kwh,
+        }
+    }
+    fn view(&self) -> StepState<'_> {
+        StepState {
+            pd_mw: &self.pd_mw,
+            qd_mvar: &self.qd_mvar,
+            dg_p_prev_mw: &self.dg_p_prev_mw,
+            soc_frac: &self.soc_frac,
+            pv_available_mw: &self.pv_available_mw,
+            buy_per_kwh: self.buy,
+            sell_per_kwh: self.sell,
+        }
+    }
+}
+
+/// The bus voltages and branch loadings of `action` applied in `state`, by the
+/// environment's own mapping and clipping and a fresh power flow (independent of the
+/// shield's own).
+fn power_flow_of(
+    scn: &Scenario,
+    state: &OwnedState,
+    action: &[f64],
+) -> Option<(Vec<f64>, Vec<f64>)> {
+    let dev = &scn.devices;
+    let mut sp = dev.zero_setpoints();
+    dev.action_to_setpoints(action, &mut sp);
+    let ds = rl2::env::mapping::DeviceState {
+        dg_p_prev_mw: &state.dg_p_prev_mw,
+        soc_frac: &state.soc_frac,
+        pv_available_mw: &state.pv_available_mw,
+    };
+    dev.clip(&ds, scn.dt_h, &mut sp);
+    let mut pf = PowerFlow::new(&scn.network, PfOptions::default()).unwrap();
+    let (pd, qd) = pf.demand_mut();
+    pd.copy_from_slice(&state.pd_mw);
+    qd.copy_from_slice(&state.qd_mvar);
+    let (pg, qg) = pf.generation_mut();
+    dev.add_injections(&sp, pg, qg);
+    pf.solve(Start::Flat).ok()?;
+    let s = pf.branch_flows().iter().map(|b| b.s_max_mva()).collect();
+    Some((pf.vm_pu().to_vec(), s))
+}
+
+fn inside_limits(scn: &Scenario, state: &OwnedState, action: &[f64]) -> bool {
+    match power_flow_of(scn, state, action) {
+        Some((vm, s)) => {
+            voltage_violations(&vm, scn.v_min_pu, scn.v_max_pu) == 0
+                && s.iter().all(|&x| x <= scn.s_max_mva)
+        }
+        None => false,
+    }
+}
+
+/// The ieee33 test day's highest-load step, reached under the idle policy.
+fn peak_step_state(scn: &Arc<Scenario>) -> (OwnedState, Vec<f64>) {
+    let mut env = AdnEnv::new(Arc::clone(scn), Arc::new(NoPenalty)).unwrap();
+    let day = scn.test_day();
+    let peak = {
+        let f = &scn.day_profile(day).load_factor;
+        (0..f.len()).max_by(|&a, &b| f[a].total_cmp(&f[b])).unwrap()
+    };
+    env.reset(DayChoice::Named(day), &mut StdRng::seed_from_u64(0));
+    let mut idle = vec![0.0; env.action_dim()];
+    for _ in 0..peak {
+        IdlePolicy.act(&env, &mut idle);
+        env.step(&idle);
+    }
+    IdlePolicy.act(&env, &mut idle);
+    (OwnedState::of(&env), idle)
+}
+
+/// Every action that differs from `base` only in the reactive set-points (DG Q and
+/// PV Q), on a grid of `levels` values per set-point across [−1, 1].
+fn reactive_grid(scn: &Scenario, base: &[f64], levels: usize) -> Vec<Vec<f64>> {
+    let dev = &scn.devices;
+    let slots: Vec<usize> = (0..dev.dgs.len())
+        .map(|k| dev.dg_q_slot(k))
+        .chain((0..dev.pvs.len()).map(|k| dev.pv_q_slot(k)))
+        .collect();
+    let mut out = Vec::new();
+    let total = levels.pow(slots.len() as u32);
+    for code in 0..total {
+        let mut a = base.to_vec();
+        let mut c = code;
+        for &slot in &slots {
+            a[slot] = -1.0 + 2.0 * (c % levels) as f64 / (levels - 1) as f64;
+            c /= levels;
+        }
+        out.push(a);
+    }
+    out
+}
+
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
+}
+
+#[test]
+fn peak_load_with_everything_idle_is_corrected_by_reactive_power_alone() {
+    let scn = ieee33();
+    let (state, idle) = peak_step_state(&scn);
+    assert!(
+        !inside_limits(&scn, &state, &idle),
+        "idle at the peak should violate"
+    );
+    let mut shield = Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+    let mut action = idle.clone();
+    let d = shield.apply(&state.view(), &mut action);
+    assert!(d.intervened && d.safe, "{d:?}");
+    assert!(
+        matches!(d.reason, Some(ShieldReason::Undervoltage { .. })),
+        "{d:?}"
+    );
+    assert_eq!(d.stage, Some(ShieldStage::Reactive), "{d:?}");
+    assert!(action.iter().all(|a| (-1.0..=1.0).contains(a)));
+    assert!(
+        inside_limits(&scn, &state, &action),
+        "checked by an independent power flow"
+    );
+    // The active set-points are untouched at the reactive stage.
+    let dev = &scn.devices;
+    for k in 0..dev.dgs.len() {
+        assert_eq!(action[dev.dg_p_slot(k)], idle[dev.dg_p_slot(k)]);
+    }
+    // No safe reactive set-point on a 9-level grid is nearer to the proposal.
+    let mut nearest = f64::INFINITY;
+    for a in reactive_grid(&scn, &idle, 9) {
+        if inside_limits(&scn, &state, &a) {
+            nearest = nearest.min(distance(&a, &idle));
+        }
+    }
+    assert!(nearest.is_finite(), "the grid holds a safe point");
+    assert!(
+        d.action_distance <= nearest + 1e-9,
+        "shield moved {} but a grid point {nearest} away is safe",
+        d.action_distance
+    );
+    assert!((distance(&action, &idle) - d.action_distance).abs() < 1e-12);
+}
+
+#[test]
+fn light_load_with_full_injection_is_pulled_back_inside_the_band() {
+    let scn = ieee33();
+    let (mut state, _) = peak_step_state(&scn);
+    // A light-load step (20 % of the peak) with the DGs already at full power (their
+    // ramp allows staying there), PV at 0.8 of its rating, every injection at its top.
+    for x in state.pd_mw.iter_mut().chain(state.qd_mvar.iter_mut()) {
+        *x *= 0.2;
+    }
+    state.dg_p_prev_mw.fill(0.8);
+    state.pv_available_mw.fill(0.8);
+    let full = vec![1.0; scn.devices.action_dim()];
+    let (vm, _) = power_flow_of(&scn, &state, &full).unwrap();
+    let v_top = vm.iter().copied().fold(0.0, f64::max);
+    assert!(
+        v_top > scn.v_max_pu,
+        "the built state should overvolt: {v_top}"
+    );
+    let mut shield = Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+    let mut action = full.clone();
+    let d = shield.apply(&state.view(), &mut action);
+    assert!(d.intervened && d.safe, "{d:?}");
+    assert!(
+        matches!(d.reason, Some(ShieldReason::Overvoltage { .. })),
+        "{d:?}"
+    );
+    assert!(inside_limits(&scn, &state, &action));
+    assert!(action.iter().all(|a| (-1.0..=1.0).contains(a)));
+    if d.stage == Some(ShieldStage::Reactive) {
+        let mut nearest = f64::INFINITY;
+        for a in reactive_grid(&scn, &full, 9) {
+            if inside_limits(&scn, &state, &a) {
+                nearest = nearest.min(distance(&a, &full));
+            }
+        }
+        assert!(
+            d.action_distance <= nearest + 1e-9,
+            "{} vs grid {nearest}",
+            d.action_distance
+        );
+    }
+}
+
+#[test]
+fn a_safe_action_passes_unchanged() {
+    let scn = ieee33();
+    let mut env = AdnEnv::new(Arc::clone(&scn), Arc::new(NoPenalty)).unwrap();
+    env.reset(
+        DayChoice::Named(scn.test_day()),
+        &mut StdRng::seed_from_u64(0),
+    );
+    let mut action = vec![0.0; env.action_dim()];
+    IdlePolicy.act(&env, &mut action); // 00:00, light load: idle is safe
+    let before = action.clone();
+    let mut shield = Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+    let d = shield.apply(&StepState::of(&env), &mut action);
+    assert!(!d.intervened && d.safe && d.reason.is_none(), "{d:?}");
+    assert_eq!(action, before);
+    assert_eq!(d.power_flows, 1);
+}
+
+fn shielded_day(
+    scn: Arc<Scenario>,
+    policy: impl Policy,
+) -> (rl2::env::DayMetrics, rl2::env::ShieldSummary) {
+    let shield = Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+    let mut shielded = rl2::env::ShieldedPolicy::new(policy, shield);
+    let mut env = AdnEnv::new(Arc::clone(&scn), Arc::new(NoPenalty)).unwrap();
+    let (m, _) = run_day(&mut env, &mut shielded, scn.test_day()).unwrap();
+    (m, shielded.summary())
+}
+
+/// ieee33: the shield removes every violation of the idle policy. ieee69: all but one
+/// step, 13:30, where the load jumps from 2.68 to 3.51 MW in one step: the DGs, idle
+/// until the shield needs them, may rise by only their ramp (0.2 MW per step each), and
+/// reactive power and the batteries cannot make up the rest. A shield that sees only the
+/// step cannot know to ramp earlier; the decision says so (`unsafe_steps`) and the
+/// least-violating action is applied.
+#[test]
+fn idle_under_the_shield_on_the_test_days() {
+    for (scn, unsafe_steps) in [(ieee33(), 0), (ieee69(), 1)] {
+        let mut env = AdnEnv::new(Arc::clone(&scn), Arc::new(NoPenalty)).unwrap();
+        let (plain, _) = run_day(&mut env, &mut IdlePolicy, scn.test_day()).unwrap();
+        let (m, s) = shielded_day(Arc::clone(&scn), IdlePolicy);
+        eprintln!(
+            "{}: idle {:.3} k, {} violations; shielded {:.3} k, {} violations, {} interventions, {} unsafe, mean distance {:.3}",
+            scn.name, plain.cost_k, plain.voltage_violations, m.cost_k, m.voltage_violations,
+            s.interventions, s.unsafe_steps, s.mean_action_distance
+        );
+        assert!(
+            plain.voltage_violations > 200,
+            "{}: idle violates unshielded",
+            scn.name
+        );
+        assert_eq!(s.unsafe_steps, unsafe_steps, "{}", scn.name);
+        if unsafe_steps == 0 {
+            assert_eq!(m.voltage_violations, 0, "{}", scn.name);
+        } else {
+            // Only the unsafe step violates, and only a few buses there.
+            assert!(
+                m.voltage_violations <= 10,
+                "{}: {}",
+                scn.name,
+                m.voltage_violations
+            );
+        }
+        assert_eq!(m.branch_violations, 0, "{}", scn.name);
+        assert!(s.interventions > 0 && s.steps == scn.steps);
+        // On ieee33 the shield moves only reactive power, which leaves the state (ramp
+        // window, SOC) as it was, so the day's cost moves by the shield's own account of
+        // its corrections. (On ieee69 it ramps the DGs, and later proposals are then
+        // clipped from another state: the per-step accounts no longer add up to the day.)
+        assert!(
+            unsafe_steps > 0 || (m.cost_k - plain.cost_k - s.cost_change_k).abs() < 1e-3,
+            "{}: {} vs {}",
+            scn.name,
+            m.cost_k - plain.cost_k,
+            s.cost_change_k
+        );
+    }
+}
+
+#[test]
+fn rule_policy_under_the_shield_keeps_every_limit() {
+    let scn = ieee33();
+    let (m, s) = shielded_day(Arc::clone(&scn), RulePolicy::new());
+    eprintln!(
+        "rule+shield: {:.3} k, {} interventions",
+        m.cost_k, s.interventions
+    );
+    assert_eq!(m.voltage_violations + m.branch_violations, 0);
+}
