@@ -146,6 +146,15 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         );
     }
     assert!(table.contains("rl2 reproduce --seeds 2 --episodes 2"));
+    // The final design behind the safety shield, with what the shield did and cost.
+    let shield_row = table
+        .lines()
+        .find(|l| l.contains("| Fin. + shield |"))
+        .expect("Fin. + shield row");
+    assert!(
+        shield_row.contains("interventions") && shield_row.contains("against Fin."),
+        "{shield_row}"
+    );
     let csv = fs::read_to_string(out.join("table3.csv")).unwrap();
     assert!(csv.lines().count() >= 7, "{csv}");
 
@@ -196,4 +205,15 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     assert_eq!(results["rl2_version"], rl2::VERSION);
     assert_eq!(results["seeds"], serde_json::json!([1, 2]));
+    // Only the final design is tested behind the shield; its runs record what it did.
+    let designs = results["designs"].as_array().unwrap();
+    for d in designs {
+        let shielded = &d["seeds"][0]["shielded"];
+        if d["name"] == "Fin." {
+            assert_eq!(shielded["test_shield"]["steps"], 96, "{shielded}");
+            assert_eq!(shielded["validation"]["days"], 30, "{shielded}");
+        } else {
+            assert!(shielded.is_null(), "{}", d["name"]);
+        }
+    }
 }

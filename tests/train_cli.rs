@@ -588,3 +588,87 @@ fn presets_by_name_and_file() {
         "{err}"
     );
 }
+
+/// `--shield` on simulate, train and test: the shielded runs report what the shield did,
+/// the train record keeps the setting, and a resumed training keeps it too.
+#[test]
+fn the_shield_flag_on_simulate_train_and_test() {
+    let json = |out: &str| -> serde_json::Value { serde_json::from_str(out.trim()).unwrap() };
+    let plain = json(&ok(&[
+        "simulate", "--case", CASE, "--policy", "idle", "--json",
+    ]));
+    let shielded = json(&ok(&[
+        "simulate", "--case", CASE, "--policy", "idle", "--json", "--shield",
+    ]));
+    assert!(
+        plain["voltage_violations"].as_u64().unwrap() > 200,
+        "{plain}"
+    );
+    assert_eq!(shielded["voltage_violations"], 0, "{shielded}");
+    assert_eq!(shielded["policy"], "idle+shield");
+    let sh = &shielded["shield"];
+    assert!(sh["interventions"].as_u64().unwrap() > 0, "{sh}");
+    assert_eq!(sh["unsafe_steps"], 0, "{sh}");
+    assert_eq!(sh["steps"], 96);
+
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("shielded");
+    let printed = train_two(&out, &["--shield"]);
+    assert!(printed.contains("shield (test day)"), "{printed}");
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("train.json")).unwrap()).unwrap();
+    assert!(record["shield"].is_object(), "{}", record["shield"]);
+    assert_eq!(record["test_shield"]["steps"], 96);
+    let design: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("design.json")).unwrap()).unwrap();
+    assert!(design["shield"].is_object());
+    // Resuming keeps the recorded shield; the flag itself is refused with --resume.
+    ok(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "3",
+        "--out",
+        s(&out),
+        "--resume",
+        "--quiet",
+    ]);
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("train.json")).unwrap()).unwrap();
+    assert!(record["shield"].is_object() && record["episodes"] == 3);
+    let err = fails(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "4",
+        "--out",
+        s(&out),
+        "--resume",
+        "--shield",
+    ]);
+    assert!(err.contains("--shield"), "{err}");
+
+    let tested = json(&ok(&[
+        "test",
+        "--case",
+        CASE,
+        "--policy",
+        s(&out),
+        "--json",
+        "--shield",
+    ]));
+    assert_eq!(tested["shield"]["steps"], 96, "{tested}");
+    assert_eq!(tested["validation_shield"]["steps"], 30 * 96);
+    assert!(tested["policy"].as_str().unwrap().ends_with("+shield"));
+    let unshielded = json(&ok(&[
+        "test",
+        "--case",
+        CASE,
+        "--policy",
+        s(&out),
+        "--json",
+    ]));
+    assert!(unshielded.get("shield").is_none());
+}

@@ -7,7 +7,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::env::{AdnEnv, DayMetrics, SafetyPenalty, Scenario};
+use crate::env::{
+    AdnEnv, DayMetrics, DaysSummary, SafetyPenalty, Scenario, Shield, ShieldConfig, ShieldSummary,
+};
 use crate::penalty::{CompiledDesign, Limits, PenaltyDesign};
 use crate::refine::{RefineError, RoundRecord};
 use crate::report::TableRow;
@@ -29,7 +31,22 @@ pub struct SeedRun {
     pub validation_cost_k: Vec<f64>,
     pub validation_vvr: Vec<f64>,
     pub train_seconds: f64,
+    /// The same policy behind the safety shield (the final design only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shielded: Option<ShieldedRun>,
 }
+
+/// A trained policy tested behind the AC power-flow safety shield.
+#[derive(Clone, Debug, Serialize)]
+pub struct ShieldedRun {
+    pub test: DayMetrics,
+    pub test_shield: ShieldSummary,
+    pub validation: DaysSummary,
+    pub validation_shield: ShieldSummary,
+}
+
+/// The design whose policies are also tested behind the shield.
+pub const SHIELDED_DESIGN: &str = "Fin.";
 
 /// One design (Init., Mid., Fin.) over all its seeds.
 #[derive(Clone, Debug, Serialize)]
@@ -53,6 +70,48 @@ impl DesignRuns {
             branch_violations: col(|m| f64::from(m.branch_violations)),
             note: format!("round {}", self.round),
         }
+    }
+
+    /// The "Fin. + shield" row: the test day behind the shield, with what the shield
+    /// cost against the unshielded row and how often it intervened.
+    pub fn shield_row(&self, system: &str) -> Option<TableRow> {
+        let runs: Vec<(&SeedRun, &ShieldedRun)> = self
+            .seeds
+            .iter()
+            .filter_map(|s| s.shielded.as_ref().map(|sh| (s, sh)))
+            .collect();
+        if runs.is_empty() {
+            return None;
+        }
+        let col = |f: fn(&DayMetrics) -> f64| runs.iter().map(|(_, sh)| f(&sh.test)).collect();
+        let n = runs.len() as f64;
+        let mean = |f: &dyn Fn(&SeedRun, &ShieldedRun) -> f64| {
+            runs.iter().map(|(s, sh)| f(s, sh)).sum::<f64>() / n
+        };
+        let extra_k = mean(&|s, sh| sh.test.cost_k - s.test.cost_k);
+        let interventions = mean(&|_, sh| sh.test_shield.interventions as f64);
+        let unsafe_steps = mean(&|_, sh| sh.test_shield.unsafe_steps as f64);
+        let val_vvr = mean(&|_, sh| sh.validation.mean_vvr);
+        let val_extra = mean(&|s, sh| {
+            let plain =
+                s.validation_cost_k.iter().sum::<f64>() / s.validation_cost_k.len().max(1) as f64;
+            sh.validation.mean_cost_k - plain
+        });
+        Some(TableRow {
+            system: system.into(),
+            design: format!("{} + shield", self.name),
+            cost_k: col(|m| m.cost_k),
+            vvr: col(|m| m.vvr_mean),
+            bvr: col(|m| m.bvr_mean),
+            voltage_violations: col(|m| f64::from(m.voltage_violations)),
+            branch_violations: col(|m| f64::from(m.branch_violations)),
+            note: format!(
+                "round {}; shield: {interventions:.1} interventions and {unsafe_steps:.1} unsafe \
+                 steps per test day, {extra_k:+.3} k against {}; validation days: VVR \
+                 {val_vvr:.2e}, {val_extra:+.3} k",
+                self.round, self.name
+            ),
+        })
     }
 }
 
@@ -183,6 +242,11 @@ fn run_one(
         validation_cost_k.push(m.cost_k);
         validation_vvr.push(m.vvr_mean);
     }
+    let shielded = if name == SHIELDED_DESIGN {
+        Some(shielded_run(scenario, &outcome.agent, &mut env)?)
+    } else {
+        None
+    };
     let column = |key: &str| -> Vec<f64> {
         outcome
             .log
@@ -212,6 +276,24 @@ fn run_one(
         validation_cost_k,
         validation_vvr,
         train_seconds,
+        shielded,
+    })
+}
+
+/// `agent` behind the shield on the test day and the validation days.
+fn shielded_run(
+    scenario: &Arc<Scenario>,
+    agent: &sac::SacAgent,
+    env: &mut AdnEnv,
+) -> Result<ShieldedRun, RefineError> {
+    let mut shield = Shield::new(Arc::clone(scenario), ShieldConfig::default())?;
+    let t = sac::adn::test_day_detail(agent, env, scenario.test_day(), Some(&mut shield))?;
+    let (validation, v_shield) = sac::adn::validation_days(agent, env, Some(&mut shield))?;
+    Ok(ShieldedRun {
+        test: t.metrics,
+        test_shield: t.shield.unwrap_or_default(),
+        validation,
+        validation_shield: v_shield.unwrap_or_default(),
     })
 }
 

@@ -20,7 +20,7 @@ use crate::refine::persist::{read_json, write_atomic, write_json};
 use crate::refine::{RefineError, RoundRecord};
 use crate::report::{self, TableRow};
 
-pub use jobs::{DesignRuns, SeedRun};
+pub use jobs::{DesignRuns, SeedRun, ShieldedRun, SHIELDED_DESIGN};
 
 /// What `rl2 reproduce` needs.
 #[derive(Clone, Debug)]
@@ -113,6 +113,7 @@ pub fn reproduce(cfg: &ReproduceConfig) -> Result<ReproduceOutcome, RefineError>
 
     let sys = feeder_label(&scenario);
     let mut rows: Vec<TableRow> = designs.iter().map(|d| d.table_row(&sys)).collect();
+    rows.extend(designs.iter().filter_map(|d| d.shield_row(&sys)));
     if let Some(m) = &misocp {
         rows.push(misocp_table_row(&sys, m));
     }

@@ -526,7 +526,7 @@ impl Shield {
                 g,
             });
         };
-        let near_vm = 0.02;
+        let near_vm = 0.005;
         for (i, &v) in self.pf.vm_pu().iter().enumerate() {
             let g: Vec<f64> = (0..m)
                 .map(|k| {

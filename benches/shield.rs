@@ -1,0 +1,93 @@
+//! Criterion suite of the safety shield (`env::shield`): its added time per step when
+//! the proposal is safe (one power-flow check), when it corrects an unsafe proposal
+//! (the idle action at the ieee33 test day's peak load: a reactive-power correction),
+//! and whole shielded test days (96 steps, the environment's own steps included).
+//! Target: a shielded `rl2 test` day under 5 ms on ieee33.
+//!
+//! Run: `cargo bench --bench shield`.
+
+use std::hint::black_box;
+use std::sync::Arc;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rl2::env::shield::{Shield, ShieldConfig, ShieldedPolicy, StepState};
+use rl2::env::{run_day, DayChoice, IdlePolicy, Policy, RulePolicy};
+
+mod shared;
+use shared::env_for;
+
+fn bench_shield(c: &mut Criterion) {
+    let mut env = env_for("cases/ieee33");
+    let scn = env.scenario_arc();
+    let day = scn.test_day();
+    let mut shield = Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+    let mut action = vec![0.0; env.action_dim()];
+
+    // 00:00, light load: the idle action is safe and passes after one check.
+    env.reset(DayChoice::Named(day), &mut StdRng::seed_from_u64(0));
+    IdlePolicy.act(&env, &mut action);
+    let safe = action.clone();
+    c.bench_function("shield/check-safe/ieee33", |b| {
+        b.iter(|| {
+            let mut a = safe.clone();
+            black_box(shield.apply(&StepState::of(&env), &mut a).intervened)
+        })
+    });
+
+    // The day's peak load under idle: undervoltage, corrected with reactive power.
+    let f = &scn.day_profile(day).load_factor;
+    let peak = (0..f.len()).max_by(|&a, &b| f[a].total_cmp(&f[b])).unwrap();
+    env.reset(DayChoice::Named(day), &mut StdRng::seed_from_u64(0));
+    for _ in 0..peak {
+        IdlePolicy.act(&env, &mut action);
+        env.step(&action);
+    }
+    IdlePolicy.act(&env, &mut action);
+    let unsafe_idle = action.clone();
+    assert!(
+        shield
+            .apply(&StepState::of(&env), &mut action.clone())
+            .intervened
+    );
+    c.bench_function("shield/correct-peak/ieee33", |b| {
+        b.iter(|| {
+            let mut a = unsafe_idle.clone();
+            black_box(shield.apply(&StepState::of(&env), &mut a).action_distance)
+        })
+    });
+
+    for (name, dir) in [("ieee33", "cases/ieee33"), ("ieee69", "cases/ieee69")] {
+        let mut env = env_for(dir);
+        let scn = env.scenario_arc();
+        let make = || Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+        let mut idle = ShieldedPolicy::new(IdlePolicy, make());
+        let mut rule = ShieldedPolicy::new(RulePolicy::new(), make());
+        c.bench_function(&format!("shield/day-idle/{name}"), |b| {
+            b.iter(|| {
+                idle.take_decisions();
+                black_box(
+                    run_day(&mut env, &mut idle, scn.test_day())
+                        .unwrap()
+                        .0
+                        .cost_k,
+                )
+            })
+        });
+        c.bench_function(&format!("shield/day-rule/{name}"), |b| {
+            b.iter(|| {
+                rule.take_decisions();
+                black_box(
+                    run_day(&mut env, &mut rule, scn.test_day())
+                        .unwrap()
+                        .0
+                        .cost_k,
+                )
+            })
+        });
+    }
+}
+
+criterion_group!(benches, bench_shield);
+criterion_main!(benches);
