@@ -52,6 +52,17 @@ impl OwnedState {
             sell: s.sell_per_kwh,
         }
     }
+    fn of_parts(o: &OwnedState) -> OwnedState {
+        OwnedState {
+            pd_mw: o.pd_mw.clone(),
+            qd_mvar: o.qd_mvar.clone(),
+            dg_p_prev_mw: o.dg_p_prev_mw.clone(),
+            soc_frac: o.soc_frac.clone(),
+            pv_available_mw: o.pv_available_mw.clone(),
+            buy: o.buy,
+            sell: o.sell,
+        }
+    }
     fn view(&self) -> StepState<'_> {
         StepState {
             pd_mw: &self.pd_mw,
@@ -103,7 +114,7 @@ fn inside_limits(scn: &Scenario, state: &OwnedState, action: &[f64]) -> bool {
     }
 }
 
-/// The ieee33 test day's highest-load step, reached under the idle policy.
+/// The test day's highest-load step of `scn`, reached under the idle policy.
 fn peak_step_state(scn: &Arc<Scenario>) -> (OwnedState, Vec<f64>) {
     let mut env = AdnEnv::new(Arc::clone(scn), Arc::new(NoPenalty)).unwrap();
     let day = scn.test_day();
@@ -159,7 +170,13 @@ fn peak_load_with_everything_idle_is_corrected_by_reactive_power_alone() {
         !inside_limits(&scn, &state, &idle),
         "idle at the peak should violate"
     );
-    let mut shield = Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+    // The projection alone, without the ramp reserve (tested below), so that the
+    // answer is the nearest safe reactive set-point.
+    let no_reserve = ShieldConfig {
+        reserve_load_rise_frac: 0.0,
+        ..ShieldConfig::default()
+    };
+    let mut shield = Shield::new(Arc::clone(&scn), no_reserve).unwrap();
     let mut action = idle.clone();
     let d = shield.apply(&state.view(), &mut action);
     assert!(d.intervened && d.safe, "{d:?}");
@@ -206,13 +223,17 @@ fn light_load_with_full_injection_is_pulled_back_inside_the_band() {
     state.dg_p_prev_mw.fill(0.8);
     state.pv_available_mw.fill(0.8);
     let full = vec![1.0; scn.devices.action_dim()];
+    let no_reserve = ShieldConfig {
+        reserve_load_rise_frac: 0.0,
+        ..ShieldConfig::default()
+    };
     let (vm, _) = power_flow_of(&scn, &state, &full).unwrap();
     let v_top = vm.iter().copied().fold(0.0, f64::max);
     assert!(
         v_top > scn.v_max_pu,
         "the built state should overvolt: {v_top}"
     );
-    let mut shield = Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+    let mut shield = Shield::new(Arc::clone(&scn), no_reserve).unwrap();
     let mut action = full.clone();
     let d = shield.apply(&state.view(), &mut action);
     assert!(d.intervened && d.safe, "{d:?}");
@@ -258,26 +279,50 @@ fn a_safe_action_passes_unchanged() {
 fn shielded_day(
     scn: Arc<Scenario>,
     policy: impl Policy,
+    config: ShieldConfig,
 ) -> (rl2::env::DayMetrics, rl2::env::ShieldSummary) {
-    let shield = Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+    let shield = Shield::new(Arc::clone(&scn), config).unwrap();
     let mut shielded = rl2::env::ShieldedPolicy::new(policy, shield);
     let mut env = AdnEnv::new(Arc::clone(&scn), Arc::new(NoPenalty)).unwrap();
     let (m, _) = run_day(&mut env, &mut shielded, scn.test_day()).unwrap();
     (m, shielded.summary())
 }
 
-/// ieee33: the shield removes every violation of the idle policy. ieee69: all but one
-/// step, 13:30, where the load jumps from 2.68 to 3.51 MW in one step: the DGs, idle
-/// until the shield needs them, may rise by only their ramp (0.2 MW per step each), and
-/// reactive power and the batteries cannot make up the rest. A shield that sees only the
-/// step cannot know to ramp earlier; the decision says so (`unsafe_steps`) and the
-/// least-violating action is applied.
+/// The shield removes every violation of the idle policy on both test days. Without
+/// the ramp reserve it cannot on ieee69: at 13:30 the load jumps from 2.68 to 3.51 MW
+/// in one step, the DGs (idle until the shield needs them) may rise by only their ramp
+/// (0.2 MW per step each), and reactive power and the batteries cannot make up the
+/// rest; the decision then says the step is unsafe.
 #[test]
 fn idle_under_the_shield_on_the_test_days() {
-    for (scn, unsafe_steps) in [(ieee33(), 0), (ieee69(), 1)] {
+    let no_reserve = ShieldConfig {
+        reserve_load_rise_frac: 0.0,
+        ..ShieldConfig::default()
+    };
+    let (m, s) = shielded_day(ieee69(), IdlePolicy, no_reserve);
+    assert_eq!(s.unsafe_steps, 1, "{s:?}");
+    assert!(
+        m.voltage_violations > 0 && m.voltage_violations <= 10,
+        "{m:?}"
+    );
+    // Without the reserve the ieee33 day needs reactive power only, which leaves the
+    // state (ramp window, SOC) as it was: the day's cost then moves by exactly the
+    // shield's own per-step account of its corrections.
+    let scn = ieee33();
+    let mut env = AdnEnv::new(Arc::clone(&scn), Arc::new(NoPenalty)).unwrap();
+    let (plain, _) = run_day(&mut env, &mut IdlePolicy, scn.test_day()).unwrap();
+    let (m, s) = shielded_day(Arc::clone(&scn), IdlePolicy, no_reserve);
+    assert_eq!(m.voltage_violations, 0);
+    assert!(
+        (m.cost_k - plain.cost_k - s.cost_change_k).abs() < 1e-6,
+        "{} vs {}",
+        m.cost_k - plain.cost_k,
+        s.cost_change_k
+    );
+    for (scn, unsafe_steps) in [(ieee33(), 0), (ieee69(), 0)] {
         let mut env = AdnEnv::new(Arc::clone(&scn), Arc::new(NoPenalty)).unwrap();
         let (plain, _) = run_day(&mut env, &mut IdlePolicy, scn.test_day()).unwrap();
-        let (m, s) = shielded_day(Arc::clone(&scn), IdlePolicy);
+        let (m, s) = shielded_day(Arc::clone(&scn), IdlePolicy, ShieldConfig::default());
         eprintln!(
             "{}: idle {:.3} k, {} violations; shielded {:.3} k, {} violations, {} interventions, {} unsafe, mean distance {:.3}",
             scn.name, plain.cost_k, plain.voltage_violations, m.cost_k, m.voltage_violations,
@@ -302,27 +347,109 @@ fn idle_under_the_shield_on_the_test_days() {
         }
         assert_eq!(m.branch_violations, 0, "{}", scn.name);
         assert!(s.interventions > 0 && s.steps == scn.steps);
-        // On ieee33 the shield moves only reactive power, which leaves the state (ramp
-        // window, SOC) as it was, so the day's cost moves by the shield's own account of
-        // its corrections. (On ieee69 it ramps the DGs, and later proposals are then
-        // clipped from another state: the per-step accounts no longer add up to the day.)
-        assert!(
-            unsafe_steps > 0 || (m.cost_k - plain.cost_k - s.cost_change_k).abs() < 1e-3,
-            "{}: {} vs {}",
-            scn.name,
-            m.cost_k - plain.cost_k,
-            s.cost_change_k
-        );
     }
 }
 
 #[test]
 fn rule_policy_under_the_shield_keeps_every_limit() {
     let scn = ieee33();
-    let (m, s) = shielded_day(Arc::clone(&scn), RulePolicy::new());
+    let (m, s) = shielded_day(Arc::clone(&scn), RulePolicy::new(), ShieldConfig::default());
     eprintln!(
         "rule+shield: {:.3} k, {} interventions",
         m.cost_k, s.interventions
     );
     assert_eq!(m.voltage_violations + m.branch_violations, 0);
+}
+
+/// An ieee69 step that is safe now but could not absorb a 35 % load rise at the next step with
+/// the DGs off: the shield raises the DGs' power so that the ramp can, and the real
+/// power flow of the next step (loads × 1.35, the DGs one ramp higher, every reactive
+/// set-point and battery at its top) confirms the linearised reserve.
+#[test]
+fn the_ramp_reserve_raises_the_dgs_ahead_of_a_load_rise() {
+    let scn = ieee69();
+    let (peak, idle) = peak_step_state(&scn);
+    let rho = ShieldConfig::default().reserve_load_rise_frac;
+    let scaled = |f: f64| {
+        let mut s = OwnedState::of_parts(&peak);
+        for x in s.pd_mw.iter_mut().chain(s.qd_mvar.iter_mut()) {
+            *x *= f;
+        }
+        s
+    };
+    // The recovery of the next step from `action` (the best the devices could do).
+    let dev = &scn.devices;
+    let recovery = |action: &[f64], state: &OwnedState| {
+        let mut a = action.to_vec();
+        for k in 0..dev.dgs.len() {
+            let d = &dev.dgs[k];
+            let p = d.p_min_mw + 0.5 * (action[dev.dg_p_slot(k)] + 1.0) * (d.p_max_mw - d.p_min_mw);
+            a[dev.dg_p_slot(k)] =
+                -1.0 + 2.0 * (p + d.ramp_mw_per_step - d.p_min_mw) / (d.p_max_mw - d.p_min_mw);
+            a[dev.dg_q_slot(k)] = 1.0;
+        }
+        for k in 0..dev.batteries.len() {
+            a[dev.bess_slot(k)] = 1.0; // clipped to the SOC window
+        }
+        for k in 0..dev.pvs.len() {
+            a[dev.pv_q_slot(k)] = 1.0; // clipped to the inverter circle
+        }
+        let mut next = OwnedState::of_parts(state);
+        for x in next.pd_mw.iter_mut().chain(next.qd_mvar.iter_mut()) {
+            *x *= 1.0 + rho;
+        }
+        for k in 0..dev.dgs.len() {
+            let d = &dev.dgs[k];
+            next.dg_p_prev_mw[k] =
+                d.p_min_mw + 0.5 * (action[dev.dg_p_slot(k)] + 1.0) * (d.p_max_mw - d.p_min_mw);
+        }
+        let (vm, _) = power_flow_of(&scn, &next, &a).unwrap();
+        vm.iter().copied().fold(f64::INFINITY, f64::min)
+    };
+    // The largest load (a fraction of the peak) at which idle is safe now.
+    let f = (50..=100)
+        .rev()
+        .map(|p| p as f64 / 100.0)
+        .find(|&f| inside_limits(&scn, &scaled(f), &idle))
+        .unwrap();
+    let state = scaled(f);
+    assert!(
+        recovery(&idle, &state) < scn.v_min_pu,
+        "idle DGs could not recover at load {f}"
+    );
+    let mut shield = Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+    let mut action = idle.clone();
+    let d = shield.apply(&state.view(), &mut action);
+    assert!(
+        matches!(d.reason, Some(ShieldReason::RampReserve { .. })),
+        "{d:?}"
+    );
+    assert!(d.intervened && d.safe && d.reserve_met, "{d:?}");
+    assert_eq!(d.stage, Some(ShieldStage::DgActive), "{d:?}");
+    assert!(inside_limits(&scn, &state, &action));
+    let raised = (0..dev.dgs.len()).any(|k| action[dev.dg_p_slot(k)] > idle[dev.dg_p_slot(k)]);
+    assert!(raised, "{action:?}");
+    // The linearised reserve holds in the real power flow up to its linearisation error.
+    let v_next = recovery(&action, &state);
+    assert!(v_next > scn.v_min_pu - 2e-3, "next-step minimum {v_next}");
+    // A reserve that cannot be met (the DGs at full power already) is reported, and
+    // the action is left as it is when it is safe now.
+    let mut full = state;
+    full.dg_p_prev_mw.fill(0.8);
+    for x in full.pd_mw.iter_mut().chain(full.qd_mvar.iter_mut()) {
+        *x *= 1.2;
+    }
+    let mut at_full = idle.clone();
+    for k in 0..dev.dgs.len() {
+        at_full[dev.dg_p_slot(k)] = 1.0;
+    }
+    if inside_limits(&scn, &full, &at_full) {
+        let mut a = at_full.clone();
+        let d = shield.apply(&full.view(), &mut a);
+        assert!(d.safe, "{d:?}");
+        if !d.reserve_met {
+            assert_eq!(a, at_full, "{d:?}");
+            assert!(!d.intervened);
+        }
+    }
 }

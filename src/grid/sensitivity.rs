@@ -52,9 +52,42 @@ impl PowerFlow {
         out: &mut InjectionSensitivity,
     ) -> Result<(), GridError> {
         let n = self.vm.len();
-        if !self.solved || bus.0 >= n {
+        if bus.0 >= n {
             return Err(GridError::NotSolved);
         }
+        let mut rhs = vec![0.0; 2 * n];
+        rhs[2 * bus.0 + usize::from(kind == Injection::ReactiveMvar)] = 1.0;
+        self.sensitivity_along(rhs, out)
+    }
+
+    /// The sensitivity to a pattern of injections changing together: bus i's P by
+    /// `dp_mw[i]` and Q by `dq_mvar[i]` per unit of the pattern (e.g. the negated loads
+    /// for "every load rises by 100 %"). Same errors as `injection_sensitivity`.
+    pub fn direction_sensitivity(
+        &mut self,
+        dp_mw: &[f64],
+        dq_mvar: &[f64],
+        out: &mut InjectionSensitivity,
+    ) -> Result<(), GridError> {
+        let n = self.vm.len();
+        let mut rhs = vec![0.0; 2 * n];
+        for i in 0..n {
+            rhs[2 * i] = dp_mw.get(i).copied().unwrap_or(0.0);
+            rhs[2 * i + 1] = dq_mvar.get(i).copied().unwrap_or(0.0);
+        }
+        self.sensitivity_along(rhs, out)
+    }
+
+    /// Solves J Δx = rhs / baseMVA at the solution (rhs in MW, MVAr, block layout).
+    fn sensitivity_along(
+        &mut self,
+        mut rhs: Vec<f64>,
+        out: &mut InjectionSensitivity,
+    ) -> Result<(), GridError> {
+        if !self.solved {
+            return Err(GridError::NotSolved);
+        }
+        let n = self.vm.len();
         jacobian::fill(
             &self.ybus,
             &self.vm,
@@ -67,25 +100,29 @@ impl PowerFlow {
             &self.free,
             &mut self.blocks,
         );
-        let mut rhs = vec![0.0; 2 * n];
-        let row = 2 * bus.0 + usize::from(kind == Injection::ReactiveMvar);
-        // A fixed equation (the slack's P, a PV bus's Q) does not move the solution.
-        let free = match kind {
-            Injection::ActiveMw => self.free.theta[bus.0],
-            Injection::ReactiveMvar => self.free.vm[bus.0],
-        };
-        if free {
-            rhs[row] = 1.0 / self.base_mva;
-            let solved = match &mut self.linear {
-                Linear::Radial(r) => r.factor_solve(&self.blocks, &mut rhs),
-                Linear::Lu(lu) => lu.factor_solve(&self.blocks, &mut rhs),
+        // A fixed equation (the slack's P and Q, a PV bus's Q) does not move the
+        // solution: its row is the identity with a zero right-hand side.
+        for i in 0..n {
+            rhs[2 * i] = if self.free.theta[i] {
+                rhs[2 * i] / self.base_mva
+            } else {
+                0.0
             };
-            if solved.is_err() {
-                return Err(GridError::NotConverged {
-                    iterations: 0,
-                    max_mismatch_pu: f64::INFINITY,
-                });
-            }
+            rhs[2 * i + 1] = if self.free.vm[i] {
+                rhs[2 * i + 1] / self.base_mva
+            } else {
+                0.0
+            };
+        }
+        let solved = match &mut self.linear {
+            Linear::Radial(r) => r.factor_solve(&self.blocks, &mut rhs),
+            Linear::Lu(lu) => lu.factor_solve(&self.blocks, &mut rhs),
+        };
+        if solved.is_err() {
+            return Err(GridError::NotConverged {
+                iterations: 0,
+                max_mismatch_pu: f64::INFINITY,
+            });
         }
         out.dvm_pu.resize(n, 0.0);
         out.dva_rad.resize(n, 0.0);
@@ -205,6 +242,34 @@ mod tests {
                 assert!(sens.dvm_pu[bus] > 1e-3, "{}", sens.dvm_pu[bus]);
                 assert_eq!(sens.dvm_pu[net.slack.0], 0.0);
             }
+        }
+    }
+
+    #[test]
+    fn a_direction_is_the_sum_of_its_injections() {
+        let net = ieee33();
+        let mut pf = PowerFlow::new(&net, PfOptions::default()).unwrap();
+        pf.solve(Start::Flat).unwrap();
+        let n = net.n_buses();
+        let (mut dp, mut dq) = (vec![0.0; n], vec![0.0; n]);
+        (dp[17], dq[17], dp[24]) = (-0.3, 0.2, 0.5);
+        let mut along = InjectionSensitivity::default();
+        pf.direction_sensitivity(&dp, &dq, &mut along).unwrap();
+        let mut one = InjectionSensitivity::default();
+        let mut sum = vec![0.0; n];
+        for (bus, kind, w) in [
+            (17, Injection::ActiveMw, -0.3),
+            (17, Injection::ReactiveMvar, 0.2),
+            (24, Injection::ActiveMw, 0.5),
+        ] {
+            pf.injection_sensitivity(BusIdx(bus), kind, &mut one)
+                .unwrap();
+            for (s, d) in sum.iter_mut().zip(&one.dvm_pu) {
+                *s += w * d;
+            }
+        }
+        for (a, b) in along.dvm_pu.iter().zip(&sum) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
         }
     }
 

@@ -23,28 +23,43 @@
 //!    loadings below s_max·(1 − m_s), inside the device windows ([`projection`]);
 //!    re-check it with the full power flow; repeat from there (a Gauss–Newton
 //!    projection) for a bounded number of iterations.
-//! 3. The first corrected point inside every limit is applied. If none is found, the
+//! 3. The first corrected point inside every limit is applied (and refined while the
+//!    linearisation at a safe point brings it nearer to x₀). If none is found, the
 //!    least-violating point seen is applied and the decision says it is not safe.
+//!
+//! **Ramp reserve.** A shield that looks at one step cannot stop a violation that
+//! comes faster than the DGs can ramp (0.2 MW per step on the shipped feeders): with the
+//! DGs off, a load jump of a third in 15 minutes leaves no action inside the band. So a
+//! proposal also has to leave the next step recoverable: with every load higher by
+//! `reserve_load_rise_frac`, the DGs raised by their ramp, and every reactive set-point
+//! and battery at the top of its window, the linearised voltages must stay above
+//! v_min ([`reserve`]). A proposal that is safe now but short of that reserve is
+//! corrected too, by the DGs' active power (reactive power and batteries count as
+//! already at their best in the recovery). The reserve is a target, not a limit: where
+//! even the DGs' whole ramp window cannot meet it, the nearest point with the smallest
+//! shortfall is applied and `reserve_met` is false. 0 turns it off.
 //!
 //! Per step the [`ShieldDecision`] says whether the shield intervened, why (the worst
 //! violation of the proposal), at which stage it succeeded, how far it moved the action
 //! (Euclidean distance in the action space) and what that did to the step's cost.
 
+mod check;
+mod linearised;
 mod policy;
 pub mod projection;
+mod reserve;
 
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::grid::{BusIdx, Injection, InjectionSensitivity, PfOptions, PowerFlow, Start};
+use crate::grid::{BusIdx, Injection, InjectionSensitivity, PfOptions, PowerFlow};
 
 use super::adn::AdnEnv;
-use super::cost::step_cost;
 use super::error::EnvError;
-use super::mapping::{inverse_affine, DeviceState, Setpoints};
+use super::mapping::Setpoints;
 use super::scenario::Scenario;
-use projection::{nearest_point, HalfSpace};
+use check::Check;
 
 pub use policy::{ShieldSummary, ShieldedPolicy};
 
@@ -59,6 +74,9 @@ pub struct ShieldConfig {
     pub margin_s_frac: f64,
     /// Linearise–project–check iterations per stage.
     pub iterations_per_stage: usize,
+    /// The load rise (fraction of every load) the next step must be able to absorb with
+    /// the DGs' ramp (see the module doc); 0 turns the ramp reserve off.
+    pub reserve_load_rise_frac: f64,
 }
 
 impl Default for ShieldConfig {
@@ -67,6 +85,7 @@ impl Default for ShieldConfig {
             margin_vm_pu: 1e-4,
             margin_s_frac: 1e-3,
             iterations_per_stage: 6,
+            reserve_load_rise_frac: 0.35,
         }
     }
 }
@@ -110,6 +129,12 @@ pub enum ShieldReason {
     },
     /// The proposal's power flow did not converge.
     PowerFlowFailed,
+    /// Safe now, but after the next step's assumed load rise the lowest voltage the
+    /// DGs' ramp could still recover would be `vm_next_pu` at `bus`.
+    RampReserve {
+        bus: u32,
+        vm_next_pu: f64,
+    },
 }
 
 /// What the shield did with one proposed action.
@@ -119,6 +144,9 @@ pub struct ShieldDecision {
     pub intervened: bool,
     /// The applied action's power flow is inside every limit.
     pub safe: bool,
+    /// The applied action leaves the ramp reserve of the module doc (true when the
+    /// reserve is off).
+    pub reserve_met: bool,
     pub reason: Option<ShieldReason>,
     /// The stage that found the applied action (None without intervention).
     pub stage: Option<ShieldStage>,
@@ -160,26 +188,27 @@ impl<'a> StepState<'a> {
     }
 }
 
+/// Which set-point a control is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ControlKind {
+    DgP,
+    DgQ,
+    PvQ,
+    Battery,
+}
+
 /// One action component the shield may move.
 #[derive(Clone, Copy, Debug)]
 struct Control {
+    kind: ControlKind,
+    /// The device's index among its kind.
+    device: usize,
     slot: usize,
     bus: BusIdx,
     injection: Injection,
     stage: ShieldStage,
     /// MW (MVAr) per unit of action.
     per_action: f64,
-}
-
-/// The outcome of one power flow of a candidate action.
-#[derive(Clone, Copy, Debug)]
-struct Check {
-    converged: bool,
-    /// Σ voltage excess outside the band (pu) + Σ branch excess over s_max (fraction);
-    /// 0 exactly when every limit holds, ∞ when the power flow failed.
-    excess: f64,
-    worst: Option<ShieldReason>,
-    cost_k: f64,
 }
 
 /// The safety layer of one scenario (see the module doc). Allocates in `new` only,
@@ -190,8 +219,15 @@ pub struct Shield {
     config: ShieldConfig,
     controls: Vec<Control>,
     in_service: Vec<usize>,
+    /// Per control, at the point `sensitivity_at`.
     sensitivity: Vec<InjectionSensitivity>,
+    /// ∂/∂(every load × (1 + s)) at the same point.
+    load_sensitivity: InjectionSensitivity,
+    sensitivity_at: Option<Vec<f64>>,
     setpoints: Setpoints,
+    /// The controls' windows (action units) of the step being decided.
+    lo: Vec<f64>,
+    hi: Vec<f64>,
 }
 
 impl Shield {
@@ -200,8 +236,10 @@ impl Shield {
         let pf = PowerFlow::new(net, PfOptions::default()).map_err(EnvError::PowerFlow)?;
         let dev = &scenario.devices;
         let mut controls = Vec::new();
-        let mut add = |slot, bus, injection, stage, per_action| {
+        let mut add = |kind, device, slot, bus, injection, stage, per_action| {
             controls.push(Control {
+                kind,
+                device,
                 slot,
                 bus,
                 injection,
@@ -209,41 +247,44 @@ impl Shield {
                 per_action,
             })
         };
+        use ControlKind::{DgP, DgQ, PvQ};
+        use Injection::{ActiveMw, ReactiveMvar};
+        use ShieldStage::{DgActive, Reactive};
         for (k, d) in dev.dgs.iter().enumerate() {
             let half_q = 0.5 * (d.q_max_mvar - d.q_min_mvar);
             add(
+                DgQ,
+                k,
                 dev.dg_q_slot(k),
                 d.bus,
-                Injection::ReactiveMvar,
-                ShieldStage::Reactive,
+                ReactiveMvar,
+                Reactive,
                 half_q,
             );
         }
         for (k, p) in dev.pvs.iter().enumerate() {
             add(
+                PvQ,
+                k,
                 dev.pv_q_slot(k),
                 p.bus,
-                Injection::ReactiveMvar,
-                ShieldStage::Reactive,
+                ReactiveMvar,
+                Reactive,
                 p.s_max_mva,
             );
         }
         for (k, d) in dev.dgs.iter().enumerate() {
             let half_p = 0.5 * (d.p_max_mw - d.p_min_mw);
-            add(
-                dev.dg_p_slot(k),
-                d.bus,
-                Injection::ActiveMw,
-                ShieldStage::DgActive,
-                half_p,
-            );
+            add(DgP, k, dev.dg_p_slot(k), d.bus, ActiveMw, DgActive, half_p);
         }
         for (k, b) in dev.batteries.iter().enumerate() {
             let half_p = 0.5 * (b.p_max_mw - b.p_min_mw);
             add(
+                ControlKind::Battery,
+                k,
                 dev.bess_slot(k),
                 b.bus,
-                Injection::ActiveMw,
+                ActiveMw,
                 ShieldStage::Battery,
                 half_p,
             );
@@ -253,7 +294,11 @@ impl Shield {
             .collect();
         Ok(Shield {
             sensitivity: vec![InjectionSensitivity::default(); controls.len()],
+            load_sensitivity: InjectionSensitivity::default(),
+            sensitivity_at: None,
             setpoints: dev.zero_setpoints(),
+            lo: Vec::new(),
+            hi: Vec::new(),
             controls,
             in_service,
             pf,
@@ -267,29 +312,35 @@ impl Shield {
     }
 
     /// Checks `action` against the step's power flow and corrects it in place when it
-    /// violates (see the module doc). `action` has the environment's action length.
+    /// violates or leaves too little ramp reserve (see the module doc). `action` has
+    /// the environment's action length.
     pub fn apply(&mut self, state: &StepState<'_>, action: &mut [f64]) -> ShieldDecision {
         let x0 = self.clipped_action(state, action);
-        let (lo, hi) = self.windows(state);
+        self.set_windows(state);
         let first = self.check(state, &x0);
         let mut decision = ShieldDecision {
             safe: first.excess == 0.0,
+            reserve_met: first.reserve_met(),
             reason: first.worst,
             power_flows: 1,
             ..ShieldDecision::default()
         };
-        if decision.safe {
+        if first.on_target() {
             return decision;
         }
-        let mut best = (first.excess, x0.clone(), first.cost_k, None);
+        let mut best = Candidate {
+            check: first,
+            x: x0.clone(),
+            stage: None,
+        };
         let mut x = x0.clone();
         // The point of the power flow's current solution (None after a failed solve).
         let mut solved_at = first.converged.then(|| x0.clone());
         if !first.converged {
             // No linearisation at a point without a solution: restart from the
             // middle of every window.
-            for (c, (l, h)) in self.controls.iter().zip(lo.iter().zip(&hi)) {
-                x[c.slot] = 0.5 * (l + h);
+            for (k, c) in self.controls.iter().enumerate() {
+                x[c.slot] = 0.5 * (self.lo[k] + self.hi[k]);
             }
             let mid = self.check(state, &x);
             decision.power_flows += 1;
@@ -297,23 +348,29 @@ impl Shield {
                 return decision;
             }
             solved_at = Some(x.clone());
-            best = (
-                mid.excess,
-                x.clone(),
-                mid.cost_k,
-                Some(ShieldStage::Reactive),
-            );
+            best = Candidate {
+                check: mid,
+                x: x.clone(),
+                stage: Some(ShieldStage::Reactive),
+            };
         }
-        'stages: for stage in ShieldStage::ALL {
+        // Short of reserve only: reactive power and batteries are already at their best
+        // in the recovery the reserve assumes, so only the DGs' power can help.
+        let first_stage = if first.excess == 0.0 {
+            ShieldStage::DgActive
+        } else {
+            ShieldStage::Reactive
+        };
+        'stages: for stage in ShieldStage::ALL.into_iter().filter(|&s| s >= first_stage) {
             // Each stage starts from the best point so far, linearised there.
-            x.clone_from(&best.1);
+            x.clone_from(&best.x);
             if solved_at.as_deref() != Some(&x[..]) {
                 self.check(state, &x);
                 decision.power_flows += 1;
                 solved_at = Some(x.clone());
             }
             for _ in 0..self.config.iterations_per_stage {
-                let Some(z) = self.project(stage, &x0, &x, &lo, &hi) else {
+                let Some(z) = self.project(state, stage, &x0, &x) else {
                     break;
                 };
                 let next = self.check(state, &z);
@@ -322,16 +379,19 @@ impl Shield {
                 if !next.converged {
                     break;
                 }
-                let dist = distance(&z, &x0);
-                let best_dist = distance(&best.1, &x0);
-                let found_safe = best.0 == 0.0;
-                if next.excess < best.0 || (next.excess == 0.0 && dist < best_dist) {
-                    best = (next.excess, z.clone(), next.cost_k, Some(stage));
+                let candidate = Candidate {
+                    check: next,
+                    x: z.clone(),
+                    stage: Some(stage),
+                };
+                let had_target = best.check.on_target();
+                let gain = best.distance(&x0) - candidate.distance(&x0);
+                if candidate.better_than(&best, &x0) {
+                    best = candidate;
                 }
-                // Once safe, go on linearising at the safe point, where the model is
-                // accurate, to come nearer to the proposal; stop when that no longer
-                // helps (an unsafe point, or a gain below 1e-6).
-                if found_safe && (next.excess > 0.0 || best_dist - dist < 1e-6) {
+                // On target, go on linearising there, where the model is accurate, to
+                // come nearer to the proposal; stop when that no longer helps.
+                if had_target && (!next.on_target() || gain < 1e-6) {
                     break 'stages;
                 }
                 let moved = distance(&z, &x);
@@ -340,239 +400,38 @@ impl Shield {
                     break;
                 }
             }
-            if best.0 == 0.0 {
+            if best.check.on_target() {
                 break;
             }
         }
-        let (excess, applied, cost_k, stage) = best;
-        decision.intervened = true;
-        decision.safe = excess == 0.0;
-        decision.stage = stage;
-        decision.action_distance = distance(&applied, &x0);
-        decision.cost_change_k = cost_k - first.cost_k;
-        action.copy_from_slice(&applied);
+        decision.action_distance = best.distance(&x0);
+        decision.intervened = decision.action_distance > 0.0;
+        decision.safe = best.check.excess == 0.0;
+        decision.reserve_met = best.check.reserve_met();
+        decision.stage = best.stage.filter(|_| decision.intervened);
+        decision.cost_change_k = best.check.cost_k - first.cost_k;
+        action.copy_from_slice(&best.x);
         decision
-    }
-
-    /// The action the environment would really apply: each component moved into its
-    /// equipment window (eqs. 9–15) and mapped back to [−1, 1].
-    fn clipped_action(&mut self, state: &StepState<'_>, action: &[f64]) -> Vec<f64> {
-        let dev = &self.scenario.devices;
-        let sp = &mut self.setpoints;
-        dev.action_to_setpoints(action, sp);
-        dev.clip(&device_state(state), self.scenario.dt_h, sp);
-        let mut x = action.to_vec();
-        dev.setpoints_to_action(sp, &mut x);
-        x
-    }
-
-    /// Each control's window in action units, in the order of `self.controls`.
-    fn windows(&self, state: &StepState<'_>) -> (Vec<f64>, Vec<f64>) {
-        let dev = &self.scenario.devices;
-        let dt_h = self.scenario.dt_h;
-        let mut lo = Vec::with_capacity(self.controls.len());
-        let mut hi = Vec::with_capacity(self.controls.len());
-        let nd = dev.dgs.len();
-        let nb = dev.batteries.len();
-        for c in &self.controls {
-            let (l, h) = if c.slot < nd {
-                let d = &dev.dgs[c.slot];
-                let (a, b) = d.p_window_mw(state.dg_p_prev_mw[c.slot]);
-                (
-                    inverse_affine(a, d.p_min_mw, d.p_max_mw),
-                    inverse_affine(b, d.p_min_mw, d.p_max_mw),
-                )
-            } else if c.slot < 2 * nd {
-                (-1.0, 1.0)
-            } else if c.slot < 2 * nd + nb {
-                let k = c.slot - 2 * nd;
-                let b = &dev.batteries[k];
-                let (a, h) = b.p_window_mw(state.soc_frac[k], dt_h);
-                (
-                    inverse_affine(a, b.p_min_mw, b.p_max_mw),
-                    inverse_affine(h, b.p_min_mw, b.p_max_mw),
-                )
-            } else {
-                let k = c.slot - 2 * nd - nb;
-                let p = &dev.pvs[k];
-                let q = p.q_limit_mvar(state.pv_available_mw[k]);
-                (
-                    inverse_affine(-q, -p.s_max_mva, p.s_max_mva),
-                    inverse_affine(q, -p.s_max_mva, p.s_max_mva),
-                )
-            };
-            lo.push(l.min(h));
-            hi.push(h.max(l));
-        }
-        (lo, hi)
-    }
-
-    /// The power flow of action `x` (inside its windows) for the step of `state`.
-    fn check(&mut self, state: &StepState<'_>, x: &[f64]) -> Check {
-        let scn = Arc::clone(&self.scenario);
-        let dev = &scn.devices;
-        dev.action_to_setpoints(x, &mut self.setpoints);
-        dev.clip(&device_state(state), scn.dt_h, &mut self.setpoints);
-        let (pd, qd) = self.pf.demand_mut();
-        pd.copy_from_slice(state.pd_mw);
-        qd.copy_from_slice(state.qd_mvar);
-        let (pg, qg) = self.pf.generation_mut();
-        pg.fill(0.0);
-        qg.fill(0.0);
-        dev.add_injections(&self.setpoints, pg, qg);
-        let generated_mw: f64 = pg.iter().sum();
-        let cost = |p0_mw: f64, sp: &Setpoints| {
-            let c = step_cost(
-                &dev.dgs,
-                &dev.batteries,
-                sp,
-                p0_mw,
-                state.buy_per_kwh,
-                state.sell_per_kwh,
-                scn.dt_h,
-            );
-            c.total_k()
-        };
-        if self.pf.solve(Start::Warm).is_err() {
-            // The environment's rule for a failed step: the lossless import estimate.
-            let p0 = state.pd_mw.iter().sum::<f64>() - generated_mw;
-            return Check {
-                converged: false,
-                excess: f64::INFINITY,
-                worst: Some(ShieldReason::PowerFlowFailed),
-                cost_k: cost(p0, &self.setpoints),
-            };
-        }
-        let net = &scn.network;
-        let (v_min, v_max, s_max) = (scn.v_min_pu, scn.v_max_pu, scn.s_max_mva);
-        let mut excess = 0.0;
-        let mut worst: Option<(f64, ShieldReason)> = None;
-        let mut note = |amount: f64, reason: ShieldReason| {
-            excess += amount;
-            if worst.is_none_or(|(w, _)| amount > w) {
-                worst = Some((amount, reason));
-            }
-        };
-        for (i, &v) in self.pf.vm_pu().iter().enumerate() {
-            let bus = net.buses[i].id.0;
-            if v < v_min {
-                note(v_min - v, ShieldReason::Undervoltage { bus, vm_pu: v });
-            } else if v > v_max {
-                note(v - v_max, ShieldReason::Overvoltage { bus, vm_pu: v });
-            }
-        }
-        let flows = self.pf.branch_flows();
-        for &k in &self.in_service {
-            let s = flows[k].s_max_mva();
-            if s > s_max {
-                let br = &net.branches[k];
-                let (from_bus, to_bus) = (net.buses[br.from.0].id.0, net.buses[br.to.0].id.0);
-                note(
-                    (s - s_max) / s_max,
-                    ShieldReason::BranchOverload {
-                        from_bus,
-                        to_bus,
-                        s_mva: s,
-                    },
-                );
-            }
-        }
-        Check {
-            converged: true,
-            excess,
-            worst: worst.map(|(_, r)| r),
-            cost_k: cost(self.pf.slack_power().0, &self.setpoints),
-        }
-    }
-
-    /// One projection of stage `stage` from the point `x` (the power flow's current
-    /// solution) towards the proposal `x0`; None when the sensitivities cannot be had.
-    fn project(
-        &mut self,
-        stage: ShieldStage,
-        x0: &[f64],
-        x: &[f64],
-        lo: &[f64],
-        hi: &[f64],
-    ) -> Option<Vec<f64>> {
-        let m = self.controls.len();
-        for (c, s) in self.controls.iter().zip(self.sensitivity.iter_mut()) {
-            if c.stage <= stage {
-                self.pf.injection_sensitivity(c.bus, c.injection, s).ok()?;
-            }
-        }
-        let free = |c: &Control| c.stage <= stage;
-        // Variables: the controls; a control of a later stage is held at x.
-        let z0: Vec<f64> = self
-            .controls
-            .iter()
-            .map(|c| if free(c) { x0[c.slot] } else { x[c.slot] })
-            .collect();
-        let xc: Vec<f64> = self.controls.iter().map(|c| x[c.slot]).collect();
-        let (mut zlo, mut zhi) = (lo.to_vec(), hi.to_vec());
-        for (k, c) in self.controls.iter().enumerate() {
-            if !free(c) {
-                (zlo[k], zhi[k]) = (xc[k], xc[k]);
-            }
-        }
-        let scn = &self.scenario;
-        let cfg = self.config;
-        let mut rows = Vec::new();
-        // Linearised: y(z) = y(x) + g·(z − x) within its limit, as g·z ≤ limit − y + g·x.
-        let mut limit = |g: Vec<f64>, y: f64, bound: f64| {
-            let gx: f64 = g.iter().zip(&xc).map(|(a, b)| a * b).sum();
-            rows.push(HalfSpace {
-                h: bound - y + gx,
-                g,
-            });
-        };
-        let near_vm = 0.005;
-        for (i, &v) in self.pf.vm_pu().iter().enumerate() {
-            let g: Vec<f64> = (0..m)
-                .map(|k| {
-                    self.sensitivity[k].dvm_pu.get(i).copied().unwrap_or(0.0)
-                        * self.controls[k].per_action
-                })
-                .collect();
-            if v < scn.v_min_pu + cfg.margin_vm_pu + near_vm {
-                limit(
-                    g.iter().map(|a| -a).collect(),
-                    -v,
-                    -(scn.v_min_pu + cfg.margin_vm_pu),
-                );
-            }
-            if v > scn.v_max_pu - cfg.margin_vm_pu - near_vm {
-                limit(g, v, scn.v_max_pu - cfg.margin_vm_pu);
-            }
-        }
-        let flows = self.pf.branch_flows();
-        let s_bound = scn.s_max_mva * (1.0 - cfg.margin_s_frac);
-        for &br in &self.in_service {
-            let s = flows[br].s_max_mva();
-            if s > 0.8 * scn.s_max_mva {
-                let g = (0..m)
-                    .map(|k| {
-                        self.sensitivity[k].ds_mva.get(br).copied().unwrap_or(0.0)
-                            * self.controls[k].per_action
-                    })
-                    .collect();
-                limit(g, s, s_bound);
-            }
-        }
-        let z = nearest_point(&z0, &rows, &zlo, &zhi);
-        let mut out = x.to_vec();
-        for (c, v) in self.controls.iter().zip(z) {
-            out[c.slot] = v;
-        }
-        Some(out)
     }
 }
 
-fn device_state<'a>(state: &StepState<'a>) -> DeviceState<'a> {
-    DeviceState {
-        dg_p_prev_mw: state.dg_p_prev_mw,
-        soc_frac: state.soc_frac,
-        pv_available_mw: state.pv_available_mw,
+/// A corrected point and its check.
+struct Candidate {
+    check: Check,
+    x: Vec<f64>,
+    stage: Option<ShieldStage>,
+}
+
+impl Candidate {
+    fn distance(&self, x0: &[f64]) -> f64 {
+        distance(&self.x, x0)
+    }
+
+    /// Fewer violations first, then less reserve shortfall, then nearer the proposal.
+    fn better_than(&self, other: &Candidate, x0: &[f64]) -> bool {
+        let key = |c: &Candidate| (c.check.excess, c.check.reserve_shortfall_pu.max(0.0));
+        let (a, b) = (key(self), key(other));
+        a < b || (a == b && self.distance(x0) < other.distance(x0))
     }
 }
 

@@ -17,7 +17,7 @@ pub struct HalfSpace {
 }
 
 /// Sweeps before giving up on convergence.
-const MAX_SWEEPS: usize = 2000;
+const MAX_SWEEPS: usize = 500;
 /// Largest dual change of a sweep at which the point counts as converged.
 const TOLERANCE: f64 = 1e-13;
 
