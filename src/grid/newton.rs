@@ -71,7 +71,7 @@ pub struct PowerFlow {
     options: PfOptions,
     pub(super) base_mva: f64,
     slack: usize,
-    pub(super) ybus: Ybus,
+    ybus: Ybus,
     pub(super) branch_y: Vec<BranchY>,
     pub(super) free: Unknowns,
     /// |V| of the flat start: 1 at PQ buses, the generator set-point elsewhere.
@@ -93,8 +93,8 @@ pub struct PowerFlow {
     pub(super) sin_va: Vec<f64>,
     pub(super) e: Vec<f64>,
     pub(super) f: Vec<f64>,
-    pub(super) p_calc: Vec<f64>,
-    pub(super) q_calc: Vec<f64>,
+    p_calc: Vec<f64>,
+    q_calc: Vec<f64>,
     rhs: Vec<f64>,
     pub(super) blocks: Vec<[f64; 4]>,
     pub(super) linear: Linear,
@@ -274,18 +274,7 @@ impl PowerFlow {
             if !worst.is_finite() || iterations >= self.options.max_iterations {
                 return Err(self.fail(iterations, worst));
             }
-            jacobian::fill(
-                &self.ybus,
-                &self.vm,
-                &self.cos_va,
-                &self.sin_va,
-                &self.e,
-                &self.f,
-                &self.p_calc,
-                &self.q_calc,
-                &self.free,
-                &mut self.blocks,
-            );
+            self.fill_jacobian();
             for r in self.rhs.iter_mut() {
                 *r = -*r;
             }
@@ -312,6 +301,23 @@ impl PowerFlow {
                 self.f[i] = self.vm[i] * self.sin_va[i];
             }
         }
+    }
+
+    /// The Jacobian blocks at the current point (|V|, θ and the injections of the last
+    /// mismatch).
+    pub(super) fn fill_jacobian(&mut self) {
+        jacobian::fill(
+            &self.ybus,
+            &self.vm,
+            &self.cos_va,
+            &self.sin_va,
+            &self.e,
+            &self.f,
+            &self.p_calc,
+            &self.q_calc,
+            &self.free,
+            &mut self.blocks,
+        );
     }
 
     fn fail(&mut self, iterations: usize, worst: f64) -> GridError {

@@ -14,7 +14,6 @@
 //! d|S| = (P dP + Q dQ)/|S|. The loading the scenarios limit is max(|S_f|, |S_t|), whose
 //! derivative is that of the larger end.
 
-use super::jacobian;
 use super::newton::{Linear, PowerFlow};
 use super::ybus::C64;
 use super::{BusIdx, GridError};
@@ -88,18 +87,7 @@ impl PowerFlow {
             return Err(GridError::NotSolved);
         }
         let n = self.vm.len();
-        jacobian::fill(
-            &self.ybus,
-            &self.vm,
-            &self.cos_va,
-            &self.sin_va,
-            &self.e,
-            &self.f,
-            &self.p_calc,
-            &self.q_calc,
-            &self.free,
-            &mut self.blocks,
-        );
+        self.fill_jacobian();
         // A fixed equation (the slack's P and Q, a PV bus's Q) does not move the
         // solution: its row is the identity with a zero right-hand side.
         for i in 0..n {
