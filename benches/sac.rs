@@ -37,7 +37,7 @@ fn batches(rng: &mut StdRng, size: usize, (obs, act): (usize, usize)) -> Vec<Bat
         let o: Vec<f32> = (0..obs).map(|_| rng.random_range(-1.0..1.0)).collect();
         let a: Vec<f32> = (0..act).map(|_| rng.random_range(-1.0..1.0)).collect();
         let n: Vec<f32> = (0..obs).map(|_| rng.random_range(-1.0..1.0)).collect();
-        buf.push(&o, &a, rng.random_range(-2.0..0.0), &n, k % 96 == 95);
+        buf.push(&o, &a, rng.random_range(-2.0..0.0), 0.0, &n, k % 96 == 95);
     }
     (0..8)
         .map(|_| {

@@ -59,6 +59,7 @@ impl Environment for PointMass {
         next_obs.copy_from_slice(&[self.x, self.goal]);
         StepOutcome {
             reward: -d,
+            cost: 0.0,
             terminated: false,
             truncated: self.t == Self::STEPS,
         }
@@ -390,7 +391,7 @@ fn a_warmed_up_update_and_inference_allocate_nothing() {
     let mut buf = ReplayBuffer::new(64, 2, 1);
     for k in 0..64 {
         let x = k as f32 / 64.0;
-        buf.push(&[x, -x], &[x - 0.5], -(x as f64), &[x, x], k % 7 == 0);
+        buf.push(&[x, -x], &[x - 0.5], -(x as f64), 0.0, &[x, x], k % 7 == 0);
     }
     let mut batch = Batch::default();
     let mut act = [0.0f32];

@@ -20,9 +20,15 @@ use super::{
 /// `AdnEnv` seen by the learner: training episodes are random training days with the
 /// scenario's load noise; the reward is the final reward r' of eq. (24), transformed by
 /// the [`RewardShaping`] (identity for the paper's preset). `evaluate` runs the test day.
+/// Every step's constraint cost `c = VVR + BVR` goes with it; SAC-Lag
+/// ([`AdnTask::for_preset`]) learns from the reward without the designed penalty.
 pub struct AdnTask<'a> {
     env: &'a mut AdnEnv,
     shaping: RewardShaping,
+    /// The learning reward subtracts the design's penalties (eq. 24); off for SAC-Lag,
+    /// whose penalty is `λ c`: then it is `β_r r` (eq. 23), or on a failed power flow the
+    /// scenario's failure value (which has no penalty term).
+    penalised: bool,
     gamma: f64,
     /// φ of the state before the next step (0 unless `storage_potential`).
     potential_k: f64,
@@ -45,11 +51,21 @@ impl<'a> AdnTask<'a> {
             action: vec![0.0; env.action_dim()],
             env,
             shaping,
+            penalised: true,
             gamma,
             potential_k: 0.0,
             voltage_penalty_sum: 0.0,
             branch_penalty_sum: 0.0,
             reward_sum: 0.0,
+        }
+    }
+
+    /// The task a training with `preset` learns on: its reward shaping and discount, and
+    /// for SAC-Lag (`preset.sac.lagrangian`) no designed penalty in the reward.
+    pub fn for_preset(env: &'a mut AdnEnv, preset: &Preset) -> Self {
+        AdnTask {
+            penalised: preset.sac.lagrangian.is_none(),
+            ..Self::with_shaping(env, preset.reward.clone(), preset.sac.gamma)
         }
     }
 
@@ -90,9 +106,14 @@ impl Environment for AdnTask<'_> {
         for (a, x) in self.action.iter_mut().zip(action) {
             *a = f64::from(*x);
         }
+        let beta_r = self.env.scenario().beta_r;
         let r = self.env.step(&self.action);
         let sh = &self.shaping;
-        let mut learn = r.final_reward;
+        let mut learn = if self.penalised || r.pf_failed {
+            r.final_reward
+        } else {
+            beta_r * r.reward
+        };
         if sh.exogenous_baseline {
             learn += r.exogenous_cost_k;
         }
@@ -101,6 +122,7 @@ impl Environment for AdnTask<'_> {
         self.voltage_penalty_sum += r.voltage_penalty;
         self.branch_penalty_sum += r.branch_penalty;
         self.reward_sum += r.reward;
+        let cost = r.constraint_cost;
         copy_obs(self.env.observation(), next_obs);
         if sh.storage_potential {
             let next = self.potential_now();
@@ -109,6 +131,7 @@ impl Environment for AdnTask<'_> {
         }
         StepOutcome {
             reward: self.shaping.scale * learn,
+            cost,
             terminated,
             truncated,
         }
@@ -181,8 +204,7 @@ pub fn train(
     cfg: &TrainConfig,
 ) -> Result<TrainOutcome, SacError> {
     check_preset(env, preset)?;
-    let mut task = AdnTask::with_shaping(env, preset.reward.clone(), preset.sac.gamma);
-    super::train(&mut task, &preset.sac, cfg)
+    super::train(&mut AdnTask::for_preset(env, preset), &preset.sac, cfg)
 }
 
 /// Continues the training run saved in `checkpoint` on `env` up to `cfg.episodes`
@@ -197,8 +219,7 @@ pub fn resume(
     cfg: &TrainConfig,
 ) -> Result<TrainOutcome, SacError> {
     check_preset(env, preset)?;
-    let mut task = AdnTask::with_shaping(env, preset.reward.clone(), preset.sac.gamma);
-    super::resume(&mut task, checkpoint, cfg)
+    super::resume(&mut AdnTask::for_preset(env, preset), checkpoint, cfg)
 }
 
 /// A test day under the deterministic policy: the physical metrics and the day's sums of

@@ -1,7 +1,8 @@
 //! The SAC agent: networks, targets, optimizers, and acting.
 //!
 //! All tensors live in one [`ParamStore`], in this order: actor, critic 1, critic 2,
-//! target 1, target 2, log α. Targets start as copies of the critics.
+//! target 1, target 2, log α, and for SAC-Lag cost critic 1, 2, cost target 1, 2, λ.
+//! Targets start as copies of the critics.
 
 use rand::rngs::StdRng;
 use rand::SeedableRng;
@@ -10,6 +11,7 @@ use crate::nn::{Adam, Matrix, ParamId, ParamStore};
 
 use super::actor::Actor;
 use super::critic::Critic;
+use super::lagrangian::CostHead;
 use super::update::UpdateWork;
 use super::{SacConfig, SacError};
 
@@ -27,6 +29,8 @@ pub struct SacAgent {
     pub(crate) actor_opt: Adam,
     pub(crate) critic_opts: [Adam; 2],
     pub(crate) alpha_opt: Adam,
+    /// SAC-Lag's cost critics and multiplier (`config.lagrangian`).
+    pub(crate) cost: Option<CostHead>,
     /// Critic updates done so far (the actor steps on every `policy_update_every`-th).
     pub(crate) updates: u64,
     /// Scratch of the update step (tapes, batch buffers); not part of the state.
@@ -65,6 +69,10 @@ impl SacAgent {
             "log_alpha",
             Matrix::from_vec(1, 1, vec![(config.alpha as f32).ln()]),
         );
+        let cost = config
+            .lagrangian
+            .as_ref()
+            .map(|l| CostHead::new(&mut store, obs_dim, action_dim, config, l, rng));
         let adam =
             |ids: &[ParamId], store: &ParamStore| Adam::new(ids.to_vec(), store, config.adam);
         Ok(SacAgent {
@@ -82,6 +90,7 @@ impl SacAgent {
             critics,
             targets,
             log_alpha,
+            cost,
             updates: 0,
             work: Box::default(),
         })
@@ -114,6 +123,20 @@ impl SacAgent {
         } else {
             self.config.alpha
         }
+    }
+
+    /// The Lagrange multiplier λ of SAC-Lag (`None` for plain SAC).
+    pub fn lambda(&self) -> Option<f64> {
+        self.cost.as_ref().map(|c| c.lambda(&self.store))
+    }
+
+    /// SAC-Lag: one step of λ on an episode's mean per-step cost (see
+    /// [`lagrangian`](super::lagrangian)); the new λ. Plain SAC: nothing, `None`.
+    pub fn update_multiplier(&mut self, mean_cost: f64) -> Option<f64> {
+        let store = &mut self.store;
+        self.cost
+            .as_mut()
+            .map(|c| c.step_multiplier(store, mean_cost))
     }
 
     pub fn config(&self) -> &SacConfig {

@@ -4,9 +4,16 @@
 //! ```text
 //! agent     SacConfig as JSON · obs_dim · action_dim · ParamStore (actor, critics,
 //!           targets, log α) · Adam ×4 (actor, critic 1, critic 2, α) · update count
+//!           · SAC-Lag only: Adam ×3 (cost critic 1, 2, λ) · PID integral · PID last cost
 //! training  u8 flag, then: seed · episodes done · environment steps · planned episodes
-//!           · wall seconds · replay buffer · the episode log so far
+//!           · wall seconds · replay buffer · SAC-Lag only: replay costs · the episode
+//!           log so far
 //! ```
+//!
+//! The SAC-Lag sections are there exactly when the recorded configuration has
+//! `lagrangian` (its tensors are then in the `ParamStore`, whose structure follows from
+//! the configuration); plain SAC files are byte for byte what they were before SAC-Lag,
+//! so no version change was needed.
 //!
 //! The RNG state is `(seed, episodes done)`: every episode draws from its own stream
 //! derived from the two (see `train.rs`), and checkpoints are taken between episodes.
@@ -54,6 +61,31 @@ fn write_agent(w: &mut BinWriter, a: &SacAgent) {
         opt.write_to(w);
     }
     w.u64(a.updates);
+    if let Some(h) = &a.cost {
+        for opt in [&h.opts[0], &h.opts[1], &h.lambda_opt] {
+            opt.write_to(w);
+        }
+        w.f64(h.pid.integral);
+        w.f64(h.pid.prev_cost);
+    }
+}
+
+/// An optimizer for exactly `want`'s parameters (`name` for the error).
+fn read_adam(
+    r: &mut BinReader,
+    store: &ParamStore,
+    want: &Adam,
+    name: &str,
+) -> Result<Adam, SacError> {
+    let o = Adam::read_from(r, store)?;
+    if o.params() != want.params() {
+        return Err(r
+            .corrupt(format!(
+                "the {name} optimizer covers other parameters than the {name} network"
+            ))
+            .into());
+    }
+    Ok(o)
 }
 
 fn read_agent(r: &mut BinReader) -> Result<SacAgent, SacError> {
@@ -72,28 +104,24 @@ fn read_agent(r: &mut BinReader) -> Result<SacAgent, SacError> {
     let store = ParamStore::read_from(r)?;
     check_same_structure(r, &agent.store, &store)?;
     agent.store = store;
-    let mut opts = Vec::with_capacity(4);
-    for (name, want) in [
-        ("actor", &agent.actor_opt),
-        ("critic 1", &agent.critic_opts[0]),
-        ("critic 2", &agent.critic_opts[1]),
-        ("α", &agent.alpha_opt),
-    ] {
-        let o = Adam::read_from(r, &agent.store)?;
-        if o.params() != want.params() {
-            return Err(r
-                .corrupt(format!(
-                    "the {name} optimizer covers other parameters than the {name} network"
-                ))
-                .into());
-        }
-        opts.push(o);
-    }
-    let [actor, c1, c2, alpha]: [Adam; 4] = opts
-        .try_into()
-        .map_err(|_| r.corrupt("optimizer count".into()))?;
-    (agent.actor_opt, agent.critic_opts, agent.alpha_opt) = (actor, [c1, c2], alpha);
+    let store = &agent.store;
+    agent.actor_opt = read_adam(r, store, &agent.actor_opt, "actor")?;
+    agent.critic_opts = [
+        read_adam(r, store, &agent.critic_opts[0], "critic 1")?,
+        read_adam(r, store, &agent.critic_opts[1], "critic 2")?,
+    ];
+    agent.alpha_opt = read_adam(r, store, &agent.alpha_opt, "α")?;
     agent.updates = r.u64("update count")?;
+    if let Some(h) = &mut agent.cost {
+        let store = &agent.store;
+        h.opts = [
+            read_adam(r, store, &h.opts[0], "cost critic 1")?,
+            read_adam(r, store, &h.opts[1], "cost critic 2")?,
+        ];
+        h.lambda_opt = read_adam(r, store, &h.lambda_opt, "λ")?;
+        h.pid.integral = r.f64("PID integral")?;
+        h.pid.prev_cost = r.f64("PID last cost")?;
+    }
     Ok(agent)
 }
 
@@ -219,6 +247,9 @@ pub(crate) fn save_state(path: &Path, st: &TrainState) -> Result<(), SacError> {
     w.u64(st.planned_episodes as u64);
     w.f64(st.wall_s);
     st.replay.write_to(&mut w);
+    if st.agent.cost.is_some() {
+        st.replay.write_costs_to(&mut w);
+    }
     write_log(&mut w, &st.log);
     write_file(path, w.finish())
 }
@@ -232,14 +263,23 @@ pub(crate) fn load_state(path: &Path) -> Result<TrainState, SacError> {
             path.display()
         )));
     }
+    let seed = r.u64("seed")?;
+    let episodes_done = r.u64("episodes done")? as usize;
+    let total_steps = r.u64("environment steps")?;
+    let planned_episodes = r.u64("planned episodes")? as usize;
+    let wall_s = r.f64("wall time")?;
+    let mut replay = ReplayBuffer::read_from(&mut r)?;
+    if agent.cost.is_some() {
+        replay.read_costs_from(&mut r)?;
+    }
     let st = TrainState {
         agent,
-        seed: r.u64("seed")?,
-        episodes_done: r.u64("episodes done")? as usize,
-        total_steps: r.u64("environment steps")?,
-        planned_episodes: r.u64("planned episodes")? as usize,
-        wall_s: r.f64("wall time")?,
-        replay: ReplayBuffer::read_from(&mut r)?,
+        seed,
+        episodes_done,
+        total_steps,
+        planned_episodes,
+        wall_s,
+        replay,
         log: read_log(&mut r)?,
     };
     r.expect_end()?;

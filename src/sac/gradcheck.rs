@@ -1,5 +1,6 @@
-//! Finite-difference checks of the three SAC losses (critic, actor, α) and of the TD
-//! target's handling of terminal transitions.
+//! Finite-difference checks of the SAC losses (critic, actor, α; SAC-Lag's cost critic
+//! and the actor's `λ Q_c` term) and of the targets' handling of terminal transitions.
+//! (The multiplier's gradient is checked in `lagrangian.rs`.)
 //!
 //! Small networks (2 × 8 ReLU), batch 5, f32, central differences with `h = 1e-3`.
 //! ReLU and min kinks make single elements unreliable, so each parameter tensor is
@@ -11,17 +12,35 @@ use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
 use super::*;
-use crate::sac::{ReplayBuffer, SacConfig};
+use crate::sac::losses::{actor_loss, alpha_loss, cost_targets, critic_loss, td_targets};
+use crate::sac::{LagrangianConfig, ReplayBuffer, SacConfig};
 
 const H: f32 = 1e-3;
 
 fn small_agent(auto_alpha: bool) -> (SacAgent, Batch, StdRng) {
+    small_agent_with(auto_alpha, None)
+}
+
+/// SAC-Lag's small agent, λ = 0.8.
+fn small_lag_agent() -> (SacAgent, Batch, StdRng) {
+    let lag = LagrangianConfig {
+        lambda_init: 0.8,
+        ..LagrangianConfig::default()
+    };
+    small_agent_with(true, Some(lag))
+}
+
+fn small_agent_with(
+    auto_alpha: bool,
+    lagrangian: Option<LagrangianConfig>,
+) -> (SacAgent, Batch, StdRng) {
     let cfg = SacConfig {
         hidden_layers: 2,
         hidden_units: 8,
         batch_size: 5,
         replay_capacity: 16,
         auto_alpha,
+        lagrangian,
         ..SacConfig::default()
     };
     let mut rng = StdRng::seed_from_u64(11);
@@ -31,7 +50,14 @@ fn small_agent(auto_alpha: bool) -> (SacAgent, Batch, StdRng) {
         let o: Vec<f32> = (0..3).map(|_| rng.random_range(-1.0..1.0)).collect();
         let a: Vec<f32> = (0..2).map(|_| rng.random_range(-0.9..0.9)).collect();
         let n: Vec<f32> = (0..3).map(|_| rng.random_range(-1.0..1.0)).collect();
-        buf.push(&o, &a, rng.random_range(-1.0..1.0), &n, k % 5 == 0);
+        buf.push(
+            &o,
+            &a,
+            rng.random_range(-1.0..1.0),
+            rng.random_range(0.0..0.5),
+            &n,
+            k % 5 == 0,
+        );
     }
     let mut batch = Batch::default();
     buf.sample(&mut rng, 5, &mut batch);
@@ -103,16 +129,20 @@ fn whole_batch_shard(batch: &Batch, noise: &Matrix) -> Shard {
 
 #[test]
 fn actor_loss_gradient_matches_finite_differences_and_freezes_the_critics() {
-    let (agent, batch, mut rng) = small_agent(false);
+    let (agent, batch, mut rng) = small_lag_agent();
     let noise = normal(5, 2, &mut rng);
     let (a, c) = (&agent.actor, &agent.critics);
+    let Some(h) = agent.cost.as_ref() else {
+        panic!("a SAC-Lag agent has a cost head")
+    };
     // α = 0: the loss is −min Q(s, ã) alone, so only ∂Q/∂a through the frozen critics
-    // carries gradient to θ; α = 0.5: both terms of eq. (28).
-    for alpha in [0.0, 0.5] {
+    // carries gradient to θ; α = 0.5: both terms of eq. (28); then SAC-Lag's + λ max Q_c.
+    let cases = [(0.0, None), (0.5, None), (0.5, Some((&h.critics, 0.8f32)))];
+    for (alpha, cost) in cases {
         let mut shard = whole_batch_shard(&batch, &noise);
-        let loss = actor_loss(&mut shard, &agent.store, a, c, alpha, 5);
-        for tape in &shard.critic_tapes {
-            for critic in c {
+        let loss = actor_loss(&mut shard, &agent.store, a, c, cost, alpha, 5);
+        for tape in shard.critic_tapes.iter().chain(&shard.cost_tapes) {
+            for critic in c.iter().chain(&h.critics) {
                 for &p in critic.params() {
                     assert!(
                         tape.param_grad(p).is_none(),
@@ -123,16 +153,16 @@ fn actor_loss_gradient_matches_finite_differences_and_freezes_the_critics() {
             }
         }
         let mut fd_shard = whole_batch_shard(&batch, &noise);
-        let mut fd = |s: &ParamStore| actor_loss(&mut fd_shard, s, a, c, alpha, 5);
-        // The split loss equals the direct formula mean(α log π − min Q).
+        let mut fd = |s: &ParamStore| actor_loss(&mut fd_shard, s, a, c, cost, alpha, 5);
+        // The split loss equals the direct formula mean(α log π − min Q [+ λ max Q_c]).
         assert_eq!(loss, fd(&agent.store));
-        let direct = direct_actor_loss(&agent.store, a, c, &batch.obs, &noise, alpha);
+        let direct = direct_actor_loss(&agent.store, a, c, cost, &batch.obs, &noise, alpha);
         assert!(
             (loss - direct).abs() < 1e-5,
             "split loss {loss} vs single-tape loss {direct}"
         );
         check(
-            &format!("actor loss, α = {alpha}"),
+            &format!("actor loss, α = {alpha}, cost term {}", cost.is_some()),
             &agent.store,
             a.params(),
             &shard.actor_tape,
@@ -154,6 +184,7 @@ fn batch_rows(batch: &Batch, rows: std::ops::Range<usize>) -> Batch {
         obs: rows_of(&batch.obs, rows.clone()),
         action: rows_of(&batch.action, rows.clone()),
         reward: rows_of(&batch.reward, rows.clone()),
+        cost: rows_of(&batch.cost, rows.clone()),
         next_obs: rows_of(&batch.next_obs, rows.clone()),
         done: rows_of(&batch.done, rows),
     }
@@ -198,9 +229,9 @@ fn two_shards_gradients_add_up_to_the_whole_batch_gradient() {
     let mut all = whole_batch_shard(&batch, &noise);
     let mut s0 = whole_batch_shard(&b0, &rows_of(&noise, 0..3));
     let mut s1 = whole_batch_shard(&b1, &rows_of(&noise, 3..5));
-    let l = actor_loss(&mut all, &agent.store, a, c, 0.5, 5);
-    let l0 = actor_loss(&mut s0, &agent.store, a, c, 0.5, 5);
-    let l1 = actor_loss(&mut s1, &agent.store, a, c, 0.5, 5);
+    let l = actor_loss(&mut all, &agent.store, a, c, None, 0.5, 5);
+    let l0 = actor_loss(&mut s0, &agent.store, a, c, None, 0.5, 5);
+    let l1 = actor_loss(&mut s1, &agent.store, a, c, None, 0.5, 5);
     assert!(
         (l - (l0 + l1)).abs() < 1e-5,
         "actor loss {l} vs {l0} + {l1}"
@@ -213,11 +244,13 @@ fn two_shards_gradients_add_up_to_the_whole_batch_gradient() {
     );
 }
 
-/// Eq. (28) on one tape, as the reference for the split computation.
+/// Eq. (28) (with SAC-Lag's `+ λ max_i Q_ψi`) on one tape, as the reference for the
+/// split computation.
 fn direct_actor_loss(
     store: &ParamStore,
     actor: &Actor,
     critics: &[Critic; 2],
+    cost: Option<(&[Critic; 2], f32)>,
     obs: &Matrix,
     noise: &Matrix,
     alpha: f32,
@@ -230,9 +263,100 @@ fn direct_actor_loss(
     let q2 = critics[1].q(&mut g, s, a, false);
     let q = g.min(q1, q2);
     let weighted = g.scale(lp, alpha);
-    let d = g.sub(weighted, q);
+    let mut d = g.sub(weighted, q);
+    if let Some((pair, lambda)) = cost {
+        // max(x, y) = −min(−x, −y)
+        let n1 = pair[0].q(&mut g, s, a, false);
+        let n1 = g.neg(n1);
+        let n2 = pair[1].q(&mut g, s, a, false);
+        let n2 = g.neg(n2);
+        let m = g.min(n1, n2);
+        let qc = g.scale(m, -lambda);
+        d = g.add(d, qc);
+    }
     let loss = g.mean(d);
     g.scalar(loss)
+}
+
+#[test]
+fn cost_critic_loss_gradient_matches_finite_differences() {
+    let (agent, mut batch, mut rng) = small_lag_agent();
+    // Fresh inputs: on the shared batch, one row sits within h of a ReLU kink of cost
+    // critic 2's first layer (units 6 and 7 off by 25 %), which says nothing of the loss.
+    batch.obs = normal(5, 3, &mut rng);
+    batch.next_obs = normal(5, 3, &mut rng);
+    let Some(h) = agent.cost.as_ref() else {
+        panic!("a SAC-Lag agent has a cost head")
+    };
+    let mut w = Shard {
+        batch: batch.clone(),
+        next_noise: normal(5, 2, &mut rng),
+        ..Shard::default()
+    };
+    td_targets(
+        &mut w,
+        &agent.store,
+        &agent.actor,
+        &agent.targets,
+        0.99,
+        0.04,
+    );
+    cost_targets(&mut w, &agent.store, &h.targets, 0.99);
+    let mut tape = Tape::new();
+    for critic in &h.critics {
+        let l = critic_loss(&mut tape, &agent.store, critic, &batch, &w.y_cost, 5);
+        assert!(l > 0.0);
+        let mut fd_tape = Tape::new();
+        check(
+            "cost critic loss",
+            &agent.store,
+            critic.params(),
+            &tape,
+            |s| critic_loss(&mut fd_tape, s, critic, &batch, &w.y_cost, 5),
+        );
+    }
+}
+
+#[test]
+fn cost_targets_take_the_pessimistic_critic_and_no_entropy() {
+    let (agent, mut batch, mut rng) = small_lag_agent();
+    let Some(h) = agent.cost.as_ref() else {
+        panic!("a SAC-Lag agent has a cost head")
+    };
+    for i in 0..5 {
+        batch.done.as_mut_slice()[i] = (i % 2) as f32;
+    }
+    let mut w = Shard {
+        batch: batch.clone(),
+        next_noise: normal(5, 2, &mut rng),
+        ..Shard::default()
+    };
+    td_targets(
+        &mut w,
+        &agent.store,
+        &agent.actor,
+        &agent.targets,
+        0.9,
+        0.04,
+    );
+    cost_targets(&mut w, &agent.store, &h.targets, 0.9);
+    let mut work = MlpWork::default();
+    for i in 0..5 {
+        let c = batch.cost.as_slice()[i];
+        let got = w.y_cost.as_slice()[i];
+        if i % 2 == 1 {
+            assert_eq!(got, c, "terminated transition {i} must not bootstrap");
+            continue;
+        }
+        let sa = Matrix::from_fn(1, 5, |_, j| w.next_obs_action.get(i, j));
+        let q: Vec<f32> = h
+            .targets
+            .iter()
+            .map(|t| t.q_batch(&agent.store, &sa, &mut work).as_slice()[0])
+            .collect();
+        let want = c + 0.9 * q[0].max(q[1]);
+        assert!((got - want).abs() < 1e-5, "row {i}: {got} vs {want}");
+    }
 }
 
 #[test]
@@ -330,6 +454,42 @@ fn parallel_and_sequential_updates_are_bit_identical() {
     assert_eq!(s1, s2);
     assert_eq!(p1, p2);
     assert!(s1[0].actor_loss.is_some() && s1[1].actor_loss.is_none() && s1[2].alpha_loss.is_some());
+    assert!(s1.iter().all(|s| s.cost_critic_loss.is_none()));
+}
+
+#[test]
+fn sac_lag_updates_are_bit_identical_in_parallel_and_move_the_cost_critics() {
+    let run = |parallel: bool| {
+        let (mut agent, batch, _) = small_lag_agent();
+        agent.config.parallel = parallel;
+        let mut rng = StdRng::seed_from_u64(5);
+        let stats: Vec<UpdateStats> = (0..4)
+            .map(|_| agent.update(&batch, &mut rng, 1e-3))
+            .collect();
+        (stats, agent.store)
+    };
+    let (s1, p1) = run(true);
+    let (s2, p2) = run(false);
+    assert_eq!(s1, s2);
+    assert_eq!(p1, p2);
+    assert!(s1
+        .iter()
+        .all(|s| s.cost_critic_loss.is_some_and(f64::is_finite)));
+    let (before, _, _) = small_lag_agent();
+    let Some(h) = before.cost.as_ref() else {
+        panic!("a SAC-Lag agent has a cost head")
+    };
+    for net in [&h.critics[0], &h.critics[1], &h.targets[0], &h.targets[1]] {
+        let p = net.params()[0];
+        assert_ne!(
+            p1.value(p),
+            before.store.value(p),
+            "{} did not move",
+            p1.name(p)
+        );
+    }
+    // λ steps only in the training loop, once per episode.
+    assert_eq!(p1.value(h.lambda), before.store.value(h.lambda));
 }
 
 #[test]

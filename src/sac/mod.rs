@@ -36,6 +36,10 @@
 //! One update, in paper order ([`SacAgent::update`]): targets `y` → both critic steps →
 //! (every second update) actor step and α step → soft target update.
 //!
+//! With [`SacConfig::lagrangian`] the same update also fits a cost critic pair and adds
+//! `λ Q_c` to the actor loss, and the training loop steps λ once per episode: the
+//! SAC-Lagrangian of [`lagrangian`], sharing the networks, buffer and loop above.
+//!
 //! # Presets and the learning reward
 //!
 //! On the energy-management task a training is configured by a [`Preset`]: the
@@ -51,6 +55,8 @@ pub mod adn;
 mod agent;
 mod checkpoint;
 mod critic;
+pub mod lagrangian;
+mod losses;
 mod preset;
 mod replay;
 pub mod reward_shaping;
@@ -68,6 +74,7 @@ use crate::nn::{AdamConfig, NnError};
 pub use actor::{squashed_gaussian, Actor};
 pub use agent::SacAgent;
 pub use critic::Critic;
+pub use lagrangian::{LagrangianConfig, MultiplierRule};
 pub use preset::Preset;
 pub use replay::{Batch, ReplayBuffer};
 pub use reward_shaping::RewardShaping;
@@ -78,6 +85,9 @@ pub use update::UpdateStats;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepOutcome {
     pub reward: f64,
+    /// The constraint cost `c` of the step (SAC-Lagrangian, [`lagrangian`]); 0 for a
+    /// task without a constraint.
+    pub cost: f64,
     /// The episode reached an absorbing state: the target does not bootstrap.
     pub terminated: bool,
     /// The episode was cut (time limit): the target bootstraps from the next observation.
@@ -159,6 +169,10 @@ pub struct SacConfig {
     /// single-threaded; see `update.rs`).
     /// Results are bit-identical either way.
     pub parallel: bool,
+    /// SAC-Lagrangian: a constraint on the mean per-step cost, cost critics and a learned
+    /// multiplier ([`lagrangian`]); `None` (the paper) is plain SAC.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lagrangian: Option<LagrangianConfig>,
 }
 
 impl Default for SacConfig {
@@ -183,6 +197,7 @@ impl Default for SacConfig {
             log_std_max: 2.0,
             adam: AdamConfig::default(),
             parallel: true,
+            lagrangian: None,
         }
     }
 }
@@ -222,7 +237,10 @@ impl SacConfig {
         if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less) {
             return bad("log_std_min", "must be below log_std_max");
         }
-        Ok(())
+        match &self.lagrangian {
+            Some(l) => l.validate(),
+            None => Ok(()),
+        }
     }
 
     /// The target entropy of automatic α for `action_dim` actions.

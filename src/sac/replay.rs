@@ -1,4 +1,5 @@
-//! The replay buffer: a ring of the last `capacity` transitions `(s, a, r', s', d)`,
+//! The replay buffer: a ring of the last `capacity` transitions `(s, a, r', c, s', d)`
+//! (`c` the constraint cost of SAC-Lag, 0 for plain SAC),
 //! sampled uniformly with replacement into a reusable [`Batch`].
 
 use rand::rngs::StdRng;
@@ -18,6 +19,7 @@ pub struct ReplayBuffer {
     obs: Vec<f32>,
     action: Vec<f32>,
     reward: Vec<f32>,
+    cost: Vec<f32>,
     next_obs: Vec<f32>,
     /// 1 when the transition ended the episode by termination (no bootstrap), else 0.
     done: Vec<f32>,
@@ -30,6 +32,8 @@ pub struct Batch {
     pub action: Matrix,
     /// `B × 1`.
     pub reward: Matrix,
+    /// `B × 1`: the constraint cost `c`.
+    pub cost: Matrix,
     pub next_obs: Matrix,
     /// `B × 1`: 1 = terminated.
     pub done: Matrix,
@@ -46,6 +50,7 @@ impl ReplayBuffer {
             obs: vec![0.0; capacity * obs_dim],
             action: vec![0.0; capacity * action_dim],
             reward: vec![0.0; capacity],
+            cost: vec![0.0; capacity],
             next_obs: vec![0.0; capacity * obs_dim],
             done: vec![0.0; capacity],
         }
@@ -78,6 +83,7 @@ impl ReplayBuffer {
         obs: &[f32],
         action: &[f32],
         reward: f64,
+        cost: f64,
         next_obs: &[f32],
         terminated: bool,
     ) {
@@ -85,6 +91,7 @@ impl ReplayBuffer {
         self.obs[k * o..(k + 1) * o].copy_from_slice(obs);
         self.action[k * a..(k + 1) * a].copy_from_slice(action);
         self.reward[k] = reward as f32;
+        self.cost[k] = cost as f32;
         self.next_obs[k * o..(k + 1) * o].copy_from_slice(next_obs);
         self.done[k] = if terminated { 1.0 } else { 0.0 };
         self.next = (k + 1) % self.capacity;
@@ -101,6 +108,7 @@ impl ReplayBuffer {
         batch.obs.resize(size, o);
         batch.action.resize(size, a);
         batch.reward.resize(size, 1);
+        batch.cost.resize(size, 1);
         batch.next_obs.resize(size, o);
         batch.done.resize(size, 1);
         for i in 0..size {
@@ -114,6 +122,7 @@ impl ReplayBuffer {
                 .row_mut(i)
                 .copy_from_slice(&self.action[k * a..(k + 1) * a]);
             batch.reward.as_mut_slice()[i] = self.reward[k];
+            batch.cost.as_mut_slice()[i] = self.cost[k];
             batch
                 .next_obs
                 .row_mut(i)
@@ -139,6 +148,18 @@ impl ReplayBuffer {
         w.f32s(&self.reward[..n]);
         w.f32s(&self.next_obs[..n * self.obs_dim]);
         w.f32s(&self.done[..n]);
+    }
+
+    /// The costs of the filled slots: a section of SAC-Lag checkpoints only (plain SAC
+    /// files keep the layout they had before costs existed).
+    pub(crate) fn write_costs_to(&self, w: &mut BinWriter) {
+        w.f32s(&self.cost[..self.len]);
+    }
+
+    pub(crate) fn read_costs_from(&mut self, r: &mut BinReader) -> Result<(), NnError> {
+        let n = self.len;
+        self.cost[..n].copy_from_slice(&r.f32s(n, "replay costs")?);
+        Ok(())
     }
 
     pub(crate) fn read_from(r: &mut BinReader) -> Result<Self, NnError> {
@@ -183,7 +204,7 @@ mod tests {
         let mut buf = ReplayBuffer::new(3, 1, 1);
         for k in 0..5 {
             let x = k as f32;
-            buf.push(&[x], &[-x], k as f64, &[x + 0.5], k == 4);
+            buf.push(&[x], &[-x], k as f64, 2.0 * x as f64, &[x + 0.5], k == 4);
         }
         assert_eq!(buf.len(), 3);
         let mut rng = StdRng::seed_from_u64(0);
@@ -195,6 +216,7 @@ mod tests {
             assert!(x >= 2.0, "transition {x} should have been overwritten");
             assert_eq!(batch.action.get(i, 0), -x);
             assert_eq!(batch.reward.get(i, 0), x);
+            assert_eq!(batch.cost.get(i, 0), 2.0 * x);
             assert_eq!(batch.next_obs.get(i, 0), x + 0.5);
             assert_eq!(batch.done.get(i, 0), if x == 4.0 { 1.0 } else { 0.0 });
             seen[x as usize] = true;

@@ -9,6 +9,11 @@
 //!
 //! Learning rate: `ExpDecay { lr_start → lr_end over episodes − 1 }` at the episode
 //! index, so episode 1 trains at 1e-3 and the last at 1e-4 (Table II).
+//!
+//! SAC-Lag: at the end of every episode that trained (no multiplier step while the whole
+//! episode was warm-up), λ steps on the episode's mean per-step cost `c̄`; the log gains
+//! the columns `constraint_cost` (`c̄`), `lambda` (after the step) and
+//! `cost_critic_loss` (the episode's mean, `null` before the first update).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -23,6 +28,7 @@ use crate::nn::ExpDecay;
 
 use super::agent::SacAgent;
 use super::checkpoint::{load_state, save_state, TrainState};
+use super::lagrangian::{COST_COLUMN, COST_CRITIC_LOSS_COLUMN, LAMBDA_COLUMN};
 use super::replay::{Batch, ReplayBuffer};
 use super::{Environment, SacConfig, SacError};
 
@@ -269,8 +275,9 @@ fn run<E: Environment>(
         let lr = schedule.at(e);
         let episode_start = Instant::now();
         env.reset(&mut rng, &mut obs);
-        let (mut reward, mut steps) = (0.0, 0usize);
+        let (mut reward, mut cost, mut steps) = (0.0, 0.0, 0usize);
         let (mut critic_sum, mut actor_sum, mut n_critic, mut n_actor) = (0.0, 0.0, 0u32, 0u32);
+        let mut cost_critic_sum = 0.0;
         let terminated = loop {
             let warming = e < warmup_episode_cap;
             if warming && st.total_steps < sac.warmup_steps as u64 {
@@ -281,10 +288,11 @@ fn run<E: Environment>(
                 st.agent.act(&obs, &mut rng, &mut action);
             }
             let out = env.step(&action, &mut next_obs);
-            if !out.reward.is_finite() {
+            if !(out.reward.is_finite() && out.cost.is_finite()) {
                 return Err(SacError::Mismatch(format!(
-                    "the environment returned reward {} at episode {}, step {}",
+                    "the environment returned reward {} and cost {} at episode {}, step {}",
                     out.reward,
+                    out.cost,
                     e + 1,
                     steps + 1
                 )));
@@ -292,14 +300,22 @@ fn run<E: Environment>(
             steps += 1;
             st.total_steps += 1;
             reward += out.reward;
-            st.replay
-                .push(&obs, &action, out.reward, &next_obs, out.terminated);
+            cost += out.cost;
+            st.replay.push(
+                &obs,
+                &action,
+                out.reward,
+                out.cost,
+                &next_obs,
+                out.terminated,
+            );
             let warmed = !warming || st.total_steps > sac.warmup_steps as u64;
             if warmed && st.replay.len() >= sac.batch_size {
                 for _ in 0..sac.updates_per_step {
                     st.replay.sample(&mut rng, sac.batch_size, &mut batch);
                     let s = st.agent.update(&batch, &mut rng, lr);
                     critic_sum += s.critic_loss;
+                    cost_critic_sum += s.cost_critic_loss.unwrap_or(0.0);
                     n_critic += 1;
                     if let Some(l) = s.actor_loss {
                         actor_sum += l;
@@ -320,6 +336,19 @@ fn run<E: Environment>(
             .into_iter()
             .map(|(k, v)| (k.to_string(), v))
             .collect();
+        if st.agent.cost.is_some() {
+            let mean_cost = cost / steps.max(1) as f64;
+            if n_critic > 0 {
+                st.agent.update_multiplier(mean_cost);
+            }
+            let lambda = st.agent.lambda().unwrap_or(f64::NAN);
+            let cost_critic = mean(cost_critic_sum, n_critic).unwrap_or(f64::NAN);
+            summary.extend([
+                (COST_COLUMN.to_string(), mean_cost),
+                (LAMBDA_COLUMN.to_string(), lambda),
+                (COST_CRITIC_LOSS_COLUMN.to_string(), cost_critic),
+            ]);
+        }
         let every = cfg.evaluate_every;
         if every > 0 && (st.episodes_done % every == 0 || st.episodes_done == cfg.episodes) {
             let agent = &st.agent;

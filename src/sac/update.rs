@@ -2,7 +2,12 @@
 //! steps (eqs. 26, 30) → soft target update (eq. 31) → every `policy_update_every`
 //! updates the actor loss and step (eqs. 28, 29) and, with automatic α, the temperature
 //! step. (The target update comes before the actor step because nothing of the actor
-//! step reads the targets: the order changes no number.)
+//! step reads the targets: the order changes no number.) The losses are in `losses.rs`.
+//!
+//! SAC-Lag ([`lagrangian`](super::lagrangian)) is the same update with a second critic
+//! pair: each shard also computes the cost targets and the cost critics' gradients, the
+//! thread of critic `i` also steps cost critic `i` and its target, and the actor loss
+//! gains `λ max_i Q_ψi`. λ itself steps once per episode, in the training loop.
 //!
 //! # Parallelism: two shards of the batch
 //!
@@ -30,6 +35,8 @@ use crate::nn::{Adam, Matrix, MlpWork, ParamId, ParamSliceMut, ParamStore, Tape}
 use super::actor::Actor;
 use super::agent::SacAgent;
 use super::critic::Critic;
+use super::lagrangian::CostHead;
+use super::losses::{actor_loss, alpha_loss, cost_targets, critic_loss, td_targets, PullWork};
 use super::replay::Batch;
 
 /// The losses of one update.
@@ -43,6 +50,8 @@ pub struct UpdateStats {
     pub alpha_loss: Option<f64>,
     /// α used in this update.
     pub alpha: f64,
+    /// SAC-Lag: `L(ψ1) + L(ψ2)`, both cost critics.
+    pub cost_critic_loss: Option<f64>,
 }
 
 /// One shard of the batch: its rows, noise, tapes and buffers (reused across updates).
@@ -54,23 +63,23 @@ pub(crate) struct Shard {
     pub(crate) next_noise: Matrix,
     pub(crate) actor_noise: Matrix,
     /// Critic `i`'s loss gradient; reused for `∂Q_i/∂ã` in the actor step (the critic
-    /// gradients are spent by then).
+    /// gradients are spent by then). The same for the cost critics (SAC-Lag).
     pub(crate) critic_tapes: [Tape; 2],
+    pub(crate) cost_tapes: [Tape; 2],
     pub(crate) actor_tape: Tape,
-    work: MlpWork,
-    next_action: Matrix,
-    next_log_prob: Matrix,
-    next_obs_action: Matrix,
-    /// `Q'_i(s', a')` in the TD target, `Q_i(s, ã)` in the actor step.
-    q: [Matrix; 2],
-    dq_da: [Matrix; 2],
-    ones: Matrix,
+    pub(crate) work: MlpWork,
+    pub(crate) next_action: Matrix,
+    pub(crate) next_log_prob: Matrix,
+    pub(crate) next_obs_action: Matrix,
+    /// `Q'_i(s', a')` in the targets, `Q_i(s, ã)` and the pull `G` in the actor step.
+    pub(crate) pull: PullWork,
     pub(crate) y: Matrix,
-    /// `G = −[picked] ∂Q_i/∂ã / B` of the actor step.
-    pull: Matrix,
+    /// SAC-Lag's cost targets `y_c`.
+    pub(crate) y_cost: Matrix,
     /// `log π(ã|s)` of the actor step.
     pub(crate) log_prob: Matrix,
     critic_loss: [f32; 2],
+    cost_loss: [f32; 2],
 }
 
 impl Shard {
@@ -89,11 +98,13 @@ impl Shard {
         b.obs.copy_rows_from(&batch.obs, rows.clone());
         b.action.copy_rows_from(&batch.action, rows.clone());
         b.reward.copy_rows_from(&batch.reward, rows.clone());
+        b.cost.copy_rows_from(&batch.cost, rows.clone());
         b.next_obs.copy_rows_from(&batch.next_obs, rows.clone());
         b.done.copy_rows_from(&batch.done, rows);
     }
 
-    /// Eq. (27), then eq. (26) for both critics with their gradients on `critic_tapes`.
+    /// Eq. (27), then eq. (26) for both critics with their gradients on `critic_tapes`;
+    /// with a cost head the same for the cost critics on `cost_tapes`.
     #[allow(clippy::too_many_arguments)]
     fn critic_pass(
         &mut self,
@@ -101,19 +112,55 @@ impl Shard {
         actor: &Actor,
         critics: &[Critic; 2],
         targets: &[Critic; 2],
+        cost: Option<&CostHead>,
         gamma: f32,
         alpha: f32,
         batch_size: usize,
     ) {
         self.critic_loss = [0.0; 2];
+        self.cost_loss = [0.0; 2];
         if self.is_empty() {
             return;
         }
         td_targets(self, store, actor, targets, gamma, alpha);
-        let tapes = self.critic_tapes.iter_mut().zip(&mut self.critic_loss);
-        for ((tape, loss), critic) in tapes.zip(critics) {
-            *loss = critic_loss(tape, store, critic, &self.batch, &self.y, batch_size);
+        let (b, y) = (&self.batch, &self.y);
+        fit(
+            &mut self.critic_tapes,
+            &mut self.critic_loss,
+            store,
+            critics,
+            b,
+            y,
+            batch_size,
+        );
+        if let Some(h) = cost {
+            cost_targets(self, store, &h.targets, gamma);
+            let (b, y) = (&self.batch, &self.y_cost);
+            fit(
+                &mut self.cost_tapes,
+                &mut self.cost_loss,
+                store,
+                &h.critics,
+                b,
+                y,
+                batch_size,
+            );
         }
+    }
+}
+
+/// Eq. (26) for each critic of `pair` against `y`, gradients on `tapes`.
+fn fit(
+    tapes: &mut [Tape; 2],
+    losses: &mut [f32; 2],
+    store: &ParamStore,
+    pair: &[Critic; 2],
+    batch: &Batch,
+    y: &Matrix,
+    batch_size: usize,
+) {
+    for ((tape, loss), critic) in tapes.iter_mut().zip(losses).zip(pair) {
+        *loss = critic_loss(tape, store, critic, batch, y, batch_size);
     }
 }
 
@@ -148,196 +195,23 @@ fn both<A: Send, B: Send>(
     }
 }
 
-/// `Σ_rows (Q_φ(s, a) − y)² / batch_size`: eq. (26) when `batch` is the whole batch, its
-/// share of the batch mean when it is a shard. Recorded on `tape` with its backward pass.
-pub(crate) fn critic_loss(
-    tape: &mut Tape,
-    store: &ParamStore,
-    critic: &Critic,
-    batch: &Batch,
-    y: &Matrix,
-    batch_size: usize,
-) -> f32 {
-    let mut g = tape.record(store);
-    let s = g.input(&batch.obs);
-    let a = g.input(&batch.action);
-    let q = critic.q(&mut g, s, a, true);
-    let yv = g.input(y);
-    let d = g.sub(q, yv);
-    let sq = g.square(d);
-    let total = g.sum(sq);
-    let loss = g.scale(total, 1.0 / batch_size as f32);
-    g.backward(loss);
-    g.scalar(loss)
-}
-
-/// `Q_i(s, ã)` with the critic frozen into `q`, and `∂Q_i/∂ã` row by row into `dq_da`
-/// (seed 1 on every row: the rows of an MLP are independent, so row `r` of the
-/// vector–Jacobian product is the gradient of `Q_i(s_r, ã_r)` alone).
-#[allow(clippy::too_many_arguments)]
-fn q_and_action_grad(
-    tape: &mut Tape,
-    store: &ParamStore,
-    critic: &Critic,
-    obs: &Matrix,
-    action: &Matrix,
-    ones: &Matrix,
-    q: &mut Matrix,
-    dq_da: &mut Matrix,
-) {
-    let mut g = tape.record(store);
-    let s = g.input(obs);
-    let a = g.input_with_grad(action);
-    let qv = critic.q(&mut g, s, a, false);
-    q.copy_from(g.value(qv));
-    g.backward_with(qv, ones);
-    match tape.grad(a) {
-        Some(d) => dq_da.copy_from(d),
-        None => dq_da.fill(0.0), // unreachable: a reaches q through the first layer
-    }
-}
-
-/// This shard's part of `L(θ) = mean [α log π(ã|s) − min_i Q_φi(s, ã)]` (eq. 28, the
-/// mean over the whole batch of `batch_size` rows), `ã` from `shard.actor_noise`, the
-/// critics frozen; gradients end on `shard.actor_tape`, `log π(ã|s)` in
-/// `shard.log_prob`.
-///
-/// Split over three tapes: the actor tape records `ã` and `log π`; each critic tape
-/// computes `Q_i` and `∂Q_i/∂ã`; the min picks, row by row, the critic whose gradient
-/// counts (ties to critic 1, as in `Graph::min`), giving the constant
-/// `G = ∂L/∂ã|_Q = −[picked] ∂Q_i/∂ã / B`. The actor tape then back-propagates
-/// `Σ α log π / B + Σ ã ⊙ G`, whose gradient in θ is exactly this shard's share of
-/// `∂L/∂θ`.
-pub(crate) fn actor_loss(
-    shard: &mut Shard,
-    store: &ParamStore,
-    actor: &Actor,
-    critics: &[Critic; 2],
-    alpha: f32,
-    batch_size: usize,
-) -> f32 {
-    let Shard {
-        batch,
-        actor_tape,
-        critic_tapes,
-        actor_noise,
-        q,
-        dq_da,
-        ones,
-        pull,
-        log_prob,
-        ..
-    } = shard;
-    let obs = &batch.obs;
-    let rows = obs.rows();
-    if rows == 0 {
-        log_prob.resize(0, 1);
-        return 0.0;
-    }
-    let mut g = actor_tape.record(store);
-    let s = g.input(obs);
-    let (a, lp) = actor.sample(&mut g, s, actor_noise, true);
-    ones.resize(rows, 1);
-    ones.fill(1.0);
-    for i in 0..2 {
-        let (tape, q, d) = (&mut critic_tapes[i], &mut q[i], &mut dq_da[i]);
-        q_and_action_grad(tape, store, &critics[i], obs, g.value(a), ones, q, d);
-    }
-    let (_, cols) = g.value(a).shape();
-    pull.resize(rows, cols);
-    let (q0, q1) = (q[0].as_slice(), q[1].as_slice());
-    let mut min_q_sum = 0.0f64;
-    let scale = -1.0 / batch_size as f32;
-    for r in 0..rows {
-        let pick = if q0[r] <= q1[r] { 0 } else { 1 };
-        min_q_sum += q0[r].min(q1[r]) as f64;
-        let src = dq_da[pick].row(r);
-        pull.row_mut(r)
-            .iter_mut()
-            .zip(src)
-            .for_each(|(d, &v)| *d = scale * v);
-    }
-    let gq = g.input(pull);
-    let pulled = g.mul(a, gq);
-    let pulled = g.sum(pulled);
-    let entropy = g.scale(lp, alpha);
-    let entropy = g.sum(entropy);
-    let entropy = g.scale(entropy, 1.0 / batch_size as f32);
-    let surrogate = g.add(entropy, pulled);
-    g.backward(surrogate);
-    log_prob.copy_from(g.value(lp));
-    (g.scalar(entropy) as f64 - min_q_sum / batch_size as f64) as f32
-}
-
-/// `L(α) = −mean α (log π + H̄)` with `α = exp(log α)` and `log π` a constant.
-pub(crate) fn alpha_loss(
-    tape: &mut Tape,
-    store: &ParamStore,
-    log_alpha: ParamId,
-    log_prob: &Matrix,
-    target_entropy: f32,
-) -> f32 {
-    let mut g = tape.record(store);
-    let la = g.param(log_alpha, true);
-    let alpha = g.exp(la);
-    let lp = g.input_fn(log_prob.rows(), 1, |c| {
-        c.iter_mut()
-            .zip(log_prob.as_slice())
-            .for_each(|(c, &l)| *c = l + target_entropy);
-    });
-    let m = g.mul_scalar_var(lp, alpha);
-    let mean = g.mean(m);
-    let loss = g.neg(mean);
-    g.backward(loss);
-    g.scalar(loss)
-}
-
-/// `y = r' + γ (1 − d) [min_i Q_φ'i(s', a') − α log π(a'|s')]` (eq. 27) into
-/// `shard.y`, `a'` from `shard.next_noise`.
-pub(crate) fn td_targets(
-    shard: &mut Shard,
-    store: &ParamStore,
-    actor: &Actor,
-    targets: &[Critic; 2],
-    gamma: f32,
-    alpha: f32,
-) {
-    let w = shard;
-    let batch = &w.batch;
-    actor.sample_batch(
-        store,
-        &batch.next_obs,
-        &w.next_noise,
-        &mut w.work,
-        &mut w.next_action,
-        &mut w.next_log_prob,
-    );
-    let (rows, o, a) = (
-        batch.next_obs.rows(),
-        batch.next_obs.cols(),
-        w.next_action.cols(),
-    );
-    w.next_obs_action.resize(rows, o + a);
-    for i in 0..rows {
-        let row = w.next_obs_action.row_mut(i);
-        row[..o].copy_from_slice(batch.next_obs.row(i));
-        row[o..].copy_from_slice(w.next_action.row(i));
-    }
-    for (q, t) in w.q.iter_mut().zip(targets) {
-        q.copy_from(t.q_batch(store, &w.next_obs_action, &mut w.work));
-    }
-    w.y.resize(rows, 1);
-    let (q0, q1) = (w.q[0].as_slice(), w.q[1].as_slice());
-    for i in 0..rows {
-        let soft_v = q0[i].min(q1[i]) - alpha * w.next_log_prob.as_slice()[i];
-        let not_done = 1.0 - batch.done.as_slice()[i];
-        w.y.as_mut_slice()[i] = batch.reward.as_slice()[i] + gamma * not_done * soft_v;
-    }
-}
-
 /// The gradient of `p` on each shard's tape (`None` for no tape: an empty shard).
 fn shard_grads(tapes: [Option<&Tape>; 2], p: ParamId) -> [Option<&Matrix>; 2] {
     tapes.map(|t| t.and_then(|t| t.param_grad(p)))
+}
+
+/// Eqs. (30), (31) for one critic: Adam on the shards' summed gradient (`tapes`), then
+/// the target's soft update.
+fn critic_step(
+    opt: &mut Adam,
+    mut critic: ParamSliceMut<'_>,
+    mut target: ParamSliceMut<'_>,
+    tapes: [Option<&Tape>; 2],
+    lr: f64,
+    tau: f32,
+) {
+    opt.step_sharded(critic.reborrow(), lr, |p| shard_grads(tapes, p));
+    target.soft_update_from(&critic, tau);
 }
 
 impl SacAgent {
@@ -353,6 +227,7 @@ impl SacAgent {
             actor_opt,
             critic_opts,
             alpha_opt,
+            cost,
             updates,
             work,
             action_dim,
@@ -384,50 +259,80 @@ impl SacAgent {
             }
         }
 
-        // Eqs. (27), (26), per shard.
+        // Eqs. (27), (26), per shard (and the cost critics').
         let (gamma, st) = (config.gamma as f32, &*store);
-        let (a, c, t) = (&*actor, &*critics, &*targets);
+        let (a, c, t, h) = (&*actor, &*critics, &*targets, cost.as_ref());
         both(
             parallel,
-            || s0.critic_pass(st, a, c, t, gamma, alpha, rows),
-            || s1.critic_pass(st, a, c, t, gamma, alpha, rows),
+            || s0.critic_pass(st, a, c, t, h, gamma, alpha, rows),
+            || s1.critic_pass(st, a, c, t, h, gamma, alpha, rows),
         );
-        let critic_loss = (0..2)
-            .map(|i| s0.critic_loss[i] as f64 + s1.critic_loss[i] as f64)
-            .sum();
+        let sum2 = |l0: [f32; 2], l1: [f32; 2]| -> f64 {
+            (0..2).map(|i| l0[i] as f64 + l1[i] as f64).sum()
+        };
+        let critic_loss = sum2(s0.critic_loss, s1.critic_loss);
+        let cost_critic_loss = cost.is_some().then(|| sum2(s0.cost_loss, s1.cost_loss));
         let s1_part = !s1.is_empty();
 
-        // Eqs. (30), (31), per critic: Adam on the shards' summed gradient, then the
-        // target's soft update.
+        // Eqs. (30), (31), per critic on thread i: critic i (and cost critic i).
         let tau = config.tau as f32;
-        let [c0, c1, t0, t1] = store.split_mut([
-            critics[0].params(),
-            critics[1].params(),
-            targets[0].params(),
-            targets[1].params(),
-        ]);
         let (s0, s1) = (&*s0, &*s1);
+        let tapes = |pick: fn(&Shard) -> &[Tape; 2], i: usize| {
+            [Some(&pick(s0)[i]), s1_part.then_some(&pick(s1)[i])]
+        };
+        let (rt, ct): (fn(&Shard) -> &[Tape; 2], fn(&Shard) -> &[Tape; 2]) =
+            (|s| &s.critic_tapes, |s| &s.cost_tapes);
         let [o0, o1] = critic_opts;
-        let step =
-            |opt: &mut Adam, mut c: ParamSliceMut<'_>, mut t: ParamSliceMut<'_>, i: usize| {
-                let tapes = [
-                    Some(&s0.critic_tapes[i]),
-                    s1_part.then_some(&s1.critic_tapes[i]),
-                ];
-                opt.step_sharded(c.reborrow(), lr, |p| shard_grads(tapes, p));
-                t.soft_update_from(&c, tau);
-            };
-        both(parallel, || step(o0, c0, t0, 0), || step(o1, c1, t1, 1));
+        match cost {
+            None => {
+                let [c0, c1, t0, t1] = store.split_mut([
+                    critics[0].params(),
+                    critics[1].params(),
+                    targets[0].params(),
+                    targets[1].params(),
+                ]);
+                both(
+                    parallel,
+                    || critic_step(o0, c0, t0, tapes(rt, 0), lr, tau),
+                    || critic_step(o1, c1, t1, tapes(rt, 1), lr, tau),
+                );
+            }
+            Some(h) => {
+                let [c0, c1, t0, t1, k0, k1, u0, u1] = store.split_mut([
+                    critics[0].params(),
+                    critics[1].params(),
+                    targets[0].params(),
+                    targets[1].params(),
+                    h.critics[0].params(),
+                    h.critics[1].params(),
+                    h.targets[0].params(),
+                    h.targets[1].params(),
+                ]);
+                let [p0, p1] = &mut h.opts;
+                both(
+                    parallel,
+                    || {
+                        critic_step(o0, c0, t0, tapes(rt, 0), lr, tau);
+                        critic_step(p0, k0, u0, tapes(ct, 0), lr, tau);
+                    },
+                    || {
+                        critic_step(o1, c1, t1, tapes(rt, 1), lr, tau);
+                        critic_step(p1, k1, u1, tapes(ct, 1), lr, tau);
+                    },
+                );
+            }
+        }
 
         // Eqs. (28), (29): the delayed actor step (and α), against the updated critics.
         let (mut actor_l, mut alpha_l) = (None, None);
         if actor_step {
             let [s0, s1] = &mut w.shards;
             let (st, a, c) = (&*store, &*actor, &*critics);
+            let pair = cost.as_ref().map(|h| (&h.critics, h.lambda(st) as f32));
             let (l0, l1) = both(
                 parallel,
-                || actor_loss(s0, st, a, c, alpha, rows),
-                || actor_loss(s1, st, a, c, alpha, rows),
+                || actor_loss(s0, st, a, c, pair, alpha, rows),
+                || actor_loss(s1, st, a, c, pair, alpha, rows),
             );
             let tapes = [Some(&s0.actor_tape), s1_part.then_some(&s1.actor_tape)];
             let [a_params] = store.split_mut([actor.params()]);
@@ -451,6 +356,7 @@ impl SacAgent {
             actor_loss: actor_l,
             alpha_loss: alpha_l,
             alpha: alpha as f64,
+            cost_critic_loss,
         }
     }
 }

@@ -34,6 +34,12 @@ pub struct StepResult {
     pub final_reward: f64,
     pub vvr: f64,
     pub bvr: f64,
+    /// The constraint cost of a constrained learner (SAC-Lagrangian):
+    /// `c_t = VVR_t + BVR_t` (eqs. 32–33), so that a day's mean of `c_t` over its
+    /// converged steps is the day's VVR + BVR. A failed power flow costs 1 (as if every
+    /// bus were outside the band); the episode ends there, and the reward's failure rule
+    /// keeps crashing the grid from being a way out of the constraint.
+    pub constraint_cost: f64,
     pub voltage_violations: u32,
     pub branch_violations: u32,
     /// P_0, Q_0 drawn from the upper grid (losses included).
@@ -150,6 +156,7 @@ impl AdnEnv {
                 );
                 r.vvr = f.vvr;
                 r.bvr = f.bvr;
+                r.constraint_cost = f.vvr + f.bvr;
                 r.voltage_violations = f.voltage_violations;
                 r.branch_violations = f.branch_violations;
                 r.min_vm_pu = f.min_vm_pu;
@@ -195,6 +202,7 @@ impl AdnEnv {
                     - scn.pf_failure_penalty_per_step * (scn.steps - t) as f64;
                 r.vvr = 0.0;
                 r.bvr = 0.0;
+                r.constraint_cost = 1.0;
                 r.voltage_violations = 0;
                 r.branch_violations = 0;
                 self.metrics.record_failure(r.cost_k);
