@@ -4,7 +4,7 @@
 //! ```text
 //! agent     SacConfig as JSON · obs_dim · action_dim · ParamStore (actor, critics,
 //!           targets, log α) · Adam ×4 (actor, critic 1, critic 2, α) · update count
-//!           · SAC-Lag only: Adam ×3 (cost critic 1, 2, λ) · PID integral · PID last cost
+//!           · SAC-Lag only: Adam ×2 (cost critic 1, 2) · PID integral · PID last cost
 //! training  u8 flag, then: seed · episodes done · environment steps · planned episodes
 //!           · wall seconds · replay buffer · SAC-Lag only: replay costs · the episode
 //!           log so far
@@ -62,7 +62,7 @@ fn write_agent(w: &mut BinWriter, a: &SacAgent) {
     }
     w.u64(a.updates);
     if let Some(h) = &a.cost {
-        for opt in [&h.opts[0], &h.opts[1], &h.lambda_opt] {
+        for opt in &h.opts {
             opt.write_to(w);
         }
         w.f64(h.pid.integral);
@@ -118,7 +118,6 @@ fn read_agent(r: &mut BinReader) -> Result<SacAgent, SacError> {
             read_adam(r, store, &h.opts[0], "cost critic 1")?,
             read_adam(r, store, &h.opts[1], "cost critic 2")?,
         ];
-        h.lambda_opt = read_adam(r, store, &h.lambda_opt, "λ")?;
         h.pid.integral = r.f64("PID integral")?;
         h.pid.prev_cost = r.f64("PID last cost")?;
     }

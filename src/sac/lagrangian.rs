@@ -20,11 +20,14 @@
 //! - the **multiplier**, stepped once per episode (after the warm-up) on that episode's
 //!   mean per-step cost `c̄`, the on-policy estimate of `J_c` (as OmniSafe steps it on the
 //!   mean episode cost of the last epoch):
-//!   - [`MultiplierRule::GradientAscent`]: `L(λ) = −λ (c̄ − d)`, one Adam step on λ at its
-//!     own learning rate, then `λ ← clamp(λ, 0, λ_max)` (projection; OmniSafe's
-//!     `Lagrange`). Adam's step is about `lr` whatever the size of `c̄ − d`, so λ climbs
-//!     at a steady pace while the constraint is violated and falls once it holds;
-//!   - [`MultiplierRule::Pid`]: with `e = c̄ − d`, `I ← max(0, I + K_i e)`,
+//!   - [`MultiplierRule::GradientAscent`]: `L(λ) = −λ (c̄ − d)`, one gradient step
+//!     `λ ← clamp(λ − η ∂L/∂λ, 0, λ_max) = clamp(λ + η (c̄ − d), 0, λ_max)` at its own
+//!     rate η (projected gradient ascent on the Lagrangian). OmniSafe's `Lagrange` takes
+//!     an Adam step instead; rl2 does not, because Adam's moments remember the large
+//!     excess of the violating phase: on the detour task of `tests/sac_lag.rs` λ kept
+//!     rising for 20 episodes after the constraint held. The plain step turns the
+//!     episode the cost drops under `d`. η is in λ per unit of per-step excess cost;
+//!   - [`MultiplierRule::Pid`]//!   - [`MultiplierRule::Pid`]: with `e = c̄ − d`, `I ← max(0, I + K_i e)`,
 //!     `λ = clamp(K_p e + I + K_d max(0, c̄ − c̄_prev), 0, λ_max)` (Stooke et al., without
 //!     their moving averages; OmniSafe's `PIDLagrangian`).
 //!
@@ -47,7 +50,8 @@ pub const LAMBDA_COLUMN: &str = "lambda";
 pub const COST_CRITIC_LOSS_COLUMN: &str = "cost_critic_loss";
 
 /// The constraint and its multiplier (see the module doc). `Default`: budget 1e-3 per
-/// step, λ from 0, gradient ascent at 0.05 per episode.
+/// step, λ from 0, gradient ascent at η = 100 per episode (tuned on ieee33, see
+/// [`LagrangianConfig::default`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LagrangianConfig {
@@ -64,7 +68,7 @@ pub struct LagrangianConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "rule", rename_all = "snake_case", deny_unknown_fields)]
 pub enum MultiplierRule {
-    /// Projected gradient ascent on `λ (c̄ − d)` by Adam at learning rate `lr`.
+    /// Projected gradient ascent on `λ (c̄ − d)`: `λ ← λ + lr (c̄ − d)` per episode.
     GradientAscent { lr: f64 },
     /// The PID Lagrangian (Stooke et al. 2020).
     Pid { kp: f64, ki: f64, kd: f64 },
@@ -76,7 +80,7 @@ impl Default for LagrangianConfig {
             cost_limit: 1e-3,
             lambda_init: 0.0,
             lambda_max: 1e3,
-            multiplier: MultiplierRule::GradientAscent { lr: 0.05 },
+            multiplier: MultiplierRule::GradientAscent { lr: 100.0 },
         }
     }
 }
@@ -129,7 +133,6 @@ pub(crate) struct CostHead {
     pub targets: [Critic; 2],
     pub opts: [Adam; 2],
     pub lambda: ParamId,
-    pub lambda_opt: Adam,
     pub pid: PidState,
     /// Scratch of the multiplier step; not part of the state.
     tape: Tape,
@@ -161,7 +164,6 @@ impl CostHead {
                 adam(critics[0].params(), store),
                 adam(critics[1].params(), store),
             ],
-            lambda_opt: adam(&[lambda], store),
             config: config.clone(),
             critics,
             targets,
@@ -182,8 +184,11 @@ impl CostHead {
             MultiplierRule::GradientAscent { lr } => {
                 let excess = (mean_cost - d) as f32;
                 multiplier_loss(&mut self.tape, store, self.lambda, excess);
-                self.lambda_opt.step(store, &self.tape, lr);
-                f64::from(store.value(self.lambda).as_slice()[0])
+                let grad = self
+                    .tape
+                    .param_grad(self.lambda)
+                    .map_or(0.0, |g| g.as_slice()[0]);
+                self.lambda(store) - lr * f64::from(grad)
             }
             MultiplierRule::Pid { kp, ki, kd } => {
                 let (l, next) = pid_step((kp, ki, kd), self.pid, mean_cost, d);
