@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use rl2::llm::OfflineDesigner;
 use rl2::paper::{self, ReproduceConfig};
 use rl2::refine::{self, RunConfig};
-use rl2::sac::{Preset, SacConfig};
+use rl2::sac::{LagrangianConfig, Preset, SacConfig};
 
 fn case_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33")
@@ -120,9 +120,10 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         command: "rl2 reproduce --seeds 2 --episodes 2".into(),
         progress: false,
         preset,
+        sac_lag: Some(LagrangianConfig::default()),
     };
     let outcome = paper::reproduce(&cfg).unwrap();
-    assert_eq!(outcome.designs.len(), 3);
+    assert_eq!(outcome.designs.len(), 4);
     assert!(outcome.designs.iter().all(|d| d.seeds.len() == 2));
 
     let table = fs::read_to_string(out.join("table3.md")).unwrap();
@@ -130,6 +131,7 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         "| Init. |",
         "| Mid. |",
         "| Fin. |",
+        "| SAC-Lag |",
         "| idle policy |",
         "| rule policy |",
     ] {
@@ -155,9 +157,9 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     // Three panels: the deterministic policy's test-day cost at the evaluation episodes
     // (here only the last, episode 2) with the rule policy's line (and the MISOCP's when
     // the solver found the optimum, which 2 s do not), then cost and VVR per episode;
-    // one series per design in each.
-    assert_eq!(names.len(), 10, "{names:?}");
-    assert!(names[3].starts_with("rule policy 19.18 k"), "{names:?}");
+    // one series per design (Init., Mid., Fin., SAC-Lag) in each.
+    assert_eq!(names.len(), 13, "{names:?}");
+    assert!(names[4].starts_with("rule policy 19.18 k"), "{names:?}");
     assert!(training.contains("test-day cost of the deterministic policy (rl2)"));
     let results: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
@@ -180,7 +182,17 @@ fn tiny_reproduce_writes_every_table_and_figure() {
 
     let validation = fs::read_to_string(out.join("validation.svg")).unwrap();
     assert_well_formed_xml(&validation);
-    assert_eq!(series_names(&validation).len(), 6);
+    assert_eq!(series_names(&validation).len(), 8);
+
+    // SAC-Lag: λ per episode, then its VVR beside the Fin. row's.
+    let lagrangian = fs::read_to_string(out.join("lagrangian.svg")).unwrap();
+    assert_well_formed_xml(&lagrangian);
+    let names = series_names(&lagrangian);
+    assert_eq!(names.len(), 3, "{names:?}");
+    assert!(
+        names[0].starts_with("SAC-Lag") && names[1].starts_with("Fin."),
+        "{names:?}"
+    );
 
     let penalties = fs::read_to_string(out.join("penalties.svg")).unwrap();
     assert_well_formed_xml(&penalties);
@@ -196,4 +208,15 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     assert_eq!(results["rl2_version"], rl2::VERSION);
     assert_eq!(results["seeds"], serde_json::json!([1, 2]));
+    let lag = &results["designs"][3];
+    assert_eq!(lag["name"], "SAC-Lag");
+    assert_eq!(lag["lagrangian"]["cost_limit"], 1e-3);
+    assert_eq!(lag["round"], results["designs"][2]["round"]);
+    assert_eq!(
+        lag["seeds"][0]["episode_lambda"].as_array().map(Vec::len),
+        Some(2)
+    );
+    assert!(results["designs"][2]["seeds"][0]
+        .get("episode_lambda")
+        .is_none());
 }

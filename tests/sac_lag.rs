@@ -3,7 +3,8 @@
 //! takes the direct path; SAC-Lag, with the same hyperparameters, goes around, keeping
 //! the mean cost within its budget, and its multiplier λ rises while the constraint is
 //! violated and falls once it holds. Checkpoints and resume of SAC-Lag runs continue
-//! bit for bit like an uninterrupted run.
+//! bit for bit like an uninterrupted run. On ieee33, a CI-sized SAC-Lag training keeps
+//! the test day within its budget at a cost below the constant mid-range action.
 
 use rand::rngs::StdRng;
 use rand::Rng;
@@ -284,4 +285,100 @@ fn sac_lag_resumes_exactly_and_its_agent_file_keeps_lambda() {
         assert_eq!(back.lambda(), full.agent.lambda());
         assert_eq!(back.config(), full.agent.config());
     }
+}
+
+/// The CI budget of `tests/sac_adn.rs` (2 × 64 units, batch 128, 500 warm-up steps, 80
+/// episodes) with `--method sac-lag`'s defaults: budget 1e-3 per step, η = 3000. The
+/// reward is the plain cost reward with the rl2 shaping; the L2 design in the
+/// environment only feeds the logged penalty columns. Figures with exactly this
+/// configuration (release build, 2016-02-04; constant 0 24.45 k, rule 19.18 k, the
+/// budget 3.2 bus-steps): seed 1 19.87 k with 2 bus-steps outside the band, seed 2
+/// 19.12 k (0), seed 3 18.79 k (0).
+#[test]
+fn ieee33_sac_lag_keeps_the_test_day_within_budget() {
+    use rl2::env::{run_day, AdnEnv, ConstantPolicy, Scenario};
+    use rl2::penalty::{default_design, CompiledDesign};
+    use rl2::sac::Preset;
+    use std::sync::Arc;
+
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33");
+    let scenario = Arc::new(Scenario::load(&dir).unwrap());
+    let l2 = CompiledDesign::compile(&default_design(), &scenario.limits()).unwrap();
+    let base = Preset::rl2();
+    let preset = Preset {
+        sac: SacConfig {
+            hidden_layers: 2,
+            hidden_units: 64,
+            batch_size: 128,
+            warmup_steps: 500,
+            lagrangian: Some(LagrangianConfig::default()),
+            ..base.sac.clone()
+        },
+        ..base
+    };
+    let mut env =
+        AdnEnv::with_observation(scenario.clone(), Arc::new(l2), preset.observation).unwrap();
+    let day = scenario.day("2016-02-04").unwrap();
+    let (zero, _) = run_day(&mut env, &mut ConstantPolicy(0.0), day).unwrap();
+    let cfg = TrainConfig {
+        episodes: 80,
+        seed: 1,
+        checkpoint_every: 0,
+        ..TrainConfig::default()
+    };
+    let out = rl2::sac::adn::train(&mut env, &preset, &cfg).unwrap();
+    let t = rl2::sac::adn::test_day_detail(&out.agent, &mut env, day).unwrap();
+    let m = &t.metrics;
+    let budget = 1e-3;
+    let lambda = column(&out.log, LAMBDA_COLUMN);
+    eprintln!(
+        "ieee33 {day}: SAC-Lag {:.3} k, VVR {:.2e} ({} bus-steps), BVR {:.2e}; constant 0 \
+         {:.3} k; λ max {:.2}, last {:.2}",
+        m.cost_k,
+        m.vvr_mean,
+        m.voltage_violations,
+        m.bvr_mean,
+        zero.cost_k,
+        lambda.iter().copied().fold(0.0, f64::max),
+        lambda[lambda.len() - 1]
+    );
+    assert_eq!((m.steps, m.pf_failures), (96, 0));
+    assert!(m.vvr_mean + m.bvr_mean <= budget, "{m:?}");
+    assert!(
+        m.cost_k < zero.cost_k,
+        "{} k vs constant 0's {} k",
+        m.cost_k,
+        zero.cost_k
+    );
+    // The multiplier worked: it rose above 0 at some point of the run.
+    assert!(lambda.iter().any(|&l| l > 1.0), "{lambda:?}");
+}
+
+/// The step's constraint cost is VVR + BVR (eqs. 32–33), so a day's mean of it is the
+/// day's VVR + BVR; checked on a day with violations (every device at its lower bound).
+#[test]
+fn the_days_mean_constraint_cost_is_its_vvr_plus_bvr() {
+    use rl2::env::{AdnEnv, DayChoice, NoPenalty, Scenario};
+    use std::sync::Arc;
+
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33");
+    let scenario = Arc::new(Scenario::load(&dir).unwrap());
+    let mut env = AdnEnv::new(scenario.clone(), Arc::new(NoPenalty)).unwrap();
+    let mut rng = <StdRng as rand::SeedableRng>::seed_from_u64(0);
+    env.reset(DayChoice::Named(scenario.test_day()), &mut rng);
+    let low = vec![-1.0; env.action_dim()];
+    let (mut sum, mut steps) = (0.0, 0);
+    loop {
+        let r = env.step(&low);
+        assert_eq!(r.constraint_cost, r.vvr + r.bvr);
+        sum += r.constraint_cost;
+        steps += 1;
+        if r.terminated || r.truncated {
+            break;
+        }
+    }
+    let m = env.day_metrics();
+    assert_eq!((steps, m.pf_failures), (96, 0));
+    assert!(m.vvr_mean > 0.01, "the day should violate: {m:?}");
+    assert!((sum / 96.0 - (m.vvr_mean + m.bvr_mean)).abs() < 1e-12);
 }

@@ -588,3 +588,57 @@ fn presets_by_name_and_file() {
         "{err}"
     );
 }
+
+/// `--method sac-lag`: the record carries the constraint, the log λ and the mean cost,
+/// resume continues it; `--cost-limit` alone is refused.
+#[test]
+fn sac_lag_method_records_its_budget_logs_lambda_and_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("lag");
+    let err = fails(&[
+        "train",
+        "--case",
+        CASE,
+        "--out",
+        s(&out),
+        "--cost-limit",
+        "0.002",
+    ]);
+    assert!(err.contains("--method sac-lag"), "{err}");
+    train_two(&out, &["--method", "sac-lag", "--cost-limit", "0.002"]);
+    let design: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("design.json")).unwrap()).unwrap();
+    assert_eq!(design["preset"]["sac"]["lagrangian"]["cost_limit"], 0.002);
+    ok(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "3",
+        "--out",
+        s(&out),
+        "--resume",
+        "--quiet",
+    ]);
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("train.json")).unwrap()).unwrap();
+    assert_eq!(rec["sac"]["lagrangian"]["cost_limit"], 0.002);
+    let log = std::fs::read_to_string(out.join("train.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 3);
+    for line in log.lines() {
+        let e: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert!(
+            e["lambda"].is_number() && e["constraint_cost"].is_number(),
+            "{e}"
+        );
+        assert!(e.get("cost_critic_loss").is_some(), "{e}");
+    }
+    // Plain SAC logs have none of SAC-Lag's columns and records no constraint.
+    let plain = tmp.path().join("plain");
+    train_two(&plain, &[]);
+    let first = std::fs::read_to_string(plain.join("train.jsonl")).unwrap();
+    assert!(!first.contains("lambda"), "{first}");
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(plain.join("train.json")).unwrap()).unwrap();
+    assert!(rec["sac"].get("lagrangian").is_none());
+}

@@ -57,6 +57,13 @@ pub struct Args {
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
+    /// Leave out the SAC-Lag row (SAC-Lagrangian on the plain cost reward under a budget
+    /// on VVR + BVR, the Fin. row's preset otherwise) and its figure lagrangian.svg.
+    #[arg(long)]
+    pub no_sac_lag: bool,
+    /// The SAC-Lag row's budget d on the mean per-step VVR + BVR [default: 1e-3].
+    #[arg(long, value_name = "D", conflicts_with = "no_sac_lag")]
+    pub cost_limit: Option<f64>,
 }
 
 pub fn run(args: &Args) -> Result<(), CliError> {
@@ -119,13 +126,19 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         command,
         progress: !args.quiet,
         preset: preset.clone(),
+        sac_lag: (!args.no_sac_lag).then(|| {
+            let mut lag = crate::sac::LagrangianConfig::default();
+            lag.cost_limit = args.cost_limit.unwrap_or(lag.cost_limit);
+            lag
+        }),
     };
     let outcome = paper::reproduce(&cfg)?;
     let table = std::fs::read_to_string(out.join("table3.md")).unwrap_or_default();
     println!("{}", table.trim_end());
     println!(
-        "wrote {}: table3.md, table3.csv, training.svg, validation.svg, penalties.svg, results.json ({} designs × {} seeds)",
+        "wrote {}: table3.md, table3.csv, training.svg, validation.svg, penalties.svg, {}results.json ({} designs × {} seeds)",
         out.display(),
+        if cfg.sac_lag.is_some() { "lagrangian.svg, " } else { "" },
         outcome.designs.len(),
         outcome.seeds.len()
     );

@@ -11,6 +11,10 @@
 //!   train.json      written last: the record of the run and the test-day metrics
 //! ```
 //!
+//! `--method sac-lag` trains SAC-Lagrangian instead ([`crate::sac::lagrangian`]): the
+//! reward has no designed penalty, λ·c with a learned λ takes its place, and the design
+//! only feeds the logged penalty columns.
+//!
 //! Without `--penalty` the default L2 design is used: `C_V(v) = 1000·(max(0, v_min − v)² +
 //! max(0, v − v_max)²)` and `C_brch(s) = max(0, s − s_max)²`, zero inside the limits and
 //! quadratic outside ([`crate::penalty::default_design`]).
@@ -77,6 +81,22 @@ pub struct Args {
     /// No progress bar or progress messages (the final summary is still printed).
     #[arg(long)]
     pub quiet: bool,
+    /// `sac`: the paper's SAC on the penalised reward r' (eq. 24); `sac-lag`:
+    /// SAC-Lagrangian on the plain cost reward r (eq. 23) under a budget on VVR + BVR,
+    /// with a learned multiplier (the design then only feeds the logged penalty
+    /// columns). Not with --resume: the recorded preset says.
+    #[arg(long, value_enum, default_value_t = Method::Sac, conflicts_with = "resume")]
+    pub method: Method,
+    /// SAC-Lag's budget d on the mean per-step VVR + BVR [default: 1e-3].
+    #[arg(long, value_name = "D", conflicts_with = "resume")]
+    pub cost_limit: Option<f64>,
+}
+
+/// The learner of `rl2 train`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Method {
+    Sac,
+    SacLag,
 }
 
 /// `train.json`: what was trained, how, and how the policy does on the test day.
@@ -265,6 +285,19 @@ fn preset_for(args: &Args) -> Result<Preset, CliError> {
     if let Some(w) = args.warmup_steps {
         preset.sac.warmup_steps = w;
     }
+    match (args.method, args.cost_limit) {
+        (Method::SacLag, d) => {
+            let mut lag = preset.sac.lagrangian.take().unwrap_or_default();
+            lag.cost_limit = d.unwrap_or(lag.cost_limit);
+            preset.sac.lagrangian = Some(lag);
+        }
+        (Method::Sac, Some(_)) => {
+            return Err(CliError::Usage(
+                "--cost-limit is SAC-Lag's budget: pass --method sac-lag".into(),
+            ))
+        }
+        (Method::Sac, None) => {}
+    }
     preset.validate().map_err(flat)?;
     Ok(preset)
 }
@@ -331,8 +364,15 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         )?;
     }
     if !args.quiet {
+        let method = match &preset.sac.lagrangian {
+            Some(l) => format!(
+                "SAC-Lag (budget {} per step; penalty only logged:",
+                l.cost_limit
+            ),
+            None => "SAC (penalty".into(),
+        };
         eprintln!(
-            "rl2 train: {} episodes of SAC on {} (seed {seed}, preset {}), penalty {source} → {}",
+            "rl2 train: {} episodes of {method} {source}) on {} (seed {seed}, preset {}) → {}",
             args.episodes,
             scenario.name,
             preset.name,

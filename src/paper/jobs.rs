@@ -11,7 +11,8 @@ use crate::env::{AdnEnv, DayMetrics, SafetyPenalty, Scenario};
 use crate::penalty::{CompiledDesign, Limits, PenaltyDesign};
 use crate::refine::{RefineError, RoundRecord};
 use crate::report::TableRow;
-use crate::sac::{self, TrainConfig};
+use crate::sac::lagrangian::LAMBDA_COLUMN;
+use crate::sac::{self, LagrangianConfig, Preset, TrainConfig};
 
 use super::ReproduceConfig;
 
@@ -29,6 +30,9 @@ pub struct SeedRun {
     pub validation_cost_k: Vec<f64>,
     pub validation_vvr: Vec<f64>,
     pub train_seconds: f64,
+    /// SAC-Lag's multiplier λ at the end of every episode (empty for SAC).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub episode_lambda: Vec<f64>,
 }
 
 /// One design (Init., Mid., Fin.) over all its seeds.
@@ -37,7 +41,17 @@ pub struct DesignRuns {
     pub name: String,
     pub round: usize,
     pub design: PenaltyDesign,
+    /// The SAC-Lag row: its constraint (the design then only fed the logged penalties).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lagrangian: Option<LagrangianConfig>,
     pub seeds: Vec<SeedRun>,
+}
+
+/// One row of trainings: a design (of a round) and the preset it trains with.
+pub struct Row<'a> {
+    pub name: &'static str,
+    pub round: &'a RoundRecord,
+    pub preset: Preset,
 }
 
 impl DesignRuns {
@@ -51,7 +65,13 @@ impl DesignRuns {
             bvr: col(|m| m.bvr_mean),
             voltage_violations: col(|m| f64::from(m.voltage_violations)),
             branch_violations: col(|m| f64::from(m.branch_violations)),
-            note: format!("round {}", self.round),
+            note: match &self.lagrangian {
+                Some(l) => format!(
+                    "SAC-Lagrangian, budget {} per step on VVR + BVR, no designed penalty",
+                    l.cost_limit
+                ),
+                None => format!("round {}", self.round),
+            },
         }
     }
 }
@@ -68,18 +88,18 @@ fn time_left_s(elapsed_s: f64, done: usize, total: usize) -> f64 {
     elapsed_s / done.max(1) as f64 * total.saturating_sub(done) as f64
 }
 
-/// Trains and tests every design with every seed; seeds run in parallel.
+/// Trains and tests every row with every seed; seeds run in parallel.
 pub fn run_all(
     scenario: &Arc<Scenario>,
     limits: &Limits,
-    picked: &[(&'static str, &RoundRecord)],
+    picked: &[Row<'_>],
     seeds: &[u64],
     cfg: &ReproduceConfig,
 ) -> Result<Vec<DesignRuns>, RefineError> {
     let penalties: Vec<Arc<dyn SafetyPenalty>> = picked
         .iter()
-        .map(|(_, r)| {
-            CompiledDesign::compile(&r.design, limits)
+        .map(|row| {
+            CompiledDesign::compile(&row.round.design, limits)
                 .map(|c| Arc::new(c) as Arc<dyn SafetyPenalty>)
         })
         .collect::<Result<_, _>>()?;
@@ -104,11 +124,12 @@ pub fn run_all(
                 if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
                     break;
                 }
-                let name = picked[job.design].0;
+                let row = &picked[job.design];
+                let name = row.name;
                 if cfg.progress {
                     eprintln!("reproduce: training {name} with seed {} ({} episodes)", job.seed, cfg.episodes);
                 }
-                match run_one(scenario, penalties[job.design].clone(), job.seed, name, cfg) {
+                match run_one(scenario, penalties[job.design].clone(), job.seed, row, cfg) {
                     Ok(run) => {
                         let mut r = results.lock().expect("no worker panics while holding the lock");
                         if cfg.progress {
@@ -142,10 +163,11 @@ pub fn run_all(
     results.sort_by_key(|(d, r)| (*d, r.seed));
     let mut out: Vec<DesignRuns> = picked
         .iter()
-        .map(|(name, r)| DesignRuns {
-            name: (*name).to_string(),
-            round: r.round,
-            design: r.design.clone(),
+        .map(|row| DesignRuns {
+            name: row.name.to_string(),
+            round: row.round.round,
+            design: row.round.design.clone(),
+            lagrangian: row.preset.sac.lagrangian.clone(),
             seeds: Vec::new(),
         })
         .collect();
@@ -159,11 +181,11 @@ fn run_one(
     scenario: &Arc<Scenario>,
     penalty: Arc<dyn SafetyPenalty>,
     seed: u64,
-    name: &str,
+    row: &Row<'_>,
     cfg: &ReproduceConfig,
 ) -> Result<SeedRun, RefineError> {
     let started = Instant::now();
-    let tag = name.trim_end_matches('.').to_lowercase();
+    let tag = row.name.trim_end_matches('.').to_lowercase();
     let train_cfg = TrainConfig {
         episodes: cfg.episodes,
         seed,
@@ -172,8 +194,9 @@ fn run_one(
         progress: false,
         ..TrainConfig::default()
     };
-    let mut env = AdnEnv::with_observation(scenario.clone(), penalty, cfg.preset.observation)?;
-    let outcome = sac::adn::train(&mut env, &cfg.preset, &train_cfg)?;
+    let preset = &row.preset;
+    let mut env = AdnEnv::with_observation(scenario.clone(), penalty, preset.observation)?;
+    let outcome = sac::adn::train(&mut env, preset, &train_cfg)?;
     let train_seconds = started.elapsed().as_secs_f64();
     let test = sac::adn::test_day(&outcome.agent, &mut env, scenario.test_day());
     let mut validation_cost_k = Vec::new();
@@ -212,6 +235,10 @@ fn run_one(
         validation_cost_k,
         validation_vvr,
         train_seconds,
+        episode_lambda: match preset.sac.lagrangian {
+            Some(_) => column(LAMBDA_COLUMN),
+            None => Vec::new(),
+        },
     })
 }
 

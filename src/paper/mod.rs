@@ -1,8 +1,10 @@
 //! The paper's experiments (Section IV.C): the initial, an intermediate and the final
 //! design of an RL2 run, each trained with several seeds and tested on the typical day
 //! and the validation days; the MISOCP optimum checked with the AC power flow; the idle
-//! and rule policies as floors. Writes Table III (Markdown, CSV), the Fig. 4/5-style
-//! training curves, the validation-day figure and the Fig. 3-style penalty figure.
+//! and rule policies as floors; beside them SAC-Lagrangian, which learns its penalty
+//! weight instead of taking a designed one (the Fin. row's preset otherwise). Writes
+//! Table III (Markdown, CSV), the Fig. 4/5-style training curves, the validation-day
+//! figure, the Fig. 3-style penalty figure and SAC-Lag's λ and VVR over training.
 //!
 //! This module sits above `refine`, `baseline` and `report`: it only orchestrates them.
 
@@ -20,7 +22,7 @@ use crate::refine::persist::{read_json, write_atomic, write_json};
 use crate::refine::{RefineError, RoundRecord};
 use crate::report::{self, TableRow};
 
-pub use jobs::{DesignRuns, SeedRun};
+pub use jobs::{DesignRuns, Row, SeedRun};
 
 /// What `rl2 reproduce` needs.
 #[derive(Clone, Debug)]
@@ -39,6 +41,8 @@ pub struct ReproduceConfig {
     pub progress: bool,
     /// The training preset of every seed run (and of the RL2 run when reproduce starts it).
     pub preset: crate::sac::Preset,
+    /// The SAC-Lag row's constraint (`None`: no such row).
+    pub sac_lag: Option<crate::sac::LagrangianConfig>,
 }
 
 /// Everything `reproduce` measured, as written to `results.json`.
@@ -98,7 +102,23 @@ pub fn reproduce(cfg: &ReproduceConfig) -> Result<ReproduceOutcome, RefineError>
     let scenario = Arc::new(Scenario::load(&cfg.case_dir)?);
     let limits = scenario.limits();
     let rounds = read_rounds(&cfg.run_dir)?;
-    let picked = pick_designs(&rounds);
+    let mut picked: Vec<Row<'_>> = pick_designs(&rounds)
+        .into_iter()
+        .map(|(name, round)| Row {
+            name,
+            round,
+            preset: cfg.preset.clone(),
+        })
+        .collect();
+    if let (Some(lag), Some(fin)) = (&cfg.sac_lag, rounds.last()) {
+        let mut preset = cfg.preset.clone();
+        preset.sac.lagrangian = Some(lag.clone());
+        picked.push(Row {
+            name: "SAC-Lag",
+            round: fin,
+            preset,
+        });
+    }
     let seeds: Vec<u64> = (1..=cfg.seeds).collect();
     let designs = jobs::run_all(&scenario, &limits, &picked, &seeds, cfg)?;
 
@@ -308,5 +328,46 @@ fn write_figures(
     let vfig = report::render(&[vcost, vvvr]);
     write_atomic(&cfg.out_dir.join("validation.svg"), vfig.as_bytes())?;
     let pen = crate::refine::penalty_figure(rounds, limits)?;
-    write_atomic(&cfg.out_dir.join("penalties.svg"), pen.as_bytes())
+    write_atomic(&cfg.out_dir.join("penalties.svg"), pen.as_bytes())?;
+    lagrangian_figure(cfg, sys, designs, smooth)
+}
+
+/// `lagrangian.svg`: SAC-Lag's λ per episode, and its episode VVR beside the designs'.
+fn lagrangian_figure(
+    cfg: &ReproduceConfig,
+    sys: &str,
+    designs: &[DesignRuns],
+    smooth: usize,
+) -> Result<(), RefineError> {
+    let Some(lag) = designs.iter().find(|d| d.lagrangian.is_some()) else {
+        return Ok(());
+    };
+    let budget = lag.lagrangian.as_ref().map_or(f64::NAN, |l| l.cost_limit);
+    let lambda = report::training_chart(
+        &format!("SAC-Lag on {sys}: Lagrange multiplier λ per episode (budget {budget} per step)"),
+        "episode",
+        "λ (per unit of VVR + BVR)",
+        &[(
+            lag.name.clone(),
+            lag.seeds.iter().map(|s| s.episode_lambda.clone()).collect(),
+        )],
+        smooth,
+    );
+    let vvr_series: Vec<(String, Vec<Vec<f64>>)> = designs
+        .iter()
+        .filter(|d| d.name == "Fin." || d.lagrangian.is_some())
+        .map(|d| {
+            let seeds = d.seeds.iter().map(|s| s.episode_vvr.clone());
+            (d.name.clone(), seeds.collect())
+        })
+        .collect();
+    let vvr = report::training_chart(
+        &format!("SAC-Lag on {sys}: voltage violation rate per episode"),
+        "episode",
+        "VVR (step mean)",
+        &vvr_series,
+        smooth,
+    );
+    let fig = report::render(&[lambda, vvr]);
+    write_atomic(&cfg.out_dir.join("lagrangian.svg"), fig.as_bytes())
 }

@@ -50,8 +50,14 @@ pub const LAMBDA_COLUMN: &str = "lambda";
 pub const COST_CRITIC_LOSS_COLUMN: &str = "cost_critic_loss";
 
 /// The constraint and its multiplier (see the module doc). `Default`: budget 1e-3 per
-/// step, λ from 0, gradient ascent at η = 100 per episode (tuned on ieee33, see
-/// [`LagrangianConfig::default`]).
+/// step, λ from 0, gradient ascent at η = 3000 per episode.
+///
+/// η was chosen on ieee33 (`rl2 train --method sac-lag`, 80 episodes of the CI-sized
+/// rl2 preset of `tests/sac_lag.rs`, seeds 1–3): test-day bus-steps outside the band
+/// 9, 0, 18 at η = 100; 0, 0, 7 at 1000; 2, 0, 0 at 3000 (the budget is 3.2 bus-steps
+/// a day), at 19.87, 19.12, 18.79 k. A violating day has `c̄ − d` of a few 1e-3 and a
+/// clean one −1e-3, so at 3000 λ climbs by about 5 on a bad day and falls by 3 on a
+/// clean one: λ·c must be worth the savings of a few hundredths of a k a step.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LagrangianConfig {
@@ -80,7 +86,7 @@ impl Default for LagrangianConfig {
             cost_limit: 1e-3,
             lambda_init: 0.0,
             lambda_max: 1e3,
-            multiplier: MultiplierRule::GradientAscent { lr: 100.0 },
+            multiplier: MultiplierRule::GradientAscent { lr: 3000.0 },
         }
     }
 }
