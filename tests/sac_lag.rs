@@ -10,8 +10,8 @@ use rand::rngs::StdRng;
 use rand::Rng;
 use rl2::sac::lagrangian::{COST_COLUMN, COST_CRITIC_LOSS_COLUMN, LAMBDA_COLUMN};
 use rl2::sac::{
-    resume, train, Environment, EpisodeLog, LagrangianConfig, MultiplierRule, SacAgent, SacConfig,
-    StepOutcome, TrainConfig, CHECKPOINT_FILE,
+    log_column, resume, train, Environment, EpisodeLog, LagrangianConfig, MultiplierRule, SacAgent,
+    SacConfig, StepOutcome, TrainConfig, CHECKPOINT_FILE,
 };
 
 /// Start `(−1, y₀)`, `y₀ ~ U(−0.05, 0.05)`, goal `(1, 0)`; the action `a ∈ [−1, 1]²`
@@ -111,17 +111,6 @@ fn lag() -> LagrangianConfig {
     }
 }
 
-fn column(log: &[EpisodeLog], key: &str) -> Vec<f64> {
-    log.iter()
-        .map(|e| {
-            e.summary
-                .iter()
-                .find(|(k, _)| k == key)
-                .map_or(f64::NAN, |(_, v)| *v)
-        })
-        .collect()
-}
-
 #[test]
 fn sac_lag_goes_around_the_zone_that_plain_sac_crosses() {
     let cfg = TrainConfig {
@@ -134,8 +123,8 @@ fn sac_lag_goes_around_the_zone_that_plain_sac_crosses() {
     let (plain_ret, plain_cost) = evaluate(|o, a| plain.agent.act_deterministic(o, a));
     let (lag_ret, lag_cost) = evaluate(|o, a| lagr.agent.act_deterministic(o, a));
     let (idle_ret, _) = evaluate(|_, a| a.fill(0.0));
-    let lambda = column(&lagr.log, LAMBDA_COLUMN);
-    let cost = column(&lagr.log, COST_COLUMN);
+    let lambda = log_column(&lagr.log, LAMBDA_COLUMN);
+    let cost = log_column(&lagr.log, COST_COLUMN);
     eprintln!(
         "detour: plain SAC return {plain_ret:.2}, cost {plain_cost:.3}; SAC-Lag return \
          {lag_ret:.2}, cost {lag_cost:.3}; idle return {idle_ret:.2}"
@@ -149,7 +138,9 @@ fn sac_lag_goes_around_the_zone_that_plain_sac_crosses() {
     // −60.01. The detour is wider than it needs to be (about −21 would do), but it is
     // far from standing still.
     assert!(lag_ret > idle_ret + 20.0, "SAC-Lag's return {lag_ret}");
-    assert!(column(&plain.log, LAMBDA_COLUMN).iter().all(|l| l.is_nan()));
+    assert!(log_column(&plain.log, LAMBDA_COLUMN)
+        .iter()
+        .all(|l| l.is_nan()));
 
     // λ rises on every episode over the budget and falls on every one under it (unless
     // projected at 0); it stays 0 through the warm-up (no multiplier step without an
@@ -265,7 +256,7 @@ fn sac_lag_resumes_exactly_and_its_agent_file_keeps_lambda() {
         assert_eq!(without_wall(&resumed.log), without_wall(&full.log));
         assert_eq!(resumed.agent.params(), full.agent.params());
         assert_eq!(resumed.agent.lambda(), full.agent.lambda());
-        let lambdas = column(&full.log, LAMBDA_COLUMN);
+        let lambdas = log_column(&full.log, LAMBDA_COLUMN);
         assert!(
             lambdas.iter().all(|l| l.is_finite()) && lambdas[5] != 0.1,
             "{lambdas:?}"
@@ -330,7 +321,7 @@ fn ieee33_sac_lag_keeps_the_test_day_within_budget() {
     let t = rl2::sac::adn::test_day_detail(&out.agent, &mut env, day).unwrap();
     let m = &t.metrics;
     let budget = 1e-3;
-    let lambda = column(&out.log, LAMBDA_COLUMN);
+    let lambda = log_column(&out.log, LAMBDA_COLUMN);
     eprintln!(
         "ieee33 {day}: SAC-Lag {:.3} k, VVR {:.2e} ({} bus-steps), BVR {:.2e}; constant 0 \
          {:.3} k; λ max {:.2}, last {:.2}",

@@ -206,18 +206,7 @@ fn run_one(
         validation_cost_k.push(m.cost_k);
         validation_vvr.push(m.vvr_mean);
     }
-    let column = |key: &str| -> Vec<f64> {
-        outcome
-            .log
-            .iter()
-            .map(|e| {
-                e.summary
-                    .iter()
-                    .find(|(k, _)| k == key)
-                    .map_or(f64::NAN, |(_, v)| *v)
-            })
-            .collect()
-    };
+    let column = |key: &str| sac::log_column(&outcome.log, key);
     Ok(SeedRun {
         seed,
         episode_cost_k: column("cost_k"),

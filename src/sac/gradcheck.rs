@@ -278,6 +278,22 @@ fn direct_actor_loss(
     g.scalar(loss)
 }
 
+/// A shard of `batch` with its reward and cost targets computed (discount `gamma`).
+fn cost_target_shard(agent: &SacAgent, batch: &Batch, rng: &mut StdRng, gamma: f32) -> Shard {
+    let Some(h) = agent.cost.as_ref() else {
+        panic!("a SAC-Lag agent has a cost head")
+    };
+    let mut w = Shard {
+        batch: batch.clone(),
+        next_noise: normal(batch.obs.rows(), 2, rng),
+        ..Shard::default()
+    };
+    let (st, a, t) = (&agent.store, &agent.actor, &agent.targets);
+    td_targets(&mut w, st, a, t, gamma, 0.04);
+    cost_targets(&mut w, st, &h.targets, gamma);
+    w
+}
+
 #[test]
 fn cost_critic_loss_gradient_matches_finite_differences() {
     let (agent, mut batch, mut rng) = small_lag_agent();
@@ -285,25 +301,9 @@ fn cost_critic_loss_gradient_matches_finite_differences() {
     // critic 2's first layer (units 6 and 7 off by 25 %), which says nothing of the loss.
     batch.obs = normal(5, 3, &mut rng);
     batch.next_obs = normal(5, 3, &mut rng);
-    let Some(h) = agent.cost.as_ref() else {
-        panic!("a SAC-Lag agent has a cost head")
-    };
-    let mut w = Shard {
-        batch: batch.clone(),
-        next_noise: normal(5, 2, &mut rng),
-        ..Shard::default()
-    };
-    td_targets(
-        &mut w,
-        &agent.store,
-        &agent.actor,
-        &agent.targets,
-        0.99,
-        0.04,
-    );
-    cost_targets(&mut w, &agent.store, &h.targets, 0.99);
+    let w = cost_target_shard(&agent, &batch, &mut rng, 0.99);
     let mut tape = Tape::new();
-    for critic in &h.critics {
+    for critic in agent.cost.iter().flat_map(|h| &h.critics) {
         let l = critic_loss(&mut tape, &agent.store, critic, &batch, &w.y_cost, 5);
         assert!(l > 0.0);
         let mut fd_tape = Tape::new();
@@ -320,26 +320,13 @@ fn cost_critic_loss_gradient_matches_finite_differences() {
 #[test]
 fn cost_targets_take_the_pessimistic_critic_and_no_entropy() {
     let (agent, mut batch, mut rng) = small_lag_agent();
-    let Some(h) = agent.cost.as_ref() else {
-        panic!("a SAC-Lag agent has a cost head")
-    };
     for i in 0..5 {
         batch.done.as_mut_slice()[i] = (i % 2) as f32;
     }
-    let mut w = Shard {
-        batch: batch.clone(),
-        next_noise: normal(5, 2, &mut rng),
-        ..Shard::default()
+    let w = cost_target_shard(&agent, &batch, &mut rng, 0.9);
+    let Some(h) = agent.cost.as_ref() else {
+        panic!("a SAC-Lag agent has a cost head")
     };
-    td_targets(
-        &mut w,
-        &agent.store,
-        &agent.actor,
-        &agent.targets,
-        0.9,
-        0.04,
-    );
-    cost_targets(&mut w, &agent.store, &h.targets, 0.9);
     let mut work = MlpWork::default();
     for i in 0..5 {
         let c = batch.cost.as_slice()[i];
@@ -438,19 +425,25 @@ fn td_targets_bootstrap_unless_terminated() {
     }
 }
 
+/// Four updates of `make()`'s agent, on two threads or one: the stats and the weights.
+fn four_updates(
+    make: fn() -> (SacAgent, Batch, StdRng),
+    parallel: bool,
+) -> (Vec<UpdateStats>, ParamStore) {
+    let (mut agent, batch, _) = make();
+    agent.config.parallel = parallel;
+    let mut rng = StdRng::seed_from_u64(5);
+    let stats: Vec<UpdateStats> = (0..4)
+        .map(|_| agent.update(&batch, &mut rng, 1e-3))
+        .collect();
+    (stats, agent.store)
+}
+
 #[test]
 fn parallel_and_sequential_updates_are_bit_identical() {
-    let run = |parallel: bool| {
-        let (mut agent, batch, _) = small_agent(true);
-        agent.config.parallel = parallel;
-        let mut rng = StdRng::seed_from_u64(5);
-        let stats: Vec<UpdateStats> = (0..4)
-            .map(|_| agent.update(&batch, &mut rng, 1e-3))
-            .collect();
-        (stats, agent.store)
-    };
-    let (s1, p1) = run(true);
-    let (s2, p2) = run(false);
+    let make = || small_agent(true);
+    let (s1, p1) = four_updates(make, true);
+    let (s2, p2) = four_updates(make, false);
     assert_eq!(s1, s2);
     assert_eq!(p1, p2);
     assert!(s1[0].actor_loss.is_some() && s1[1].actor_loss.is_none() && s1[2].alpha_loss.is_some());
@@ -459,17 +452,8 @@ fn parallel_and_sequential_updates_are_bit_identical() {
 
 #[test]
 fn sac_lag_updates_are_bit_identical_in_parallel_and_move_the_cost_critics() {
-    let run = |parallel: bool| {
-        let (mut agent, batch, _) = small_lag_agent();
-        agent.config.parallel = parallel;
-        let mut rng = StdRng::seed_from_u64(5);
-        let stats: Vec<UpdateStats> = (0..4)
-            .map(|_| agent.update(&batch, &mut rng, 1e-3))
-            .collect();
-        (stats, agent.store)
-    };
-    let (s1, p1) = run(true);
-    let (s2, p2) = run(false);
+    let (s1, p1) = four_updates(small_lag_agent, true);
+    let (s2, p2) = four_updates(small_lag_agent, false);
     assert_eq!(s1, s2);
     assert_eq!(p1, p2);
     assert!(s1

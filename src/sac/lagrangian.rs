@@ -284,25 +284,15 @@ mod tests {
         let (l4, s4) = pid_step(gains, s3, 0.0, 10.0);
         assert_eq!((l4, s4.integral), (0.0, 0.0));
         // The derivative term reacts to a rising cost only.
-        let (up, _) = pid_step(
-            (0.0, 0.0, 2.0),
-            PidState {
+        let derivative = |prev_cost: f64, cost: f64| {
+            let memory = PidState {
                 integral: 0.0,
-                prev_cost: 0.1,
-            },
-            0.4,
-            1.0,
-        );
-        let (down, _) = pid_step(
-            (0.0, 0.0, 2.0),
-            PidState {
-                integral: 0.0,
-                prev_cost: 0.4,
-            },
-            0.1,
-            1.0,
-        );
-        assert!((up - 0.6).abs() < 1e-12 && down == 0.0);
+                prev_cost,
+            };
+            pid_step((0.0, 0.0, 2.0), memory, cost, 1.0).0
+        };
+        assert!((derivative(0.1, 0.4) - 0.6).abs() < 1e-12);
+        assert_eq!(derivative(0.4, 0.1), 0.0);
     }
 
     #[test]

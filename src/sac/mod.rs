@@ -78,7 +78,9 @@ pub use lagrangian::{LagrangianConfig, MultiplierRule};
 pub use preset::Preset;
 pub use replay::{Batch, ReplayBuffer};
 pub use reward_shaping::RewardShaping;
-pub use train::{resume, train, EpisodeLog, TrainConfig, TrainOutcome, CHECKPOINT_FILE, LOG_FILE};
+pub use train::{
+    log_column, resume, train, EpisodeLog, TrainConfig, TrainOutcome, CHECKPOINT_FILE, LOG_FILE,
+};
 pub use update::UpdateStats;
 
 /// What one environment step reports.

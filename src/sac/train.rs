@@ -133,6 +133,18 @@ impl EpisodeLog {
     }
 }
 
+/// The `summary` column `key` of every episode of `log` (NaN where an episode lacks it).
+pub fn log_column(log: &[EpisodeLog], key: &str) -> Vec<f64> {
+    log.iter()
+        .map(|e| {
+            e.summary
+                .iter()
+                .find(|(k, _)| k == key)
+                .map_or(f64::NAN, |(_, v)| *v)
+        })
+        .collect()
+}
+
 /// What a training run returns.
 #[derive(Debug)]
 pub struct TrainOutcome {

@@ -200,6 +200,9 @@ fn shard_grads(tapes: [Option<&Tape>; 2], p: ParamId) -> [Option<&Matrix>; 2] {
     tapes.map(|t| t.and_then(|t| t.param_grad(p)))
 }
 
+/// The reward or the cost critics' tapes of a shard.
+type TapesOf = fn(&Shard) -> &[Tape; 2];
+
 /// Eqs. (30), (31) for one critic: Adam on the shards' summed gradient (`tapes`), then
 /// the target's soft update.
 fn critic_step(
@@ -277,11 +280,8 @@ impl SacAgent {
         // Eqs. (30), (31), per critic on thread i: critic i (and cost critic i).
         let tau = config.tau as f32;
         let (s0, s1) = (&*s0, &*s1);
-        let tapes = |pick: fn(&Shard) -> &[Tape; 2], i: usize| {
-            [Some(&pick(s0)[i]), s1_part.then_some(&pick(s1)[i])]
-        };
-        let (rt, ct): (fn(&Shard) -> &[Tape; 2], fn(&Shard) -> &[Tape; 2]) =
-            (|s| &s.critic_tapes, |s| &s.cost_tapes);
+        let tapes = |pick: TapesOf, i: usize| [Some(&pick(s0)[i]), s1_part.then_some(&pick(s1)[i])];
+        let (rt, ct): (TapesOf, TapesOf) = (|s| &s.critic_tapes, |s| &s.cost_tapes);
         let [o0, o1] = critic_opts;
         match cost {
             None => {
