@@ -83,7 +83,8 @@ pub struct EpisodeLog {
     pub reward: f64,
     /// Ended by termination (else truncation).
     pub terminated: bool,
-    /// The environment's `episode_summary` columns.
+    /// The environment's `episode_summary` columns, its `evaluate` scores on
+    /// evaluation episodes, and for SAC-Lag the `lagrangian::*_COLUMN`s.
     pub summary: Vec<(String, f64)>,
     /// Mean over this episode's updates (`None`: no update yet, warm-up).
     pub critic_loss: Option<f64>,
