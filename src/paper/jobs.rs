@@ -13,7 +13,8 @@ use crate::env::{
 use crate::penalty::{CompiledDesign, Limits, PenaltyDesign};
 use crate::refine::{RefineError, RoundRecord};
 use crate::report::TableRow;
-use crate::sac::{self, TrainConfig};
+use crate::sac::lagrangian::LAMBDA_COLUMN;
+use crate::sac::{self, LagrangianConfig, Preset, TrainConfig};
 
 use super::ReproduceConfig;
 
@@ -34,6 +35,9 @@ pub struct SeedRun {
     /// The same policy behind the safety shield (the final design only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shielded: Option<ShieldedRun>,
+    /// SAC-Lag's multiplier λ at the end of every episode (empty for SAC).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub episode_lambda: Vec<f64>,
 }
 
 /// A trained policy tested behind the AC power-flow safety shield.
@@ -54,7 +58,17 @@ pub struct DesignRuns {
     pub name: String,
     pub round: usize,
     pub design: PenaltyDesign,
+    /// The SAC-Lag row: its constraint (the design then only fed the logged penalties).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lagrangian: Option<LagrangianConfig>,
     pub seeds: Vec<SeedRun>,
+}
+
+/// One row of trainings: a design (of a round) and the preset it trains with.
+pub struct Row<'a> {
+    pub name: &'static str,
+    pub round: &'a RoundRecord,
+    pub preset: Preset,
 }
 
 impl DesignRuns {
@@ -68,7 +82,13 @@ impl DesignRuns {
             bvr: col(|m| m.bvr_mean),
             voltage_violations: col(|m| f64::from(m.voltage_violations)),
             branch_violations: col(|m| f64::from(m.branch_violations)),
-            note: format!("round {}", self.round),
+            note: match &self.lagrangian {
+                Some(l) => format!(
+                    "SAC-Lagrangian, budget {} per step on VVR + BVR, no designed penalty",
+                    l.cost_limit
+                ),
+                None => format!("round {}", self.round),
+            },
         }
     }
 
@@ -127,18 +147,18 @@ fn time_left_s(elapsed_s: f64, done: usize, total: usize) -> f64 {
     elapsed_s / done.max(1) as f64 * total.saturating_sub(done) as f64
 }
 
-/// Trains and tests every design with every seed; seeds run in parallel.
+/// Trains and tests every row with every seed; seeds run in parallel.
 pub fn run_all(
     scenario: &Arc<Scenario>,
     limits: &Limits,
-    picked: &[(&'static str, &RoundRecord)],
+    picked: &[Row<'_>],
     seeds: &[u64],
     cfg: &ReproduceConfig,
 ) -> Result<Vec<DesignRuns>, RefineError> {
     let penalties: Vec<Arc<dyn SafetyPenalty>> = picked
         .iter()
-        .map(|(_, r)| {
-            CompiledDesign::compile(&r.design, limits)
+        .map(|row| {
+            CompiledDesign::compile(&row.round.design, limits)
                 .map(|c| Arc::new(c) as Arc<dyn SafetyPenalty>)
         })
         .collect::<Result<_, _>>()?;
@@ -163,11 +183,12 @@ pub fn run_all(
                 if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
                     break;
                 }
-                let name = picked[job.design].0;
+                let row = &picked[job.design];
+                let name = row.name;
                 if cfg.progress {
                     eprintln!("reproduce: training {name} with seed {} ({} episodes)", job.seed, cfg.episodes);
                 }
-                match run_one(scenario, penalties[job.design].clone(), job.seed, name, cfg) {
+                match run_one(scenario, penalties[job.design].clone(), job.seed, row, cfg) {
                     Ok(run) => {
                         let mut r = results.lock().expect("no worker panics while holding the lock");
                         if cfg.progress {
@@ -201,10 +222,11 @@ pub fn run_all(
     results.sort_by_key(|(d, r)| (*d, r.seed));
     let mut out: Vec<DesignRuns> = picked
         .iter()
-        .map(|(name, r)| DesignRuns {
-            name: (*name).to_string(),
-            round: r.round,
-            design: r.design.clone(),
+        .map(|row| DesignRuns {
+            name: row.name.to_string(),
+            round: row.round.round,
+            design: row.round.design.clone(),
+            lagrangian: row.preset.sac.lagrangian.clone(),
             seeds: Vec::new(),
         })
         .collect();
@@ -218,11 +240,11 @@ fn run_one(
     scenario: &Arc<Scenario>,
     penalty: Arc<dyn SafetyPenalty>,
     seed: u64,
-    name: &str,
+    row: &Row<'_>,
     cfg: &ReproduceConfig,
 ) -> Result<SeedRun, RefineError> {
     let started = Instant::now();
-    let tag = name.trim_end_matches('.').to_lowercase();
+    let tag = row.name.trim_end_matches('.').to_lowercase();
     let train_cfg = TrainConfig {
         episodes: cfg.episodes,
         seed,
@@ -231,8 +253,9 @@ fn run_one(
         progress: false,
         ..TrainConfig::default()
     };
-    let mut env = AdnEnv::with_observation(scenario.clone(), penalty, cfg.preset.observation)?;
-    let outcome = sac::adn::train(&mut env, &cfg.preset, &train_cfg)?;
+    let preset = &row.preset;
+    let mut env = AdnEnv::with_observation(scenario.clone(), penalty, preset.observation)?;
+    let outcome = sac::adn::train(&mut env, preset, &train_cfg)?;
     let train_seconds = started.elapsed().as_secs_f64();
     let test = sac::adn::test_day(&outcome.agent, &mut env, scenario.test_day());
     let mut validation_cost_k = Vec::new();
@@ -242,23 +265,12 @@ fn run_one(
         validation_cost_k.push(m.cost_k);
         validation_vvr.push(m.vvr_mean);
     }
-    let shielded = if name == SHIELDED_DESIGN {
+    let shielded = if row.name == SHIELDED_DESIGN {
         Some(shielded_run(scenario, &outcome.agent, &mut env)?)
     } else {
         None
     };
-    let column = |key: &str| -> Vec<f64> {
-        outcome
-            .log
-            .iter()
-            .map(|e| {
-                e.summary
-                    .iter()
-                    .find(|(k, _)| k == key)
-                    .map_or(f64::NAN, |(_, v)| *v)
-            })
-            .collect()
-    };
+    let column = |key: &str| sac::log_column(&outcome.log, key);
     Ok(SeedRun {
         seed,
         episode_cost_k: column("cost_k"),
@@ -276,6 +288,10 @@ fn run_one(
         validation_cost_k,
         validation_vvr,
         train_seconds,
+        episode_lambda: match preset.sac.lagrangian {
+            Some(_) => column(LAMBDA_COLUMN),
+            None => Vec::new(),
+        },
         shielded,
     })
 }
