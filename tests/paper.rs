@@ -239,4 +239,40 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     assert!(results["designs"][2]["seeds"][0]
         .get("episode_lambda")
         .is_none());
+
+    // A re-run of the same reproduce reuses every finished job (its seed_run.json),
+    // and redoes one whose result is missing from its checkpoint, to the same figures.
+    let rows = |csv: &str| -> Vec<String> {
+        csv.lines()
+            .filter(|l| !l.contains("MISOCP"))
+            .map(str::to_string)
+            .collect()
+    };
+    let before = rows(&fs::read_to_string(out.join("table3.csv")).unwrap());
+    let train = out.join("train");
+    let fin1 = train.join("fin-seed1");
+    assert!(fin1.join("job.json").is_file() && fin1.join("checkpoint.rl2").is_file());
+    let kept = train.join("init-seed1").join("seed_run.json");
+    let kept_at = fs::metadata(&kept).unwrap().modified().unwrap();
+    fs::remove_file(fin1.join("seed_run.json")).unwrap();
+    paper::reproduce(&cfg).unwrap();
+    assert_eq!(
+        rows(&fs::read_to_string(out.join("table3.csv")).unwrap()),
+        before
+    );
+    assert_eq!(
+        fs::metadata(&kept).unwrap().modified().unwrap(),
+        kept_at,
+        "init-seed1 was redone"
+    );
+    assert!(fin1.join("seed_run.json").is_file());
+    // A job directory of another job (here: other episodes) is refused, not overwritten.
+    let job = train.join("mid-seed2").join("job.json");
+    let text = fs::read_to_string(&job).unwrap();
+    fs::write(&job, text.replace("\"episodes\": 2", "\"episodes\": 7")).unwrap();
+    let err = paper::reproduce(&cfg).unwrap_err().to_string();
+    assert!(
+        err.contains("mid-seed2") && err.contains("another job"),
+        "{err}"
+    );
 }

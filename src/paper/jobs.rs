@@ -2,10 +2,11 @@
 //! estimate of the time left.
 
 use std::collections::VecDeque;
+use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::env::{
     AdnEnv, DayMetrics, DaysSummary, SafetyPenalty, Scenario, Shield, ShieldConfig, ShieldSummary,
@@ -17,9 +18,17 @@ use crate::sac::lagrangian::LAMBDA_COLUMN;
 use crate::sac::{self, LagrangianConfig, Preset, TrainConfig};
 
 use super::ReproduceConfig;
+use crate::refine::persist::{read_json, write_json};
+
+/// A job's record of what it was asked (written when it starts).
+pub const JOB_FILE: &str = "job.json";
+/// A job's result (written when it ends; a re-run of reproduce reuses it).
+pub const SEED_RUN_FILE: &str = "seed_run.json";
+/// Episodes between a job's checkpoints.
+const JOB_CHECKPOINT_EVERY: usize = 50;
 
 /// One seed's training curve and test results.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SeedRun {
     pub seed: u64,
     pub episode_cost_k: Vec<f64>,
@@ -33,15 +42,15 @@ pub struct SeedRun {
     pub validation_vvr: Vec<f64>,
     pub train_seconds: f64,
     /// The same policy behind the safety shield (the final design only).
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shielded: Option<ShieldedRun>,
     /// SAC-Lag's multiplier λ at the end of every episode (empty for SAC).
-    #[serde(skip_serializing_if = "Vec::is_empty")]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub episode_lambda: Vec<f64>,
 }
 
 /// A trained policy tested behind the AC power-flow safety shield.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ShieldedRun {
     pub test: DayMetrics,
     pub test_shield: ShieldSummary,
@@ -236,6 +245,46 @@ pub fn run_all(
     Ok(out)
 }
 
+/// What a job was asked to do, written to `job.json` when it starts: a re-run of
+/// `reproduce` reuses a job's directory only for the same job.
+fn job_key(
+    scenario: &Scenario,
+    seed: u64,
+    row: &Row<'_>,
+    cfg: &ReproduceConfig,
+) -> serde_json::Value {
+    serde_json::json!({
+        "scenario": scenario.name,
+        "row": row.name,
+        "round": row.round.round,
+        "voltage_penalty": row.round.design.voltage_penalty.formula,
+        "branch_penalty": row.round.design.branch_penalty.formula,
+        "seed": seed,
+        "episodes": cfg.episodes,
+        "preset": row.preset,
+    })
+}
+
+/// A job's finished result, when its directory holds one for this very job (`Ok(None)`
+/// when it has none; an error when the directory belongs to another job).
+fn finished_job(dir: &Path, key: &serde_json::Value) -> Result<Option<SeedRun>, RefineError> {
+    let job_file = dir.join(JOB_FILE);
+    if !job_file.is_file() {
+        return Ok(None);
+    }
+    let recorded: serde_json::Value = read_json(&job_file)?;
+    if &recorded != key {
+        return Err(RefineError::Resume(format!(
+            "{} holds another job ({}); remove the directory or reproduce into another --out",
+            dir.display(),
+            job_file.display()
+        )));
+    }
+    // A result that does not read back (a NaN written as null, a file cut short by
+    // a crash before the atomic rename existed) is redone, never trusted.
+    Ok(read_json(&dir.join(SEED_RUN_FILE)).ok())
+}
+
 fn run_one(
     scenario: &Arc<Scenario>,
     penalty: Arc<dyn SafetyPenalty>,
@@ -245,18 +294,36 @@ fn run_one(
 ) -> Result<SeedRun, RefineError> {
     let started = Instant::now();
     let tag = row.name.trim_end_matches('.').to_lowercase();
+    let dir = cfg.out_dir.join("train").join(format!("{tag}-seed{seed}"));
+    let key = job_key(scenario, seed, row, cfg);
+    if let Some(done) = finished_job(&dir, &key)? {
+        return Ok(done);
+    }
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| RefineError::Resume(format!("cannot create {}: {e}", dir.display())))?;
+    write_json(&dir.join(JOB_FILE), &key)?;
     let train_cfg = TrainConfig {
         episodes: cfg.episodes,
         seed,
-        checkpoint_every: 0,
-        out_dir: Some(cfg.out_dir.join("train").join(format!("{tag}-seed{seed}"))),
+        // A killed reproduce resumes each interrupted training from its checkpoint.
+        checkpoint_every: JOB_CHECKPOINT_EVERY,
+        out_dir: Some(dir.clone()),
         progress: false,
         ..TrainConfig::default()
     };
     let preset = &row.preset;
     let mut env = AdnEnv::with_observation(scenario.clone(), penalty, preset.observation)?;
-    let outcome = sac::adn::train(&mut env, preset, &train_cfg)?;
-    let train_seconds = started.elapsed().as_secs_f64();
+    let checkpoint = dir.join(sac::CHECKPOINT_FILE);
+    let outcome = if checkpoint.is_file() {
+        sac::adn::resume(&mut env, preset, &checkpoint, &train_cfg)?
+    } else {
+        sac::adn::train(&mut env, preset, &train_cfg)?
+    };
+    // The training's own clock, summed over the sessions of a resumed job.
+    let train_seconds = outcome
+        .log
+        .last()
+        .map_or_else(|| started.elapsed().as_secs_f64(), |e| e.wall_s);
     let test = sac::adn::test_day(&outcome.agent, &mut env, scenario.test_day());
     let mut validation_cost_k = Vec::new();
     let mut validation_vvr = Vec::new();
@@ -271,7 +338,7 @@ fn run_one(
         None
     };
     let column = |key: &str| sac::log_column(&outcome.log, key);
-    Ok(SeedRun {
+    let run = SeedRun {
         seed,
         episode_cost_k: column("cost_k"),
         evaluation_test_cost_k: outcome
@@ -293,7 +360,9 @@ fn run_one(
             None => Vec::new(),
         },
         shielded,
-    })
+    };
+    write_json(&dir.join(SEED_RUN_FILE), &run)?;
+    Ok(run)
 }
 
 /// `agent` behind the shield on the test day and the validation days.
