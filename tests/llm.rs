@@ -8,10 +8,13 @@ mod designers;
 mod prompts;
 #[path = "llm/server.rs"]
 mod server;
+#[path = "llm/transcript.rs"]
+mod transcript;
 
 use std::time::Duration;
 
-use rl2::llm::{ApiKey, ChatConfig, ChatDesigner, LlmError, Message};
+use rl2::llm::{ApiKey, ChatConfig, ChatDesigner, Designer, LlmError, Message, OutputFormat};
+use rl2::penalty::design_json_schema;
 use server::{Reply, TestServer};
 
 const KEY: &str = "sk-test-9f8e7d6c5b4a";
@@ -51,7 +54,8 @@ fn chat_round_trip_sends_the_protocol_and_reads_the_answer() {
     assert_eq!(body["model"], "test-model");
     assert_eq!(body["temperature"], 0.8);
     assert_eq!(body["top_p"], 0.8);
-    assert_eq!(body["response_format"]["type"], "json_object");
+    assert_eq!(body["response_format"]["type"], "json_schema");
+    assert_eq!(body["response_format"]["json_schema"]["strict"], true);
     assert_eq!(body["messages"][0]["role"], "system");
     assert_eq!(body["messages"][1]["content"], "Design them.");
 }
@@ -140,27 +144,81 @@ fn an_answer_with_no_content_is_an_error() {
 }
 
 #[test]
-fn a_rejected_json_mode_is_dropped_once_and_for_the_run() {
+fn a_rejected_response_format_steps_down_once_each_and_for_the_run() {
+    // llama-cpp-python's server answers json_schema with a 500 naming the field; a server
+    // with no structured output at all rejects json_object too.
+    let schema_rejected = r#"{"error":{"message":"1 validation error: {'loc': ('body', 'response_format', 'type'), 'msg': \"Input should be 'text' or 'json_object'\"}","type":"internal_server_error"}}"#;
     let rejection = r#"{"error":{"message":"Unrecognized request argument supplied: response_format","type":"invalid_request_error"}}"#;
     let server = TestServer::start(vec![
+        Reply::status(500, schema_rejected),
         Reply::status(400, rejection),
+        Reply::status(422, rejection),
         Reply::answer("plain answer"),
         Reply::answer("again plain"),
     ]);
     let mut c = config(&server);
-    c.max_retries = 0; // the field retry must not need the retry budget
+    c.max_retries = 0; // the field steps must not need the retry budget
     let mut d = ChatDesigner::new(c);
     assert_eq!(d.complete(&hello()).unwrap(), "plain answer");
-    assert!(!d.json_mode_active());
-    assert_eq!(d.complete(&hello()).unwrap(), "again plain");
-    let seen = server.seen();
-    assert_eq!(seen.len(), 3);
-    assert_eq!(seen[0].json()["response_format"]["type"], "json_object");
-    assert!(seen[1].json().get("response_format").is_none());
+    assert_eq!(d.output_format(), OutputFormat::Text);
+    let changes = Designer::take_format_changes(&mut d);
+    let steps: Vec<(OutputFormat, OutputFormat, u16)> =
+        changes.iter().map(|c| (c.from, c.to, c.status)).collect();
+    assert_eq!(
+        steps,
+        [
+            (
+                OutputFormat::JsonSchema,
+                OutputFormat::JsonObjectSchema,
+                500
+            ),
+            (
+                OutputFormat::JsonObjectSchema,
+                OutputFormat::JsonObject,
+                400
+            ),
+            (OutputFormat::JsonObject, OutputFormat::Text, 422),
+        ]
+    );
     assert!(
-        seen[2].json().get("response_format").is_none(),
+        changes[0].to_string().contains("json_object_schema"),
+        "{}",
+        changes[0]
+    );
+    assert_eq!(d.complete(&hello()).unwrap(), "again plain");
+    assert!(
+        Designer::take_format_changes(&mut d).is_empty(),
+        "taken once"
+    );
+    let seen = server.seen();
+    assert_eq!(seen.len(), 5);
+    let rf = |i: usize| seen[i].json()["response_format"].clone();
+    assert_eq!(rf(0)["type"], "json_schema");
+    assert_eq!(rf(0)["json_schema"]["schema"], design_json_schema());
+    assert_eq!(rf(1)["type"], "json_object");
+    assert_eq!(rf(1)["schema"], design_json_schema());
+    assert_eq!(rf(2), serde_json::json!({"type": "json_object"}));
+    assert!(seen[3].json().get("response_format").is_none());
+    assert!(
+        seen[4].json().get("response_format").is_none(),
         "remembered"
     );
+}
+
+#[test]
+fn the_first_format_can_be_chosen_and_a_500_blaming_nothing_is_retried_not_stepped() {
+    let server = TestServer::start(vec![
+        Reply::status(500, "{\"error\":\"out of memory\"}"),
+        Reply::answer("ok"),
+    ]);
+    let mut c = config(&server);
+    c.output_format = OutputFormat::JsonObject;
+    let mut d = ChatDesigner::new(c);
+    assert_eq!(d.complete(&hello()).unwrap(), "ok");
+    assert_eq!(d.output_format(), OutputFormat::JsonObject);
+    let seen = server.seen();
+    assert_eq!(seen[1].json()["response_format"]["type"], "json_object");
+    assert!(seen[1].json()["response_format"].get("schema").is_none());
 }
 
 #[test]

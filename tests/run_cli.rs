@@ -216,9 +216,136 @@ fn bad_arguments_fail_with_a_message() {
         .output()
         .unwrap();
     assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
-        String::from_utf8_lossy(&o.stderr).contains("run.json"),
+        stderr.contains("not an rl2 run directory") && stderr.contains("run.json"),
         "{}",
         text(&o)
     );
+}
+
+fn lines_of(path: &Path) -> Vec<serde_json::Value> {
+    fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn chat_run(server: &TestServer, model: &str) -> Command {
+    let mut c = rl2();
+    c.args([
+        "run",
+        "--llm-base-url",
+        &server.base_url,
+        "--llm-model",
+        model,
+    ])
+    .args(["--no-validation", "--quiet"])
+    .env("RL2_LLM_API_KEY", SECRET);
+    c
+}
+
+#[test]
+fn a_round_whose_attempts_all_fail_keeps_every_answer_and_resumes_there() {
+    let server = TestServer::start(vec![
+        Reply::answer("nonsense one"),
+        Reply::answer(BAD),
+        Reply::answer("nonsense three"),
+    ]);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = chat_run(&server, "small-model")
+        .args(["--case", "cases/ieee33", "--rounds", "1", "--episodes", "1"])
+        .args(["--designer", "openai", "--max-attempts", "3"])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "{}", text(&o));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("round 1:")
+            && stderr.contains("dialogue.jsonl")
+            && stderr.contains("last verification report")
+            && stderr.contains("--resume"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!out.join("round-01/round.json").exists());
+    let dialogue = out.join("dialogue.jsonl");
+    let before = fs::read(&dialogue).unwrap();
+    let lines = lines_of(&dialogue);
+    let of = |kind: &str, role: &str| -> Vec<&serde_json::Value> {
+        lines
+            .iter()
+            .filter(|l| l["kind"].as_str().unwrap_or("message") == kind && l["role"] == role)
+            .collect()
+    };
+    assert_eq!(of("request", "user").len(), 3);
+    let answers = of("message", "assistant");
+    let texts: Vec<&str> = answers
+        .iter()
+        .map(|a| a["content"].as_str().unwrap())
+        .collect();
+    assert_eq!(texts, ["nonsense one", BAD, "nonsense three"]);
+    assert!(answers
+        .iter()
+        .all(|a| a["designer"].as_str().unwrap().contains("small-model")));
+    assert!(answers[1]["design"].is_object() && answers[0]["parse_error"].is_string());
+    // The three reports sent back (the last one too, for the record).
+    assert_eq!(
+        of("message", "user")
+            .iter()
+            .filter(|l| l["passed"] == false)
+            .count(),
+        3
+    );
+    // The run records the limits it judges against and the key nowhere.
+    let run: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["limits"]["v_min_pu"], 0.95);
+    assert!(!String::from_utf8_lossy(&before).contains("SECRET-4711"));
+
+    // Resumed against another server and model: round 1 is asked again from its start.
+    let server2 = TestServer::start(vec![Reply::answer(GOOD)]);
+    let o = chat_run(&server2, "bigger-model")
+        .arg("--resume")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(out.join("round-01/round.json").is_file());
+    let after = fs::read(&dialogue).unwrap();
+    assert!(
+        after.starts_with(&before),
+        "earlier attempts kept as they were"
+    );
+    let sent = server2.seen()[0].json();
+    assert_eq!(
+        sent["messages"].as_array().unwrap().len(),
+        1,
+        "only the system prompt: the failed attempts are not sent again"
+    );
+    let lines = lines_of(&dialogue);
+    assert!(lines.iter().any(|l| l["kind"] == "resume"));
+    let last_answer = lines
+        .iter()
+        .rev()
+        .find(|l| l["role"] == "assistant")
+        .unwrap();
+    assert!(last_answer["designer"]
+        .as_str()
+        .unwrap()
+        .contains("bigger-model"));
+    assert!(lines.iter().any(|l| l["kind"] == "verified"));
+    let mut files = Vec::new();
+    all_files(&out, &mut files);
+    for f in &files {
+        let hay = String::from_utf8_lossy(&fs::read(f).unwrap()).into_owned();
+        assert!(!hay.contains("SECRET-4711"), "key in {}", f.display());
+    }
+    // A replay of the recording serves the answer that was used, not the set-aside ones.
+    let replay = rl2::llm::ReplayDesigner::open(&dialogue).unwrap();
+    assert_eq!(replay.answers(), 1);
 }

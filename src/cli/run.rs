@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use super::CliError;
 use crate::env::{Scenario, Yardsticks};
-use crate::llm::{ChatSettings, Designer, DesignerChoice};
+use crate::llm::{ChatSettings, Designer, DesignerChoice, OutputFormat};
 use crate::refine::{self, persist::read_json, RunConfig, RunRecord};
 use crate::sac::{Preset, SacConfig};
 
@@ -100,6 +100,11 @@ pub struct LlmArgs {
     /// Seconds to wait for one model answer.
     #[arg(long = "llm-timeout")]
     pub timeout: Option<f64>,
+    /// The first response_format to ask with (or RL2_LLM_RESPONSE_FORMAT): json_schema
+    /// (default), json_object_schema, json_object or text; a server that rejects it is
+    /// asked one step further down.
+    #[arg(long = "llm-response-format", value_name = "FORMAT")]
+    pub response_format: Option<OutputFormat>,
 }
 
 pub fn run(args: &Args) -> Result<(), CliError> {
@@ -178,7 +183,15 @@ fn config_from_args(args: &Args) -> Result<(RunConfig, Option<String>), CliError
 
 /// A resumed run takes its settings from its own run.json, not from today's flags.
 fn config_from_run(args: &Args, dir: &Path) -> Result<(RunConfig, Option<String>), CliError> {
-    let rec: RunRecord = read_json(&dir.join("run.json"))?;
+    let run_json = dir.join("run.json");
+    if !run_json.is_file() {
+        return Err(CliError::Usage(format!(
+            "--resume {}: not an rl2 run directory (it holds no run.json); give the \
+             directory an `rl2 run` wrote, e.g. results/ieee33-seed1-<time>",
+            dir.display()
+        )));
+    }
+    let rec: RunRecord = read_json(&run_json)?;
     let preset = match serde_json::from_value::<Preset>(rec.preset.clone()) {
         Ok(p) => p,
         Err(_) => Preset {
@@ -234,6 +247,7 @@ impl LlmArgs {
             top_p: self.top_p,
             max_tokens: self.max_tokens,
             timeout_s: self.timeout,
+            response_format: self.response_format,
         }
     }
 }

@@ -11,6 +11,7 @@ use std::fmt;
 use std::time::Duration;
 
 use super::error::LlmError;
+use super::format::OutputFormat;
 
 /// Environment variable of the base URL, e.g. `https://dashscope.aliyuncs.com/compatible-mode/v1`.
 pub const ENV_BASE_URL: &str = "RL2_LLM_BASE_URL";
@@ -20,6 +21,8 @@ pub const ENV_TEMPERATURE: &str = "RL2_LLM_TEMPERATURE";
 pub const ENV_TOP_P: &str = "RL2_LLM_TOP_P";
 pub const ENV_MAX_TOKENS: &str = "RL2_LLM_MAX_TOKENS";
 pub const ENV_TIMEOUT_S: &str = "RL2_LLM_TIMEOUT_S";
+/// `json_schema` (default), `json_object_schema`, `json_object` or `text`.
+pub const ENV_RESPONSE_FORMAT: &str = "RL2_LLM_RESPONSE_FORMAT";
 /// Where the key is looked for, in order.
 pub const ENV_API_KEYS: [&str; 3] = ["RL2_LLM_API_KEY", "OPENAI_API_KEY", "DASHSCOPE_API_KEY"];
 
@@ -55,6 +58,8 @@ pub struct ChatSettings {
     pub top_p: Option<f64>,
     pub max_tokens: Option<u32>,
     pub timeout_s: Option<f64>,
+    /// The first `response_format` step to ask with (default `json_schema`).
+    pub response_format: Option<OutputFormat>,
 }
 
 /// Everything the chat backend needs.
@@ -78,8 +83,9 @@ pub struct ChatConfig {
     pub retry_base_delay: Duration,
     /// Also the cap on a server's `Retry-After`.
     pub retry_max_delay: Duration,
-    /// Ask for `response_format: {"type": "json_object"}` (dropped if the server rejects it).
-    pub json_mode: bool,
+    /// The first `response_format` step asked for; a server that rejects it moves the run
+    /// down the ladder of [`OutputFormat`].
+    pub output_format: OutputFormat,
     /// Sent as `seed` where the server takes it (dropped if rejected).
     pub seed: Option<u64>,
 }
@@ -91,7 +97,7 @@ impl ChatConfig {
     pub const DEFAULT_TIMEOUT_S: f64 = 300.0;
     pub const DEFAULT_MAX_RETRIES: u32 = 4;
 
-    /// A configuration with the defaults (Table I, JSON mode on, no key).
+    /// A configuration with the defaults (Table I, the design's JSON schema, no key).
     pub fn new(base_url: impl Into<String>, model: impl Into<String>) -> Self {
         ChatConfig {
             base_url: base_url.into(),
@@ -104,7 +110,7 @@ impl ChatConfig {
             max_retries: Self::DEFAULT_MAX_RETRIES,
             retry_base_delay: Duration::from_secs(2),
             retry_max_delay: Duration::from_secs(60),
-            json_mode: true,
+            output_format: OutputFormat::JsonSchema,
             seed: None,
         }
     }
@@ -166,6 +172,11 @@ impl ChatConfig {
         if let Some(s) = flags.timeout_s.or(parse_env(&get, ENV_TIMEOUT_S)?) {
             let s = check_range("timeout", ENV_TIMEOUT_S, s, 0.001, 86_400.0)?;
             c.timeout = Duration::from_secs_f64(s);
+        }
+        if let Some(f) = flags.response_format {
+            c.output_format = f;
+        } else if let Some(v) = get(ENV_RESPONSE_FORMAT) {
+            c.output_format = v.parse()?;
         }
         Ok(c)
     }

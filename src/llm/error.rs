@@ -67,6 +67,8 @@ pub enum LlmError {
         line: usize,
         detail: String,
     },
+    /// The transcript of the dialogue could not be written.
+    DialogueWrite { path: PathBuf, detail: String },
     /// A replayed dialogue has no more recorded answers for the round asked.
     ReplayExhausted {
         path: PathBuf,
@@ -157,6 +159,12 @@ impl fmt::Display for LlmError {
             LlmError::DialogueRead { path, line, detail } => {
                 write!(f, "dialogue file {}:{line}: {detail}", path.display())
             }
+            LlmError::DialogueWrite { path, detail } => write!(
+                f,
+                "cannot append to the dialogue file {}: {detail}; the run stops rather than \
+                 lose a model's answer (check the disk and the directory's permissions)",
+                path.display()
+            ),
             LlmError::ReplayExhausted {
                 path,
                 detail,

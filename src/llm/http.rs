@@ -4,9 +4,11 @@
 //! - 2xx: the answer is `choices[0].message.content` (a leading `<think>…</think>` block
 //!   of a reasoning model is dropped); a body that is not that protocol, or an empty
 //!   content, is a final error.
-//! - 400/422/500 whose body names an optional field still being sent (`response_format`,
-//!   `seed`): the field is dropped for the rest of the run and the request is sent again
-//!   at once (this does not use up a retry).
+//! - 400/422/500 whose body blames `response_format` (names it, one of its types, a
+//!   schema or a grammar): the run steps down the ladder of [`OutputFormat`]
+//!   (`json_schema` → `json_object_schema` → `json_object` → `text`), the step is reported
+//!   as a [`FormatChange`], and the request is sent again at once (this does not use up
+//!   a retry). The same for `seed`, which is then dropped.
 //! - 429, 5xx, a timeout or a failed connection: retried after
 //!   `retry_base_delay · 2^(n−1)` (or the server's `Retry-After` seconds), both capped at
 //!   `retry_max_delay`, at most `max_retries` times.
@@ -18,19 +20,24 @@ use std::time::Duration;
 use serde_json::json;
 
 use super::chat::ChatConfig;
-use super::designer::{DesignRequest, Designer};
+use super::designer::{AnswerMeta, DesignRequest, Designer};
 use super::error::{redact, LlmError};
-use super::protocol::parse_answer;
+use super::format::{blames_response_format, FormatChange, OutputFormat};
+use super::protocol::{parse_answer, served_model};
 use super::Message;
 
 /// A designer backed by an OpenAI-compatible chat-completions server.
 pub struct ChatDesigner {
     config: ChatConfig,
     agent: ureq::Agent,
-    /// `response_format` is still sent (off once a server rejected it).
-    json_mode: bool,
+    /// The `response_format` step asked with now (down the ladder after rejections).
+    format: OutputFormat,
+    /// Steps taken and not yet reported through `take_format_changes`.
+    changes: Vec<FormatChange>,
     /// `seed` is still sent.
     seed_field: bool,
+    /// About the last answer.
+    meta: AnswerMeta,
 }
 
 impl fmt::Debug for ChatDesigner {
@@ -38,7 +45,7 @@ impl fmt::Debug for ChatDesigner {
         // `ChatConfig`'s Debug redacts the key (ApiKey's Debug).
         f.debug_struct("ChatDesigner")
             .field("config", &self.config)
-            .field("json_mode", &self.json_mode)
+            .field("format", &self.format)
             .field("seed_field", &self.seed_field)
             .finish_non_exhaustive()
     }
@@ -69,8 +76,10 @@ impl ChatDesigner {
         }
         let agent: ureq::Agent = builder.build().into();
         ChatDesigner {
-            json_mode: config.json_mode,
+            format: config.output_format,
+            changes: Vec::new(),
             seed_field: config.seed.is_some(),
+            meta: AnswerMeta::default(),
             config,
             agent,
         }
@@ -80,9 +89,9 @@ impl ChatDesigner {
         &self.config
     }
 
-    /// Whether `response_format` is still being sent (false after a server rejected it).
-    pub fn json_mode_active(&self) -> bool {
-        self.json_mode
+    /// The `response_format` step requests are sent with now.
+    pub fn output_format(&self) -> OutputFormat {
+        self.format
     }
 
     fn secret(&self) -> Option<&str> {
@@ -100,8 +109,8 @@ impl ChatDesigner {
         if let Some(n) = self.config.max_tokens {
             body["max_tokens"] = json!(n);
         }
-        if self.json_mode {
-            body["response_format"] = json!({"type": "json_object"});
+        if let Some(rf) = self.format.response_format() {
+            body["response_format"] = rf;
         }
         if let (true, Some(seed)) = (self.seed_field, self.config.seed) {
             body["seed"] = json!(seed);
@@ -109,14 +118,22 @@ impl ChatDesigner {
         body.to_string()
     }
 
-    /// Drops the optional field a rejection body names; false if it names none still sent.
-    fn drop_rejected_field(&mut self, status: u16, body: &str) -> bool {
+    /// Steps down from the optional field a rejection body blames; false if it blames
+    /// none still sent.
+    fn drop_rejected_field(&mut self, url: &str, status: u16, body: &str) -> bool {
         if !matches!(status, 400 | 422 | 500) {
             return false;
         }
         let lower = body.to_ascii_lowercase();
-        if self.json_mode && names_field(&lower, "response_format") {
-            self.json_mode = false;
+        if let (Some(next), true) = (self.format.fallback(), blames_response_format(&lower)) {
+            self.changes.push(FormatChange {
+                from: self.format,
+                to: next,
+                status,
+                server_said: redact(body, self.secret()).chars().take(200).collect(),
+                url: url.to_string(),
+            });
+            self.format = next;
             return true;
         }
         if self.seed_field && names_field(&lower, "seed") {
@@ -205,9 +222,13 @@ impl ChatDesigner {
             Err(e) => return Ok(Err(Some(Transient::Transport(e.to_string())))),
         };
         if (200..300).contains(&status) {
+            self.meta = AnswerMeta {
+                response_format: Some(self.format.name().to_string()),
+                served_model: served_model(&body),
+            };
             return parse_answer(url, &body, self.secret()).map(Ok);
         }
-        if self.drop_rejected_field(status, &body) {
+        if self.drop_rejected_field(url, status, &body) {
             return Ok(Err(None));
         }
         if status == 429 || (500..600).contains(&status) {
@@ -252,6 +273,14 @@ impl Designer for ChatDesigner {
     /// The verification report of a retry is already the dialogue's last user message.
     fn answer(&mut self, req: &DesignRequest) -> Result<String, LlmError> {
         self.complete(req.dialogue)
+    }
+
+    fn last_answer_meta(&self) -> AnswerMeta {
+        self.meta.clone()
+    }
+
+    fn take_format_changes(&mut self) -> Vec<FormatChange> {
+        std::mem::take(&mut self.changes)
     }
 }
 
@@ -349,7 +378,7 @@ mod tests {
     }
 
     #[test]
-    fn request_body_has_table_i_settings_and_json_mode() {
+    fn request_body_has_table_i_settings_and_the_design_schema() {
         let mut c = ChatConfig::new("http://x/v1", "qwen-max");
         c.seed = Some(7);
         let d = ChatDesigner::new(c);
@@ -358,7 +387,11 @@ mod tests {
         assert_eq!(v["model"], "qwen-max");
         assert_eq!(v["temperature"], 0.8);
         assert_eq!(v["top_p"], 0.8);
-        assert_eq!(v["response_format"]["type"], "json_object");
+        assert_eq!(v["response_format"]["type"], "json_schema");
+        assert_eq!(
+            v["response_format"]["json_schema"]["schema"],
+            crate::penalty::design_json_schema()
+        );
         assert_eq!(v["seed"], 7);
         assert_eq!(v["messages"][0]["role"], "user");
         assert!(v.get("max_tokens").is_none());

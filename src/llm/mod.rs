@@ -15,7 +15,8 @@
 //! (`penalty::extract_design`) and verified (`penalty::verify`); on failure the
 //! verification report (`VerificationReport::feedback_text`) goes back to the designer as
 //! a user message and it answers again, at most `max_attempts` times
-//! ([`DEFAULT_MAX_ATTEMPTS`] = 3). Every answer and every report stays in the dialogue.
+//! ([`DEFAULT_MAX_ATTEMPTS`] = 3). Every request, answer and report goes to a
+//! [`Transcript`] as it happens ([`design_round`]; the run's `dialogue.jsonl`).
 //!
 //! # Backends
 //!
@@ -40,10 +41,11 @@
 //! | Ollama | `http://localhost:11434/v1` | e.g. `qwen2.5:14b` (pulled first) | none |
 //! | llama.cpp `llama-server` | `http://localhost:8080/v1` | any (the server serves one model) | none, or its `--api-key` |
 //!
-//! Defaults follow Table I: temperature 0.8, top_p 0.8. JSON output is requested with
-//! `response_format: {"type": "json_object"}`; a server that rejects the field (HTTP 400,
-//! 422 or 500 whose body names it) is asked again without it, and the field stays off
-//! for the rest of the run. 429, 5xx and timeouts are retried with exponential backoff
+//! Defaults follow Table I: temperature 0.8, top_p 0.8. The design's shape is requested
+//! with `response_format: {"type": "json_schema", ...}`; a server that rejects the field
+//! (HTTP 400, 422 or 500 whose body blames it) is asked again one step down
+//! (`json_object` with the schema, `json_object`, plain text; see `format.rs`), and the
+//! run stays there. 429, 5xx and timeouts are retried with exponential backoff
 //! (honouring `Retry-After`). See docs/llm-backends.md for the whole table.
 
 mod chat;
@@ -51,6 +53,7 @@ mod choice;
 mod designer;
 mod dialogue;
 mod error;
+mod format;
 mod http;
 mod offline;
 mod prompt;
@@ -62,13 +65,17 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
-pub use chat::{ApiKey, ChatConfig, ChatSettings, ENV_API_KEYS, ENV_BASE_URL, ENV_MODEL};
+pub use chat::{
+    ApiKey, ChatConfig, ChatSettings, ENV_API_KEYS, ENV_BASE_URL, ENV_MODEL, ENV_RESPONSE_FORMAT,
+};
 pub use choice::DesignerChoice;
 pub use designer::{
-    design_verified, design_verified_with, DesignRequest, Designer, DEFAULT_MAX_ATTEMPTS,
+    design_round, design_verified, AnswerMeta, DesignRequest, Designer, RoundAsk, Transcript,
+    DEFAULT_MAX_ATTEMPTS,
 };
-pub use dialogue::{attempt_lines, read_dialogue, DialogueLine};
+pub use dialogue::{attempt_lines, live_indices, read_dialogue, DialogueLine, LineKind};
 pub use error::LlmError;
+pub use format::{FormatChange, OutputFormat};
 pub use http::ChatDesigner;
 pub use offline::{OfflineDesigner, OFFLINE_LABEL};
 pub use prompt::{
@@ -81,10 +88,11 @@ use crate::penalty;
 use penalty::PenaltyDesign;
 
 /// Who speaks a message (serialized in lower case, as the chat protocol wants).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Role {
     System,
+    #[default]
     User,
     Assistant,
 }

@@ -56,6 +56,12 @@ pub(crate) fn parse_answer(
     Ok(content.to_string())
 }
 
+/// The `model` a chat-completions body says answered, if it names one.
+pub(crate) fn served_model(body: &str) -> Option<String> {
+    let v: Value = serde_json::from_str(body).ok()?;
+    v.get("model")?.as_str().map(str::to_string)
+}
+
 /// Drops a leading `<think>…</think>` block (reasoning models served by Ollama or vLLM).
 fn strip_think(content: &str) -> &str {
     let t = content.trim_start();

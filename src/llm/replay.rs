@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use super::designer::{DesignRequest, Designer};
-use super::dialogue::read_lines;
+use super::dialogue::{live_indices, read_lines, DialogueLine};
 use super::error::LlmError;
 use super::Role;
 
@@ -35,10 +35,13 @@ impl ReplayDesigner {
     pub fn open(path: &Path) -> Result<Self, LlmError> {
         let lines = read_lines(path)?;
         let by_round = lines.iter().any(|(named, _)| *named);
+        let (_, lines): (Vec<bool>, Vec<DialogueLine>) = lines.into_iter().unzip();
         let mut groups: BTreeMap<usize, Vec<String>> = BTreeMap::new();
-        for (_, line) in lines.into_iter().filter(|(_, l)| l.role == Role::Assistant) {
+        // The answers of the dialogue as it went on (not those a resume set aside).
+        let live = live_indices(&lines).into_iter().map(|i| &lines[i]);
+        for line in live.filter(|l| l.role == Role::Assistant) {
             let key = if by_round { line.round } else { 0 };
-            groups.entry(key).or_default().push(line.content);
+            groups.entry(key).or_default().push(line.content.clone());
         }
         if groups.is_empty() {
             return Err(LlmError::DialogueRead {

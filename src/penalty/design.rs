@@ -220,6 +220,33 @@ fn bad_json(answer: &str, open: usize, e: &serde_json::Error) -> PenaltyError {
     }
 }
 
+/// The JSON schema of a design, for servers that constrain their output to a schema
+/// (OpenAI's `response_format: {"type": "json_schema"}` and its relatives). It allows what
+/// [`extract_design`] reads and nothing more: both penalties, each with a `formula` and a
+/// `rationale` string (`strict` mode wants every property required and no others).
+pub fn design_json_schema() -> Value {
+    let spec = |what: &str| {
+        serde_json::json!({
+            "type": "object",
+            "properties": {
+                "formula": {"type": "string", "description": what},
+                "rationale": {"type": "string"},
+            },
+            "required": ["formula", "rationale"],
+            "additionalProperties": false,
+        })
+    };
+    serde_json::json!({
+        "type": "object",
+        "properties": {
+            FIELDS[0]: spec("the voltage penalty, a formula in v (pu), v_min and v_max"),
+            FIELDS[1]: spec("the branch penalty, a formula in s (MVA) and s_max"),
+        },
+        "required": FIELDS,
+        "additionalProperties": false,
+    })
+}
+
 /// The default voltage penalty `β_V C_V(v)`: quadratic outside `[v_min, v_max]`.
 pub const DEFAULT_VOLTAGE_FORMULA: &str = "1000*(max(0, v_min - v)^2 + max(0, v - v_max)^2)";
 /// The default branch penalty `β_brch C_brch(s)`: quadratic above `s_max`.
@@ -331,6 +358,15 @@ mod tests {
             PenaltyError::BadJson { line, .. } => assert_eq!(line, 2),
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn the_schema_requires_what_extraction_reads() {
+        let schema = design_json_schema();
+        assert_eq!(schema["required"], serde_json::json!(FIELDS));
+        let v = &schema["properties"]["voltage_penalty"];
+        assert_eq!(v["required"], serde_json::json!(["formula", "rationale"]));
+        assert_eq!(v["additionalProperties"], false);
     }
 
     #[test]

@@ -71,8 +71,8 @@ mod verify;
 use serde::{Deserialize, Serialize};
 
 pub use design::{
-    default_design, extract_design, PenaltyDesign, PenaltySpec, DEFAULT_BRANCH_FORMULA,
-    DEFAULT_VOLTAGE_FORMULA,
+    default_design, design_json_schema, extract_design, PenaltyDesign, PenaltySpec,
+    DEFAULT_BRANCH_FORMULA, DEFAULT_VOLTAGE_FORMULA,
 };
 pub use error::{FormulaError, FormulaErrorKind, PenaltyError, Span};
 pub use parser::parse;

@@ -15,6 +15,14 @@ pub enum RefineError {
     Env(crate::env::EnvError),
     Penalty(crate::penalty::PenaltyError),
     Llm(crate::llm::LlmError),
+    /// The designer gave no design for a round (no answer passed verification, or the
+    /// backend failed); everything it said is in the dialogue file.
+    Design {
+        round: usize,
+        dialogue: PathBuf,
+        run_dir: PathBuf,
+        source: crate::llm::LlmError,
+    },
     Sac(crate::sac::SacError),
     /// `--resume` of a directory whose run.json does not match, or is missing.
     Resume(String),
@@ -32,6 +40,19 @@ impl fmt::Display for RefineError {
             RefineError::Env(e) => write!(f, "{e}"),
             RefineError::Penalty(e) => write!(f, "{e}"),
             RefineError::Llm(e) => write!(f, "{e}"),
+            RefineError::Design {
+                round,
+                dialogue,
+                run_dir,
+                source,
+            } => write!(
+                f,
+                "round {round}: {source}\nevery request, answer and report of the round is in \
+                 {}; to ask again from round {round} (with another model, endpoint or prompts \
+                 if need be): rl2 run --resume {}",
+                dialogue.display(),
+                run_dir.display()
+            ),
             RefineError::Sac(e) => write!(f, "{e}"),
             RefineError::Resume(m) => write!(f, "cannot resume: {m}"),
             RefineError::Stopped { after_round } => write!(

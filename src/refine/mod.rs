@@ -25,6 +25,7 @@ pub mod persist;
 mod record;
 mod rounds;
 mod summary;
+mod transcript;
 
 pub use error::RefineError;
 pub use figures::penalty_figure;

@@ -4,7 +4,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::DayMetrics;
-use crate::penalty::PenaltyDesign;
+use crate::llm::FormatChange;
+use crate::penalty::{Limits, PenaltyDesign};
 
 /// `run.json`: what was asked, so that a resumed run continues the same experiment.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -28,6 +29,13 @@ pub struct RunRecord {
     /// under `sac`, which ran with the paper's reward and observation.
     #[serde(alias = "sac")]
     pub preset: serde_json::Value,
+    /// The limits the designs are verified and the rounds judged against (the
+    /// scenario's; absent in runs before they were recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limits: Option<Limits>,
+    /// Each step down the `response_format` ladder the designer took, in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub structured_output: Vec<FormatChange>,
 }
 
 /// The policy's figures over the validation days.

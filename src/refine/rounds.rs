@@ -6,12 +6,13 @@ use std::time::Instant;
 
 use crate::env::{AdnEnv, DayMetrics, SafetyPenalty, Scenario};
 use crate::llm::{self, Designer, DialogueLine, Label, Message, PromptSet, Role, RoundFeedback};
-use crate::penalty::CompiledDesign;
+use crate::penalty::{CompiledDesign, VerifyOptions};
 use crate::sac::{self, Preset, TrainConfig};
 
 use super::persist::{read_json, write_atomic, write_json, RunDir};
 use super::record::{RoundRecord, RunRecord, TestRecord, ValidationSummary};
 use super::summary::{best_round, summary_markdown};
+use super::transcript::DialogueFile;
 use super::RefineError;
 
 /// Everything a run needs; `run.json` records it.
@@ -72,7 +73,7 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
         None => PromptSet::builtin(),
     };
     let record = run_record(cfg, &scenario, designer);
-    start_or_resume(cfg, &dir, &record)?;
+    let record = start_or_resume(cfg, &dir, record)?;
 
     // Finished rounds are read back, never recomputed.
     let mut rounds: Vec<RoundRecord> = Vec::new();
@@ -80,23 +81,14 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
         rounds.push(read_json(&dir.round_record(rounds.len() + 1))?);
     }
     let first = rounds.len() + 1;
-    let mut lines = read_dialogue(&dir, first)?;
-    if lines.is_empty() {
+    let (mut transcript, mut dialogue) = DialogueFile::open(&dir, first, record, cfg.progress)?;
+    if dialogue.is_empty() {
         let facts = scenario_facts(&scenario);
-        lines.push(DialogueLine {
-            round: 1,
-            attempt: 0,
-            role: Role::System,
-            content: prompts.system(&facts, &cfg.request),
-        });
+        let system = Message::system(prompts.system(&facts, &cfg.request));
+        transcript.append(&DialogueLine::message(1, 0, system.clone()))?;
+        dialogue.push(system);
     }
-    let mut dialogue: Vec<Message> = lines
-        .iter()
-        .map(|l| Message {
-            role: l.role,
-            content: l.content.clone(),
-        })
-        .collect();
+    let options = VerifyOptions::default();
     let mut history: Vec<RoundFeedback> = rounds.iter().map(feedback_of).collect();
     if first > 1 {
         say(cfg, &format!("resuming at round {first} of {}", cfg.rounds));
@@ -108,16 +100,25 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
             &format!("round {k}/{}: designing ({})", cfg.rounds, designer.label()),
         );
         let before = dialogue.len();
-        let design = llm::design_verified(
-            designer,
-            &mut dialogue,
-            &history,
-            &limits,
-            cfg.max_design_attempts,
+        let ask = llm::RoundAsk {
+            round: k,
+            history: &history,
+            limits: &limits,
+            max_attempts: cfg.max_design_attempts,
+            options: &options,
+        };
+        let design = llm::design_round(designer, &mut dialogue, &ask, &mut transcript).map_err(
+            |source| RefineError::Design {
+                round: k,
+                dialogue: transcript.path().clone(),
+                run_dir: cfg.out_dir.clone(),
+                source,
+            },
         )?;
-        let new_lines = llm::attempt_lines(k, &dialogue[before..]);
-        let attempt = new_lines.iter().map(|l| l.attempt).max().unwrap_or(1);
-        lines.extend(new_lines);
+        let attempt = dialogue[before..]
+            .iter()
+            .filter(|m| m.role == Role::Assistant)
+            .count();
         write_json(
             &dir.design(k),
             &serde_json::json!({
@@ -206,17 +207,9 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
 
         let feedback = feedback_of(&rec);
         let reinforcement = prompts.reinforcement(&feedback);
-        dialogue.push(Message {
-            role: Role::User,
-            content: reinforcement.clone(),
-        });
-        lines.push(DialogueLine {
-            round: k,
-            attempt,
-            role: Role::User,
-            content: reinforcement,
-        });
-        write_dialogue(&dir, &lines)?;
+        let reinforcement = Message::user(reinforcement);
+        transcript.append(&DialogueLine::message(k, attempt, reinforcement.clone()))?;
+        dialogue.push(reinforcement);
         write_json(&dir.round_record(k), &rec)?;
         history.push(feedback);
         rounds.push(rec);
@@ -259,16 +252,24 @@ fn run_record(cfg: &RunConfig, scenario: &Scenario, designer: &dyn Designer) -> 
             .as_ref()
             .map_or("built-in".to_string(), |d| d.display().to_string()),
         preset: serde_json::to_value(&cfg.preset).unwrap_or(serde_json::Value::Null),
+        limits: Some(scenario.limits()),
+        structured_output: Vec::new(),
     }
 }
 
-/// A new run writes run.json; a resumed one checks that it continues the same experiment.
-fn start_or_resume(cfg: &RunConfig, dir: &RunDir, record: &RunRecord) -> Result<(), RefineError> {
+/// A new run writes run.json; a resumed one checks that it continues the same experiment
+/// (the designer may differ: an operator may change the model or the endpoint, and the
+/// dialogue names who answered each line). Returns the record in force.
+fn start_or_resume(
+    cfg: &RunConfig,
+    dir: &RunDir,
+    record: RunRecord,
+) -> Result<RunRecord, RefineError> {
     let exists = dir.run_json().is_file();
     match (exists, cfg.resume) {
-        (false, false) => write_json(&dir.run_json(), record),
+        (false, false) => write_json(&dir.run_json(), &record).map(|()| record),
         (false, true) => Err(RefineError::Resume(format!(
-            "{} has no run.json",
+            "{} is not an rl2 run directory (it has no run.json)",
             dir.root.display()
         ))),
         (true, false) => Err(RefineError::Resume(format!(
@@ -280,50 +281,34 @@ fn start_or_resume(cfg: &RunConfig, dir: &RunDir, record: &RunRecord) -> Result<
             let same = old.scenario == record.scenario
                 && old.seed == record.seed
                 && old.episodes == record.episodes
-                && old.designer == record.designer
                 && old.violation_threshold == record.violation_threshold;
-            if same {
-                Ok(())
-            } else {
-                Err(RefineError::Resume(format!(
-                    "{} was run with scenario {}, seed {}, {} episodes, designer {}, threshold {}; \
-                     this command asks for {}, {}, {}, {}, {}",
+            if !same {
+                return Err(RefineError::Resume(format!(
+                    "{} was run with scenario {}, seed {}, {} episodes, threshold {}; this \
+                     command asks for {}, {}, {}, {}",
                     dir.run_json().display(),
                     old.scenario,
                     old.seed,
                     old.episodes,
-                    old.designer,
                     old.violation_threshold,
                     record.scenario,
                     record.seed,
                     record.episodes,
-                    record.designer,
                     record.violation_threshold
-                )))
+                )));
             }
+            if old.designer != record.designer {
+                say(
+                    cfg,
+                    &format!(
+                        "resuming with another designer: {} (the run began with {})",
+                        record.designer, old.designer
+                    ),
+                );
+            }
+            Ok(old)
         }
     }
-}
-
-/// The dialogue lines of the rounds before `first` (lines of an unfinished round are
-/// dropped: that round is redone).
-fn read_dialogue(dir: &RunDir, first: usize) -> Result<Vec<DialogueLine>, RefineError> {
-    let path = dir.dialogue();
-    if !path.is_file() {
-        return Ok(Vec::new());
-    }
-    let mut lines = llm::read_dialogue(&path)?;
-    lines.retain(|l| l.round < first);
-    Ok(lines)
-}
-
-fn write_dialogue(dir: &RunDir, lines: &[DialogueLine]) -> Result<(), RefineError> {
-    let mut text = String::new();
-    for l in lines {
-        text.push_str(&l.to_json());
-        text.push('\n');
-    }
-    write_atomic(&dir.dialogue(), text.as_bytes())
 }
 
 fn feedback_of(r: &RoundRecord) -> RoundFeedback {

@@ -270,13 +270,11 @@ fn replay_serves_the_recorded_answers_per_round_then_stops() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("dialogue.jsonl");
     let line = |round, attempt, role, content: &str| {
-        DialogueLine {
-            round,
-            attempt,
+        let m = Message {
             role,
             content: content.into(),
-        }
-        .to_json()
+        };
+        DialogueLine::message(round, attempt, m).to_json()
     };
     let text = [
         line(1, 0, Role::System, "system prompt"),
