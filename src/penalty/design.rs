@@ -57,7 +57,7 @@ pub fn extract_design(answer: &str) -> Result<PenaltyDesign, PenaltyError> {
             start = open + 1;
             continue;
         };
-        let text = without_trailing_commas(&answer[open..=close]);
+        let text = tidied_json(&answer[open..=close]);
         match serde_json::from_str::<Value>(&text) {
             Ok(Value::Object(map)) => {
                 if FIELDS.iter().any(|f| map.contains_key(*f)) {
@@ -164,9 +164,11 @@ fn matching_brace(bytes: &[u8], open: usize) -> Option<usize> {
 }
 
 /// Replaces each comma that is followed (after white space) by `}` or `]` with a space,
-/// outside strings. Positions are kept, so serde_json's line and column still point into
-/// the answer.
-fn without_trailing_commas(text: &str) -> String {
+/// outside strings, and each raw control character (a newline, a tab) inside a string
+/// with a space: JSON forbids them there, and small models (and grammars built from a
+/// schema) write them. Positions are kept, so serde_json's line and column still point
+/// into the answer.
+fn tidied_json(text: &str) -> String {
     let bytes = text.as_bytes();
     let mut out = bytes.to_vec();
     let mut in_string = false;
@@ -177,6 +179,7 @@ fn without_trailing_commas(text: &str) -> String {
                 (true, _) => escaped = false,
                 (false, b'\\') => escaped = true,
                 (false, b'"') => in_string = false,
+                (false, c) if c < 0x20 => out[i] = b' ',
                 _ => {}
             }
             continue;
@@ -190,7 +193,8 @@ fn without_trailing_commas(text: &str) -> String {
             }
         }
     }
-    // Only an ASCII comma was replaced by an ASCII space: still valid UTF-8.
+    // Only ASCII commas and control characters were replaced by ASCII spaces: still
+    // valid UTF-8.
     String::from_utf8(out).unwrap_or_else(|_| text.to_string())
 }
 
@@ -287,6 +291,9 @@ mod tests {
             .replace("\"hinge\"}}", "\"hinge\"},\n}");
         assert_ne!(trailing, GOOD);
         assert_eq!(extract_design(&trailing).unwrap(), plain);
+        let raw_newline = GOOD.replace("\"hinge\"", "\"hin\nge\"");
+        let d = extract_design(&raw_newline).unwrap();
+        assert_eq!(d.branch_penalty.rationale, "hin ge");
         let braces_in_strings = GOOD.replace("\"L1\"", "\"a set {v} } of volts\"");
         assert_eq!(
             extract_design(&braces_in_strings)

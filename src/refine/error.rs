@@ -21,7 +21,7 @@ pub enum RefineError {
         round: usize,
         dialogue: PathBuf,
         run_dir: PathBuf,
-        source: crate::llm::LlmError,
+        source: Box<crate::llm::LlmError>,
     },
     Sac(crate::sac::SacError),
     /// `--resume` of a directory whose run.json does not match, or is missing.

@@ -112,7 +112,7 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
                 round: k,
                 dialogue: transcript.path().clone(),
                 run_dir: cfg.out_dir.clone(),
-                source,
+                source: Box::new(source),
             },
         )?;
         let attempt = dialogue[before..]

@@ -15,24 +15,20 @@ fn kinds(lines: &[DialogueLine]) -> Vec<(LineKind, Role, usize)> {
     lines.iter().map(|l| (l.kind, l.role, l.attempt)).collect()
 }
 
-fn ask(round: usize) -> (VerifyOptions, usize) {
-    (VerifyOptions::default(), round)
-}
-
-#[test]
-fn every_request_answer_and_report_is_recorded_in_order() {
-    let server = TestServer::start(vec![
-        Reply::status(
-            500,
-            r#"{"error":{"message":"('body', 'response_format', 'type'): Input should be 'text' or 'json_object'"}}"#,
-        ),
-        Reply::answer("no design here"),
-        Reply::answer(DECREASING),
-        Reply::answer(GOOD),
-    ]);
+/// Round `round` against the scripted server: the outcome, the recorded lines and the
+/// dialogue (which starts with a system prompt).
+fn round_against(
+    script: Vec<Reply>,
+    round: usize,
+) -> (
+    Result<rl2::penalty::PenaltyDesign, LlmError>,
+    Vec<DialogueLine>,
+    Vec<Message>,
+) {
+    let server = TestServer::start(script);
     let mut d = ChatDesigner::new(crate::config(&server));
     let mut dialogue = vec![Message::system("Design penalties as JSON.")];
-    let (options, round) = ask(4);
+    let options = VerifyOptions::default();
     let ask = RoundAsk {
         round,
         history: &[],
@@ -41,7 +37,23 @@ fn every_request_answer_and_report_is_recorded_in_order() {
         options: &options,
     };
     let mut lines: Vec<DialogueLine> = Vec::new();
-    let design = design_round(&mut d, &mut dialogue, &ask, &mut lines).unwrap();
+    let outcome = design_round(&mut d, &mut dialogue, &ask, &mut lines);
+    (outcome, lines, dialogue)
+}
+
+#[test]
+fn every_request_answer_and_report_is_recorded_in_order() {
+    let script = vec![
+        Reply::status(
+            500,
+            r#"{"error":{"message":"('body', 'response_format', 'type'): Input should be 'text' or 'json_object'"}}"#,
+        ),
+        Reply::answer("no design here"),
+        Reply::answer(DECREASING),
+        Reply::answer(GOOD),
+    ];
+    let (outcome, lines, dialogue) = round_against(script, 4);
+    let design = outcome.unwrap();
     assert_eq!(design, rl2::penalty::extract_design(GOOD).unwrap());
     use LineKind::{FormatChange, Request, Verified};
     const M: LineKind = LineKind::Message;
@@ -90,19 +102,8 @@ fn every_request_answer_and_report_is_recorded_in_order() {
 
 #[test]
 fn a_designer_that_fails_leaves_its_request_and_the_error() {
-    let server = TestServer::start(vec![Reply::status(401, "{\"error\":\"bad key\"}")]);
-    let mut d = ChatDesigner::new(crate::config(&server));
-    let mut dialogue = vec![Message::system("s")];
-    let (options, round) = ask(1);
-    let ask = RoundAsk {
-        round,
-        history: &[],
-        limits: &limits(),
-        max_attempts: 3,
-        options: &options,
-    };
-    let mut lines: Vec<DialogueLine> = Vec::new();
-    let e = design_round(&mut d, &mut dialogue, &ask, &mut lines).unwrap_err();
+    let (outcome, lines, _) = round_against(vec![Reply::status(401, "{\"error\":\"bad key\"}")], 1);
+    let e = outcome.unwrap_err();
     assert!(matches!(e, LlmError::Status { status: 401, .. }), "{e:?}");
     assert_eq!(
         kinds(&lines),
