@@ -74,6 +74,20 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
     };
     let record = run_record(cfg, &scenario, designer);
     let record = start_or_resume(cfg, &dir, record)?;
+    if designer.label() == llm::OFFLINE_LABEL {
+        // It plays the paper's stages on the scenario's limits; it cannot read words.
+        say(
+            cfg,
+            &format!(
+                "{}: the request is not read; designs and verdicts use the scenario's limits \
+                 (v {}–{} pu, s_max {} MVA), recorded in run.json",
+                llm::OFFLINE_LABEL,
+                limits.v_min_pu,
+                limits.v_max_pu,
+                limits.s_max_mva
+            ),
+        );
+    }
 
     // Finished rounds are read back, never recomputed.
     let mut rounds: Vec<RoundRecord> = Vec::new();
