@@ -9,8 +9,8 @@ use std::sync::Arc;
 
 use super::CliError;
 use crate::env::{
-    run_day, write_trace_csv, AdnEnv, ConstantPolicy, DayMetrics, IdlePolicy, NoPenalty, Policy,
-    RulePolicy, Scenario, Shield, ShieldConfig, ShieldedPolicy, TraceRow,
+    policy_by_name, run_day, write_trace_csv, AdnEnv, DayMetrics, NoPenalty, Policy, Scenario,
+    Shield, ShieldConfig, ShieldedPolicy, TraceRow,
 };
 
 #[derive(Debug, clap::Args)]
@@ -36,18 +36,15 @@ pub struct Args {
     pub shield: bool,
 }
 
-/// A policy from its command-line name.
+/// A policy from its command-line name (see [`crate::env::policy_by_name`]).
 pub fn parse_policy(spec: &str) -> Result<Box<dyn Policy>, CliError> {
-    match spec {
-        "idle" => Ok(Box::new(IdlePolicy)),
-        "rule" => Ok(Box::new(RulePolicy::new())),
-        _ => match spec.strip_prefix("constant:").map(str::parse::<f64>) {
-            Some(Ok(x)) if (-1.0..=1.0).contains(&x) => Ok(Box::new(ConstantPolicy(x))),
-            _ => Err(CliError::Usage(format!(
+    policy_by_name(spec)
+        .map(|p| p as Box<dyn Policy>)
+        .ok_or_else(|| {
+            CliError::Usage(format!(
                 "unknown policy `{spec}`: use idle, rule or constant:X with X in [-1, 1]"
-            ))),
-        },
-    }
+            ))
+        })
 }
 
 pub fn run(args: &Args) -> Result<(), CliError> {
@@ -109,19 +106,13 @@ fn hhmm(scenario: &Scenario, step: usize) -> String {
     format!("{:02}:{:02}", minute / 60, minute % 60)
 }
 
-/// The day summary as one JSON object: the `DayMetrics` keys, `policy` and `scenario`
-/// (`rl2 test --json` prints the same object).
+/// The day summary as one JSON object (see [`crate::env::DayMetrics::summary_json`]).
 pub(crate) fn summary_json(
     scenario: &Scenario,
     policy: &str,
     m: &DayMetrics,
 ) -> Result<serde_json::Value, CliError> {
-    let mut v = serde_json::to_value(m)?;
-    if let Some(obj) = v.as_object_mut() {
-        obj.insert("policy".into(), policy.into());
-        obj.insert("scenario".into(), scenario.name.clone().into());
-    }
-    Ok(v)
+    Ok(m.summary_json(&scenario.name, policy)?)
 }
 
 /// The day summary in words (`rl2 test` prints the same).

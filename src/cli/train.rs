@@ -28,7 +28,7 @@ use crate::env::{
     AdnEnv, DayMetrics, DaysSummary, Scenario, Shield, ShieldConfig, ShieldSummary, Yardsticks,
 };
 pub use crate::penalty::default_design;
-use crate::penalty::{extract_design, verify, CompiledDesign, PenaltyDesign};
+use crate::penalty::{compile_verified, CompiledDesign, PenaltyDesign, RejectedDesign};
 use crate::sac::{self, Preset, SacConfig, TrainConfig, CHECKPOINT_FILE, LOG_FILE};
 
 /// The design file written at the start of a training, beside the checkpoint.
@@ -147,23 +147,9 @@ pub(crate) fn flat(e: impl std::error::Error) -> CliError {
     fail(e.to_string())
 }
 
-/// Reads a design file: a record written by rl2 (`design.json` of `rl2 run` or
-/// `rl2 train`, `train.json`) with the design under `"design"`, or the JSON a model
-/// returns (a ```json fence and prose around it are tolerated).
+/// The design in a design file (see [`crate::penalty::read_design_file`]).
 pub(crate) fn read_design_file(path: &Path) -> Result<PenaltyDesign, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|e| {
-        fail(format!(
-            "cannot read penalty design {}: {e}",
-            path.display()
-        ))
-    })?;
-    if let Ok(serde_json::Value::Object(map)) = serde_json::from_str(&text) {
-        if let Some(d) = map.get("design") {
-            return extract_design(&d.to_string())
-                .map_err(|e| fail(format!("{}: field `design`: {e}", path.display())));
-        }
-    }
-    extract_design(&text).map_err(|e| fail(format!("{}: {e}", path.display())))
+    crate::penalty::read_design_file(path).map_err(|e| fail(e.to_string()))
 }
 
 /// Verifies `design` on the scenario's limits and compiles it; a failing design is a
@@ -173,17 +159,18 @@ pub(crate) fn verified_penalty(
     source: &str,
     scenario: &Scenario,
 ) -> Result<CompiledDesign, CliError> {
-    let limits = scenario.limits();
-    let report = verify(design, &limits);
-    if !report.passed {
-        eprintln!("{report}");
-        return Err(CliError::Verdict(format!(
-            "{source}: the penalty design failed verification on the limits of {} \
-             (report above; `rl2 penalty check --case DIR FILE` shows it again)",
-            scenario.name
-        )));
+    match compile_verified(design, &scenario.limits()) {
+        Ok(c) => Ok(c),
+        Err(RejectedDesign::Failed(report)) => {
+            eprintln!("{report}");
+            Err(CliError::Verdict(format!(
+                "{source}: the penalty design failed verification on the limits of {} \
+                 (report above; `rl2 penalty check --case DIR FILE` shows it again)",
+                scenario.name
+            )))
+        }
+        Err(RejectedDesign::Compile(e)) => Err(e.into()),
     }
-    Ok(CompiledDesign::compile(design, &limits)?)
 }
 
 /// Writes `value` as pretty JSON to `path` atomically.

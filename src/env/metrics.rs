@@ -69,6 +69,23 @@ pub struct DayMetrics {
     pub pf_failures: u32,
 }
 
+impl DayMetrics {
+    /// The day summary as one JSON object: these keys plus `policy` and `scenario` (what
+    /// `rl2 simulate --json` and `rl2 test --json` print).
+    pub fn summary_json(
+        &self,
+        scenario: &str,
+        policy: &str,
+    ) -> Result<serde_json::Value, serde_json::Error> {
+        let mut v = serde_json::to_value(self)?;
+        if let Some(obj) = v.as_object_mut() {
+            obj.insert("policy".into(), policy.into());
+            obj.insert("scenario".into(), scenario.into());
+        }
+        Ok(v)
+    }
+}
+
 /// Means over several days (the validation days of a scenario).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DaysSummary {

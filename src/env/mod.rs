@@ -49,7 +49,9 @@ pub use error::EnvError;
 pub use mapping::{Devices, Setpoints};
 pub use metrics::{DayMetrics, DaysSummary};
 pub use observation::ObservationSet;
-pub use policy::{run_day, ConstantPolicy, IdlePolicy, Policy, RulePolicy, Yardsticks};
+pub use policy::{
+    policy_by_name, run_day, ConstantPolicy, IdlePolicy, Policy, RulePolicy, Yardsticks,
+};
 pub use profiles::Clock;
 pub use safety::{FnPenalty, NoPenalty, SafetyPenalty};
 pub use scenario::{DayProfile, LoadNoise, Scenario};

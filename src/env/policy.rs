@@ -162,6 +162,19 @@ impl Policy for RulePolicy {
     }
 }
 
+/// A reference policy by name, as `rl2 simulate --policy` takes it: `idle`, `rule` or
+/// `constant:X` with X in [−1, 1]. `None` for anything else.
+pub fn policy_by_name(spec: &str) -> Option<Box<dyn Policy + Send>> {
+    match spec {
+        "idle" => Some(Box::new(IdlePolicy)),
+        "rule" => Some(Box::new(RulePolicy::new())),
+        _ => match spec.strip_prefix("constant:").map(str::parse::<f64>) {
+            Some(Ok(x)) if (-1.0..=1.0).contains(&x) => Some(Box::new(ConstantPolicy(x))),
+            _ => None,
+        },
+    }
+}
+
 /// Runs one whole named day under `policy`: the day's summary and its per-step trace.
 /// Fails only if the profile data does not cover `day`.
 pub fn run_day(

@@ -62,6 +62,7 @@ pub mod ast;
 mod design;
 mod error;
 pub mod eval;
+mod file;
 mod lexer;
 pub mod parser;
 mod program;
@@ -75,6 +76,7 @@ pub use design::{
     DEFAULT_VOLTAGE_FORMULA,
 };
 pub use error::{FormulaError, FormulaErrorKind, PenaltyError, Span};
+pub use file::{compile_verified, read_design_file, DesignFileError, RejectedDesign};
 pub use parser::parse;
 pub use program::{Program, LANES, MAX_STACK};
 pub use report::{
