@@ -88,14 +88,15 @@ def read_matpower(path):
 
 def pandapower_step_rate(case, seconds, rng):
     import pandapower as pp
-    from pandapower.converter import from_ppc
+    from pandapower.converter.pypower import from_ppc
 
     scenario = json.loads((REPO / case / "scenario.json").read_text())
+    ppc = read_matpower(REPO / case / scenario["case_file"])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        net = from_ppc(read_matpower(REPO / case / scenario["case_file"]), f_hz=50,
-                       validate_conversion=False)
-    bus_of = {int(b): i for i, b in zip(net.bus.index, net.bus.name)}
+        net = from_ppc(ppc, f_hz=50, validate_conversion=False)
+    # from_ppc keeps the buses in the case's order.
+    bus_of = {int(b): i for b, i in zip(ppc["bus"][:, 0], net.bus.index)}
     devices = [(d["bus"], d["p_max_mw"], d["q_max_mvar"]) for d in scenario["dgs"]]
     devices += [(p["bus"], p["s_max_mva"], p["s_max_mva"]) for p in scenario["pvs"]]
     devices += [(b["bus"], b["p_max_mw"], 0.0) for b in scenario["batteries"]]
