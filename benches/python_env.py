@@ -15,7 +15,7 @@ Targets of issue 14: single env >= 100x the pandapower step, vectorised >= 200,0
 steps/s on ieee33.
 
 Usage (from the repository root, after ``pip install ./python`` and
-``pip install pandapower``):
+``pip install pandapower numba``; numba is pandapower's fast path):
 
     python3 benches/python_env.py [--seconds 2] [--json results.json]
 """
