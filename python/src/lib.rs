@@ -117,7 +117,6 @@ fn check_action(a: &[f64], dim: usize, what: &str) -> PyResult<()> {
 /// The shield in front of one environment, and its last decision.
 struct Guard {
     shield: Shield,
-    proposal: Vec<f64>,
     last: Option<ShieldDecision>,
 }
 
@@ -128,17 +127,12 @@ impl Guard {
         }
         let shield =
             Shield::new(Arc::clone(scenario), ShieldConfig::default()).map_err(value_error)?;
-        Ok(Some(Guard {
-            shield,
-            proposal: Vec::new(),
-            last: None,
-        }))
+        Ok(Some(Guard { shield, last: None }))
     }
 
-    /// Corrects `action` in place from the environment's state before the step.
+    /// Corrects `action` in place from the environment's state before the step (as
+    /// `ShieldedPolicy` does).
     fn apply(&mut self, env: &AdnEnv, action: &mut [f64]) {
-        self.proposal.clear();
-        self.proposal.extend_from_slice(action);
         self.last = Some(self.shield.apply(&StepState::of(env), action));
     }
 }
