@@ -13,8 +13,8 @@
 //! measured on its own range):
 //!
 //! 1. The proposal is first clipped as the environment would clip it (ramp window, SOC
-//!    band, inverter circle): x₀. If the power flow of x₀ is inside every limit, the
-//!    action passes unchanged.
+//!    band, inverter circle): x₀. If the power flow of x₀ is inside every limit (and
+//!    the ramp reserve below is met), the action passes unchanged.
 //! 2. Otherwise, in stages (reactive power of the PV inverters and DGs first, then the
 //!    DGs' active power, then the batteries), each stage adding its devices to the free
 //!    variables: linearise the voltages and branch loadings at the current point with
