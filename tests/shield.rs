@@ -243,7 +243,10 @@ fn light_load_with_full_injection_is_pulled_back_inside_the_band() {
     );
     assert!(inside_limits(&scn, &state, &action));
     assert!(action.iter().all(|a| (-1.0..=1.0).contains(a)));
-    if d.stage == Some(ShieldStage::Reactive) {
+    // Absorbing reactive power alone suffices here; no safe reactive set-point on the
+    // grid is nearer to the proposal.
+    assert_eq!(d.stage, Some(ShieldStage::Reactive), "{d:?}");
+    {
         let mut nearest = f64::INFINITY;
         for a in reactive_grid(&scn, &full, 9) {
             if inside_limits(&scn, &state, &a) {
@@ -432,24 +435,33 @@ fn the_ramp_reserve_raises_the_dgs_ahead_of_a_load_rise() {
     // The linearised reserve holds in the real power flow up to its linearisation error.
     let v_next = recovery(&action, &state);
     assert!(v_next > scn.v_min_pu - 2e-3, "next-step minimum {v_next}");
-    // A reserve that cannot be met (the DGs at full power already) is reported, and
-    // the action is left as it is when it is safe now.
-    let mut full = state;
-    full.dg_p_prev_mw.fill(0.8);
-    for x in full.pd_mw.iter_mut().chain(full.qd_mvar.iter_mut()) {
-        *x *= 1.2;
-    }
+    // A reserve that cannot be met (the DGs at full power already, the load at the
+    // highest at which that is safe now) is reported, and the safe action is left as it
+    // is: the reserve bounds only the DGs' power, which has nowhere to go.
     let mut at_full = idle.clone();
     for k in 0..dev.dgs.len() {
         at_full[dev.dg_p_slot(k)] = 1.0;
     }
-    if inside_limits(&scn, &full, &at_full) {
-        let mut a = at_full.clone();
-        let d = shield.apply(&full.view(), &mut a);
-        assert!(d.safe, "{d:?}");
-        if !d.reserve_met {
-            assert_eq!(a, at_full, "{d:?}");
-            assert!(!d.intervened);
-        }
-    }
+    let at_load = |f: f64| {
+        let mut s = scaled(f);
+        s.dg_p_prev_mw.fill(0.8);
+        s
+    };
+    let edge = (30..=200)
+        .rev()
+        .map(|p| p as f64 / 100.0)
+        .find(|&f| inside_limits(&scn, &at_load(f), &at_full))
+        .unwrap();
+    let full = at_load(edge);
+    let mut a = at_full.clone();
+    let d = shield.apply(&full.view(), &mut a);
+    assert!(
+        d.safe && !d.reserve_met && !d.intervened,
+        "load {edge}: {d:?}"
+    );
+    assert!(
+        matches!(d.reason, Some(ShieldReason::RampReserve { .. })),
+        "{d:?}"
+    );
+    assert_eq!(a, at_full);
 }
