@@ -417,12 +417,8 @@ pub fn test_day(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> DayMetrics {
     .metrics
 }
 
-/// The deterministic policy on every validation day of `env`'s scenario.
-pub fn validation_summary(agent: &SacAgent, env: &mut AdnEnv) -> Result<DaysSummary, SacError> {
-    Ok(validation_days(agent, env, None)?.0)
-}
-
-/// [`validation_summary`], and with a shield what it did over all the days.
+/// The deterministic policy on every validation day of `env`'s scenario (behind
+/// `shield` if given): the days' summary, and with a shield what it did over them.
 pub fn validation_days(
     agent: &SacAgent,
     env: &mut AdnEnv,
