@@ -96,6 +96,7 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         progress: false,
         resume: false,
         stop_after_round: None,
+        stop_training_after: None,
         validate: false,
     };
     refine::run(&run_cfg, &mut OfflineDesigner::new()).unwrap();

@@ -35,6 +35,7 @@ fn config(out: &Path, rounds: usize) -> RunConfig {
         progress: false,
         resume: false,
         stop_after_round: None,
+        stop_training_after: None,
         validate: false,
     }
 }
@@ -99,7 +100,10 @@ fn resume_after_an_interruption_keeps_finished_rounds_byte_identical() {
     let mut cfg = config(&out, 2);
     cfg.stop_after_round = Some(1);
     match refine::run(&cfg, &mut OfflineDesigner::new()) {
-        Err(RefineError::Stopped { after_round: 1 }) => {}
+        Err(RefineError::Stopped {
+            after_round: 1,
+            in_round: None,
+        }) => {}
         other => panic!("expected a stop after round 1, got {other:?}"),
     }
     assert!(!out.join("round-02").exists());
@@ -141,4 +145,58 @@ fn resume_after_an_interruption_keeps_finished_rounds_byte_identical() {
         serde_json::from_slice(&read(&straight.join("round-02/round.json"))).unwrap();
     assert_eq!(a["design"], b["design"]);
     assert_eq!(a["test"], b["test"]);
+}
+
+#[test]
+fn a_round_killed_mid_training_continues_from_its_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut cfg = config(&out, 2);
+    cfg.episodes = 4;
+    cfg.checkpoint_every = 1;
+    cfg.stop_training_after = Some((2, 2));
+    match refine::run(&cfg, &mut OfflineDesigner::new()) {
+        Err(RefineError::Stopped {
+            after_round: 1,
+            in_round: Some((2, 2)),
+        }) => {}
+        other => panic!("expected a stop in round 2, got {other:?}"),
+    }
+    assert!(!out.join("round-02/round.json").exists());
+    let log = fs::read_to_string(out.join("round-02/train/train.jsonl")).unwrap();
+    assert_eq!(
+        log.lines().count(),
+        2,
+        "two episodes logged before the stop"
+    );
+    let first_two = log;
+
+    cfg.stop_training_after = None;
+    cfg.resume = true;
+    refine::run(&cfg, &mut OfflineDesigner::new()).unwrap();
+    let log = fs::read_to_string(out.join("round-02/train/train.jsonl")).unwrap();
+    assert_eq!(
+        log.lines().count(),
+        4,
+        "the resumed round trained the other two"
+    );
+    // Continued, not trained again: the first two episodes' lines, wall clock included,
+    // are the ones written before the stop.
+    assert!(log.starts_with(&first_two), "round 2 was trained afresh");
+
+    // The continued round is the round of an uninterrupted run: the same design and,
+    // because the checkpoint holds the agent, the replay buffer and the random state,
+    // the same policy and test day.
+    let straight = dir.path().join("straight");
+    let mut plain = config(&straight, 2);
+    plain.episodes = 4;
+    plain.checkpoint_every = 1;
+    refine::run(&plain, &mut OfflineDesigner::new()).unwrap();
+    let a: serde_json::Value =
+        serde_json::from_slice(&read(&out.join("round-02/round.json"))).unwrap();
+    let b: serde_json::Value =
+        serde_json::from_slice(&read(&straight.join("round-02/round.json"))).unwrap();
+    assert_eq!(a["design"], b["design"]);
+    assert_eq!(a["test"], b["test"]);
+    assert_eq!(a["converged_reward"], b["converged_reward"]);
 }

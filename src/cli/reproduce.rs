@@ -100,11 +100,13 @@ pub fn run(args: &Args) -> Result<(), CliError> {
                 max_design_attempts: 3,
                 prompts_dir: None,
                 preset: preset.clone(),
-                checkpoint_every: 0,
+                // A killed reproduce continues a round's training from its checkpoint.
+                checkpoint_every: 50,
                 command: std::env::args().collect(),
                 progress: !args.quiet,
                 resume: run_dir.join("run.json").is_file(),
                 stop_after_round: None,
+                stop_training_after: None,
                 validate: false,
             };
             refine::run(&run_cfg, designer.as_mut())?;

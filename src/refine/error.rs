@@ -26,9 +26,11 @@ pub enum RefineError {
     Sac(crate::sac::SacError),
     /// `--resume` of a directory whose run.json does not match, or is missing.
     Resume(String),
-    /// The run was asked to stop after a number of rounds (used to test resume).
+    /// The run was asked to stop after a number of rounds, or in a round's training
+    /// after `(round, episodes)` (used to test resume).
     Stopped {
         after_round: usize,
+        in_round: Option<(usize, usize)>,
     },
 }
 
@@ -55,7 +57,15 @@ impl fmt::Display for RefineError {
             ),
             RefineError::Sac(e) => write!(f, "{e}"),
             RefineError::Resume(m) => write!(f, "cannot resume: {m}"),
-            RefineError::Stopped { after_round } => write!(
+            RefineError::Stopped {
+                in_round: Some((round, episodes)),
+                ..
+            } => write!(
+                f,
+                "run stopped in round {round} after {episodes} training episodes as asked; \
+                 continue it with --resume"
+            ),
+            RefineError::Stopped { after_round, .. } => write!(
                 f,
                 "run stopped after round {after_round} as asked; continue it with --resume"
             ),

@@ -42,6 +42,10 @@ pub struct RunConfig {
     /// Stop (with `RefineError::Stopped`) once this round is written; tests use it to
     /// interrupt a run the way a kill would, between rounds.
     pub stop_after_round: Option<usize>,
+    /// `(round, episodes)`: stop that round's training after so many episodes, with its
+    /// checkpoint written (`RefineError::Stopped`); tests use it to interrupt a run the
+    /// way a kill would, in the middle of a round.
+    pub stop_training_after: Option<(usize, usize)>,
     /// Also test each round's policy on the scenario's validation days.
     pub validate: bool,
 }
@@ -58,6 +62,12 @@ fn say(cfg: &RunConfig, msg: &str) {
     if cfg.progress {
         eprintln!("{msg}");
     }
+}
+
+/// The design of round `k` as `design.json` recorded it, if it did.
+fn recorded_design(dir: &RunDir, k: usize) -> Option<crate::penalty::PenaltyDesign> {
+    let v: serde_json::Value = read_json(&dir.design(k)).ok()?;
+    serde_json::from_value(v.get("design")?.clone()).ok()
 }
 
 /// The default operator request when none is given: the paper's safety requirements.
@@ -133,6 +143,12 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
             .iter()
             .filter(|m| m.role == Role::Assistant)
             .count();
+        // A round killed mid-training continues from its checkpoint, but only with the
+        // design it was training: a designer that answers differently this time (a
+        // sampling model) starts the round's training afresh.
+        let checkpoint = dir.train_dir(k).join(sac::CHECKPOINT_FILE);
+        let resume_training =
+            checkpoint.is_file() && recorded_design(&dir, k).as_ref() == Some(&design);
         write_json(
             &dir.design(k),
             &serde_json::json!({
@@ -160,11 +176,35 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
             checkpoint_every: cfg.checkpoint_every,
             out_dir: Some(dir.train_dir(k)),
             progress: cfg.progress,
+            stop_after: cfg
+                .stop_training_after
+                .and_then(|(round, episodes)| (round == k).then_some(episodes)),
             ..TrainConfig::default()
         };
         let mut env = AdnEnv::with_observation(scenario.clone(), penalty, cfg.preset.observation)?;
-        let outcome = sac::adn::train(&mut env, &cfg.preset, &train_cfg)?;
-        let train_seconds = started.elapsed().as_secs_f64();
+        let outcome = if resume_training {
+            say(
+                cfg,
+                &format!(
+                    "round {k}: continuing its training from {}",
+                    checkpoint.display()
+                ),
+            );
+            sac::adn::resume(&mut env, &cfg.preset, &checkpoint, &train_cfg)?
+        } else {
+            sac::adn::train(&mut env, &cfg.preset, &train_cfg)?
+        };
+        if let Some(episodes) = train_cfg.stop_after.filter(|&e| e < cfg.episodes) {
+            return Err(RefineError::Stopped {
+                after_round: k - 1,
+                in_round: Some((k, episodes)),
+            });
+        }
+        // The training's own clock, summed over the sessions of a resumed round.
+        let train_seconds = outcome
+            .log
+            .last()
+            .map_or_else(|| started.elapsed().as_secs_f64(), |e| e.wall_s);
 
         let test = sac::adn::test_day(&outcome.agent, &mut env, scenario.test_day());
         let validation_days: Vec<DayMetrics> = if cfg.validate {
@@ -229,7 +269,10 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
         rounds.push(rec);
         write_summary(&dir, &scenario, designer.label().as_str(), &rounds, &limits)?;
         if cfg.stop_after_round == Some(k) && k < cfg.rounds {
-            return Err(RefineError::Stopped { after_round: k });
+            return Err(RefineError::Stopped {
+                after_round: k,
+                in_round: None,
+            });
         }
     }
     // The round table is the command's result: the caller prints it (once, on stdout).
