@@ -372,7 +372,6 @@ fn rule_policy_under_the_shield_keeps_every_limit() {
 fn the_ramp_reserve_raises_the_dgs_ahead_of_a_load_rise() {
     let scn = ieee69();
     let (peak, idle) = peak_step_state(&scn);
-    let rho = ShieldConfig::default().reserve_load_rise_frac;
     let scaled = |f: f64| {
         let mut s = OwnedState::of_parts(&peak);
         for x in s.pd_mw.iter_mut().chain(s.qd_mvar.iter_mut()) {
@@ -380,35 +379,8 @@ fn the_ramp_reserve_raises_the_dgs_ahead_of_a_load_rise() {
         }
         s
     };
-    // The recovery of the next step from `action` (the best the devices could do).
     let dev = &scn.devices;
-    let recovery = |action: &[f64], state: &OwnedState| {
-        let mut a = action.to_vec();
-        for k in 0..dev.dgs.len() {
-            let d = &dev.dgs[k];
-            let p = d.p_min_mw + 0.5 * (action[dev.dg_p_slot(k)] + 1.0) * (d.p_max_mw - d.p_min_mw);
-            a[dev.dg_p_slot(k)] =
-                -1.0 + 2.0 * (p + d.ramp_mw_per_step - d.p_min_mw) / (d.p_max_mw - d.p_min_mw);
-            a[dev.dg_q_slot(k)] = 1.0;
-        }
-        for k in 0..dev.batteries.len() {
-            a[dev.bess_slot(k)] = 1.0; // clipped to the SOC window
-        }
-        for k in 0..dev.pvs.len() {
-            a[dev.pv_q_slot(k)] = 1.0; // clipped to the inverter circle
-        }
-        let mut next = OwnedState::of_parts(state);
-        for x in next.pd_mw.iter_mut().chain(next.qd_mvar.iter_mut()) {
-            *x *= 1.0 + rho;
-        }
-        for k in 0..dev.dgs.len() {
-            let d = &dev.dgs[k];
-            next.dg_p_prev_mw[k] =
-                d.p_min_mw + 0.5 * (action[dev.dg_p_slot(k)] + 1.0) * (d.p_max_mw - d.p_min_mw);
-        }
-        let (vm, _) = power_flow_of(&scn, &next, &a).unwrap();
-        vm.iter().copied().fold(f64::INFINITY, f64::min)
-    };
+    let recovery = |action: &[f64], state: &OwnedState| recovery_min_vm(&scn, action, state, 1);
     // The largest load (a fraction of the peak) at which idle is safe now.
     let f = (50..=100)
         .rev()
@@ -420,7 +392,12 @@ fn the_ramp_reserve_raises_the_dgs_ahead_of_a_load_rise() {
         recovery(&idle, &state) < scn.v_min_pu,
         "idle DGs could not recover at load {f}"
     );
-    let mut shield = Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+    // One step of reserve, which `recovery` checks (two steps: the next test).
+    let one_step = ShieldConfig {
+        reserve_steps: 1,
+        ..ShieldConfig::default()
+    };
+    let mut shield = Shield::new(Arc::clone(&scn), one_step).unwrap();
     let mut action = idle.clone();
     let d = shield.apply(&state.view(), &mut action);
     assert!(
@@ -464,4 +441,103 @@ fn the_ramp_reserve_raises_the_dgs_ahead_of_a_load_rise() {
         "{d:?}"
     );
     assert_eq!(a, at_full);
+}
+
+/// The lowest voltage `h` steps after `action` when every load has risen by
+/// (1 + ρ)^h − 1 and the devices do the best they can: every DG `h` ramps above its
+/// power in `action` at full reactive power, every battery and inverter at the top of
+/// its window (the recovery the shield's ramp reserve assumes).
+fn recovery_min_vm(scn: &Scenario, action: &[f64], state: &OwnedState, h: usize) -> f64 {
+    let rho = ShieldConfig::default().reserve_load_rise_frac;
+    let dev = &scn.devices;
+    let ramps = h as f64;
+    let mut a = action.to_vec();
+    let mut next = OwnedState::of_parts(state);
+    for k in 0..dev.dgs.len() {
+        let d = &dev.dgs[k];
+        let p = d.p_min_mw + 0.5 * (action[dev.dg_p_slot(k)] + 1.0) * (d.p_max_mw - d.p_min_mw);
+        let target = (p + ramps * d.ramp_mw_per_step).min(d.p_max_mw);
+        a[dev.dg_p_slot(k)] = -1.0 + 2.0 * (target - d.p_min_mw) / (d.p_max_mw - d.p_min_mw);
+        a[dev.dg_q_slot(k)] = 1.0;
+        // The ramp window of the recovery step starts one ramp below the target.
+        next.dg_p_prev_mw[k] = (target - d.ramp_mw_per_step).max(p);
+    }
+    for k in 0..dev.batteries.len() {
+        a[dev.bess_slot(k)] = 1.0; // clipped to the SOC window
+    }
+    for k in 0..dev.pvs.len() {
+        a[dev.pv_q_slot(k)] = 1.0; // clipped to the inverter circle
+    }
+    let rise = (1.0 + rho).powi(h as i32);
+    for x in next.pd_mw.iter_mut().chain(next.qd_mvar.iter_mut()) {
+        *x *= rise;
+    }
+    let (vm, _) = power_flow_of(scn, &next, &a).unwrap();
+    vm.iter().copied().fold(f64::INFINITY, f64::min)
+}
+
+/// Two steep load rises in a row (ieee69, 2016-01-22 07:30–08:00: +26 % then +29 %):
+/// a step whose next step is recoverable with one ramp of the DGs, but whose step after
+/// that is not with two. One step of reserve lets it pass and the DGs then arrive a step
+/// late; two steps of reserve raise them now, and the real power flow two steps on
+/// (loads × 1.35², the DGs two ramps higher) confirms it.
+#[test]
+fn two_steps_of_reserve_see_two_load_rises_in_a_row() {
+    let scn = ieee69();
+    let (peak, idle) = peak_step_state(&scn);
+    let scaled = |f: f64| {
+        let mut s = OwnedState::of_parts(&peak);
+        for x in s.pd_mw.iter_mut().chain(s.qd_mvar.iter_mut()) {
+            *x *= f;
+        }
+        s
+    };
+    // The DGs at the top of this step's ramp window.
+    let dev = &scn.devices;
+    let mut at_ramp = idle.clone();
+    for k in 0..dev.dgs.len() {
+        let d = &dev.dgs[k];
+        at_ramp[dev.dg_p_slot(k)] = -1.0
+            + 2.0 * (peak.dg_p_prev_mw[k] + d.ramp_mw_per_step - d.p_min_mw)
+                / (d.p_max_mw - d.p_min_mw);
+    }
+    // The largest load at which idle is safe now and one step on but not two, and
+    // where the DGs' ramp of this step can still make two steps on recoverable.
+    let f = (20..=100)
+        .rev()
+        .map(|p| p as f64 / 100.0)
+        .find(|&f| {
+            let s = scaled(f);
+            inside_limits(&scn, &s, &idle)
+                && recovery_min_vm(&scn, &idle, &s, 1) > scn.v_min_pu + 2e-3
+                && recovery_min_vm(&scn, &at_ramp, &s, 2) > scn.v_min_pu + 2e-3
+        })
+        .unwrap();
+    let state = scaled(f);
+    assert!(
+        recovery_min_vm(&scn, &idle, &state, 2) < scn.v_min_pu,
+        "load {f}: idle DGs could recover in two steps"
+    );
+
+    let one_step = ShieldConfig {
+        reserve_steps: 1,
+        ..ShieldConfig::default()
+    };
+    let mut shield = Shield::new(Arc::clone(&scn), one_step).unwrap();
+    let mut action = idle.clone();
+    let d = shield.apply(&state.view(), &mut action);
+    assert!(!d.intervened && d.reserve_met, "one step of reserve: {d:?}");
+
+    assert_eq!(ShieldConfig::default().reserve_steps, 2);
+    let mut shield = Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+    let mut action = idle.clone();
+    let d = shield.apply(&state.view(), &mut action);
+    assert!(
+        matches!(d.reason, Some(ShieldReason::RampReserve { .. })),
+        "{d:?}"
+    );
+    assert!(d.intervened && d.safe && d.reserve_met, "{d:?}");
+    assert!(inside_limits(&scn, &state, &action));
+    let v2 = recovery_min_vm(&scn, &action, &state, 2);
+    assert!(v2 > scn.v_min_pu - 2e-3, "two steps on: minimum {v2}");
 }

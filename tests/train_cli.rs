@@ -665,7 +665,55 @@ fn the_shield_flag_on_simulate_train_and_test() {
     assert_eq!(sh["unsafe_steps"], 0, "{sh}");
     assert_eq!(sh["steps"], 96);
 
+    // The shielded trace says per step what the shield did, and its count of
+    // interventions and unsafe steps is the summary's.
     let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("idle-shield.csv");
+    ok(&[
+        "simulate",
+        "--case",
+        CASE,
+        "--policy",
+        "idle",
+        "--shield",
+        "--csv",
+        s(&csv),
+    ]);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|c| *c == name).unwrap();
+    let (intervened, safe, reason) = (
+        col("shield_intervened"),
+        col("shield_safe"),
+        col("shield_reason"),
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 96);
+    assert!(rows.iter().all(|r| r.len() == header.len()));
+    let count = |i: usize, v: &str| rows.iter().filter(|r| r[i] == v).count() as u64;
+    assert_eq!(
+        count(intervened, "1"),
+        sh["interventions"].as_u64().unwrap()
+    );
+    assert_eq!(count(safe, "0"), sh["unsafe_steps"].as_u64().unwrap());
+    assert!(rows
+        .iter()
+        .filter(|r| r[intervened] == "1")
+        .all(|r| !r[reason].is_empty()));
+    let plain_csv = dir.path().join("idle.csv");
+    ok(&[
+        "simulate",
+        "--case",
+        CASE,
+        "--policy",
+        "idle",
+        "--csv",
+        s(&plain_csv),
+    ]);
+    let plain_text = std::fs::read_to_string(&plain_csv).unwrap();
+    assert!(!plain_text.lines().next().unwrap().contains("shield_"));
+
     let out = dir.path().join("shielded");
     let printed = train_two(&out, &["--shield"]);
     assert!(printed.contains("shield (test day)"), "{printed}");

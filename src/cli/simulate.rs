@@ -58,7 +58,10 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let (m, rows, shield) = if args.shield {
         let shield = Shield::new(Arc::clone(&scenario), ShieldConfig::default())?;
         let mut shielded = ShieldedPolicy::new(policy, shield);
-        let (m, rows) = run_day(&mut env, &mut shielded, day)?;
+        let (m, mut rows) = run_day(&mut env, &mut shielded, day)?;
+        for (row, d) in rows.iter_mut().zip(shielded.decisions()) {
+            row.shield = Some(d.clone());
+        }
         (m, rows, Some(shielded.summary()))
     } else {
         let (m, rows) = run_day(&mut env, policy.as_mut(), day)?;

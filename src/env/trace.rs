@@ -7,6 +7,7 @@ use serde::Serialize;
 use super::adn::StepResult;
 use super::mapping::Setpoints;
 use super::scenario::Scenario;
+use super::shield::{ShieldDecision, ShieldReason};
 
 /// One step of a day, as written to the trace CSV.
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -30,6 +31,9 @@ pub struct TraceRow {
     /// SOC after the step.
     pub soc_frac: Vec<f64>,
     pub pf_failed: bool,
+    /// What the safety shield did with the step's proposal, on a shielded run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shield: Option<ShieldDecision>,
 }
 
 impl TraceRow {
@@ -53,6 +57,7 @@ impl TraceRow {
             max_vm_pu: r.max_vm_pu,
             soc_frac: r.soc_frac.clone(),
             pf_failed: r.pf_failed,
+            shield: None,
         }
     }
 }
@@ -104,9 +109,71 @@ pub fn trace_csv_header(s: &Scenario) -> String {
     cols.join(",")
 }
 
-/// Writes the header and one line per row.
+/// The columns a shielded trace adds, after `pf_failed`.
+const SHIELD_COLUMNS: [&str; 8] = [
+    "shield_intervened",
+    "shield_safe",
+    "shield_reserve_met",
+    "shield_stage",
+    "shield_reason",
+    "shield_reason_at",
+    "shield_reason_value",
+    "shield_action_distance",
+];
+
+/// The shield's columns of one row: the reason's kind, where (`bus 65`, `branch 3-4`) and
+/// its value (the voltage, the apparent power, the recoverable next-step voltage).
+fn shield_fields(d: &ShieldDecision) -> String {
+    let flag = |b: bool| if b { "1" } else { "0" };
+    let (kind, at, value) = match d.reason {
+        None => ("", String::new(), String::new()),
+        Some(ShieldReason::Undervoltage { bus, vm_pu }) => {
+            ("undervoltage", format!("bus {bus}"), vm_pu.to_string())
+        }
+        Some(ShieldReason::Overvoltage { bus, vm_pu }) => {
+            ("overvoltage", format!("bus {bus}"), vm_pu.to_string())
+        }
+        Some(ShieldReason::BranchOverload {
+            from_bus,
+            to_bus,
+            s_mva,
+        }) => (
+            "branch_overload",
+            format!("branch {from_bus}-{to_bus}"),
+            s_mva.to_string(),
+        ),
+        Some(ShieldReason::PowerFlowFailed) => ("power_flow_failed", String::new(), String::new()),
+        Some(ShieldReason::RampReserve { bus, vm_next_pu }) => {
+            ("ramp_reserve", format!("bus {bus}"), vm_next_pu.to_string())
+        }
+    };
+    let stage = match d.stage {
+        None => "",
+        Some(super::shield::ShieldStage::Reactive) => "reactive",
+        Some(super::shield::ShieldStage::DgActive) => "dg_active",
+        Some(super::shield::ShieldStage::Battery) => "battery",
+    };
+    format!(
+        ",{},{},{},{stage},{kind},{at},{value},{}",
+        flag(d.intervened),
+        flag(d.safe),
+        flag(d.reserve_met),
+        d.action_distance
+    )
+}
+
+/// Writes the header and one line per row; a shielded trace (any row with a shield
+/// decision) adds the [`SHIELD_COLUMNS`].
 pub fn write_trace_csv(w: &mut dyn Write, s: &Scenario, rows: &[TraceRow]) -> io::Result<()> {
-    writeln!(w, "{}", trace_csv_header(s))?;
+    let shielded = rows.iter().any(|r| r.shield.is_some());
+    let mut header = trace_csv_header(s);
+    if shielded {
+        for c in SHIELD_COLUMNS {
+            header.push(',');
+            header += c;
+        }
+    }
+    writeln!(w, "{header}")?;
     for r in rows {
         let sp = &r.setpoints;
         let mut line = format!("{},{}", r.step, r.time);
@@ -136,6 +203,12 @@ pub fn write_trace_csv(w: &mut dyn Write, s: &Scenario, rows: &[TraceRow]) -> io
             line += &v.to_string();
         }
         line += if r.pf_failed { ",1" } else { ",0" };
+        if shielded {
+            match &r.shield {
+                Some(d) => line += &shield_fields(d),
+                None => line += &",".repeat(SHIELD_COLUMNS.len()),
+            }
+        }
         writeln!(w, "{line}")?;
     }
     Ok(())

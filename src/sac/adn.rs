@@ -372,13 +372,18 @@ fn run_deterministic(
         for (a, x) in act.iter_mut().zip(&act32) {
             *a = f64::from(*x);
         }
-        if let Some(shield) = shield.as_deref_mut() {
-            shield_summary.record(&shield.apply(&StepState::of(env), &mut act));
+        let decision = shield
+            .as_deref_mut()
+            .map(|shield| shield.apply(&StepState::of(env), &mut act));
+        if let Some(d) = &decision {
+            shield_summary.record(d);
         }
         env.step(&act);
         let r = env.last_result();
         if keep_trace {
-            trace.push(TraceRow::from_step(r, env.scenario()));
+            let mut row = TraceRow::from_step(r, env.scenario());
+            row.shield = decision;
+            trace.push(row);
         }
         final_reward += r.final_reward;
         reward += r.reward;

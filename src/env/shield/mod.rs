@@ -33,7 +33,10 @@
 //! proposal also has to leave the next step recoverable: with every load higher by
 //! `reserve_load_rise_frac`, the DGs raised by their ramp, and every reactive set-point
 //! and battery at the top of its window, the linearised voltages must stay above
-//! v_min ([`reserve`]). A proposal that is safe now but short of that reserve is
+//! v_min ([`reserve`]); and the same two steps ahead (loads higher by (1 + ρ)² − 1, the
+//! DGs two ramps up: `reserve_steps`), because two steep rises in a row outrun a
+//! one-step reserve (ieee69, 2016-01-22 07:30–08:00, +26 % then +29 %: the one
+//! violation left on the validation days with one step). A proposal that is safe now but short of that reserve is
 //! corrected too, by the DGs' active power (reactive power and batteries count as
 //! already at their best in the recovery). The reserve is a target, not a limit: where
 //! even the DGs' whole ramp window cannot meet it, the nearest point with the smallest
@@ -79,7 +82,12 @@ pub struct ShieldConfig {
     /// The load rise (fraction of every load) the next step must be able to absorb with
     /// the DGs' ramp (see the module doc); 0 turns the ramp reserve off.
     pub reserve_load_rise_frac: f64,
+    /// Steps ahead the reserve looks: after h steps the loads may have risen by
+    /// (1 + ρ)^h − 1 and the DGs by h ramps, for every h up to this.
+    pub reserve_steps: usize,
 }
+
+const RESERVE_STEPS: usize = 2;
 
 impl Default for ShieldConfig {
     fn default() -> Self {
@@ -88,6 +96,7 @@ impl Default for ShieldConfig {
             margin_s_frac: 1e-3,
             iterations_per_stage: 6,
             reserve_load_rise_frac: 0.35,
+            reserve_steps: RESERVE_STEPS,
         }
     }
 }

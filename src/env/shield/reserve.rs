@@ -20,10 +20,21 @@ use super::projection::HalfSpace;
 use super::{ControlKind, Shield, StepState};
 
 impl Shield {
-    /// Per bus: V'_i = constant_i + coefficient_i · z over the controls (only the DGs'
-    /// active powers have non-zero coefficients), linearised at `x`.
+    /// Per horizon h = 1..=`reserve_steps` and bus: V'_i = constant_i + coefficient_i · z
+    /// over the controls (only the DGs' active powers have non-zero coefficients),
+    /// linearised at `x`. After h steps the loads may have risen by (1 + ρ)^h − 1 and
+    /// the DGs by h ramps: one step of reserve cannot see two steep rises in a row
+    /// (ieee69, 2016-01-22 07:30–08:00: +26 % then +29 %), which the DGs then meet
+    /// at full ramp a step too late.
     fn reserve_model(&self, x: &[f64]) -> Vec<(f64, Vec<f64>)> {
-        let rho = self.config.reserve_load_rise_frac;
+        (1..=self.config.reserve_steps.max(1))
+            .flat_map(|h| self.reserve_model_at(x, h))
+            .collect()
+    }
+
+    /// [`reserve_model`](Self::reserve_model) at horizon `h` steps.
+    fn reserve_model_at(&self, x: &[f64], h: usize) -> Vec<(f64, Vec<f64>)> {
+        let rho = (1.0 + self.config.reserve_load_rise_frac).powi(h as i32) - 1.0;
         let dev = &self.scenario.devices;
         let m = self.controls.len();
         let vm = self.pf.vm_pu();
@@ -37,7 +48,7 @@ impl Shield {
                     let xk = x[c.slot];
                     match c.kind {
                         ControlKind::DgP => {
-                            let ramp = dev.dgs[c.device].ramp_mw_per_step
+                            let ramp = h as f64 * dev.dgs[c.device].ramp_mw_per_step
                                 / c.per_action.max(f64::MIN_POSITIVE);
                             if xk + ramp < 1.0 {
                                 constant += s * (ramp - xk);
@@ -57,7 +68,7 @@ impl Shield {
             .collect()
     }
 
-    /// (shortfall pu, bus index, V'_i) at the bus of the largest shortfall, for the
+    /// (shortfall pu, bus index, V'_i) at the bus (and horizon) of the largest shortfall, for the
     /// point `x` whose power flow is the current solution; None without sensitivities.
     pub(super) fn reserve_shortfall(
         &mut self,
@@ -66,6 +77,8 @@ impl Shield {
     ) -> Option<(f64, usize, f64)> {
         self.refresh_sensitivities(state, x)?;
         let v_min = self.scenario.v_min_pu;
+        // The model's rows run bus by bus for every horizon in turn.
+        let n_buses = self.pf.vm_pu().len().max(1);
         let xc: Vec<f64> = self.controls.iter().map(|c| x[c.slot]).collect();
         self.reserve_model(x)
             .into_iter()
@@ -73,7 +86,7 @@ impl Shield {
             .map(|(i, (constant, coefficient))| {
                 let v_next =
                     constant + coefficient.iter().zip(&xc).map(|(a, b)| a * b).sum::<f64>();
-                (v_min - v_next, i, v_next)
+                (v_min - v_next, i % n_buses, v_next)
             })
             .max_by(|a, b| a.0.total_cmp(&b.0))
     }
