@@ -52,6 +52,14 @@ impl OwnedState {
             sell: s.sell_per_kwh,
         }
     }
+    /// The same state with every load (P and Q) times `f`.
+    fn with_loads_scaled(&self, f: f64) -> OwnedState {
+        let mut s = OwnedState::of_parts(self);
+        for x in s.pd_mw.iter_mut().chain(s.qd_mvar.iter_mut()) {
+            *x *= f;
+        }
+        s
+    }
     fn of_parts(o: &OwnedState) -> OwnedState {
         OwnedState {
             pd_mw: o.pd_mw.clone(),
@@ -372,13 +380,7 @@ fn rule_policy_under_the_shield_keeps_every_limit() {
 fn the_ramp_reserve_raises_the_dgs_ahead_of_a_load_rise() {
     let scn = ieee69();
     let (peak, idle) = peak_step_state(&scn);
-    let scaled = |f: f64| {
-        let mut s = OwnedState::of_parts(&peak);
-        for x in s.pd_mw.iter_mut().chain(s.qd_mvar.iter_mut()) {
-            *x *= f;
-        }
-        s
-    };
+    let scaled = |f: f64| peak.with_loads_scaled(f);
     let dev = &scn.devices;
     let recovery = |action: &[f64], state: &OwnedState| recovery_min_vm(&scn, action, state, 1);
     // The largest load (a fraction of the peak) at which idle is safe now.
@@ -468,10 +470,7 @@ fn recovery_min_vm(scn: &Scenario, action: &[f64], state: &OwnedState, h: usize)
     for k in 0..dev.pvs.len() {
         a[dev.pv_q_slot(k)] = 1.0; // clipped to the inverter circle
     }
-    let rise = (1.0 + rho).powi(h as i32);
-    for x in next.pd_mw.iter_mut().chain(next.qd_mvar.iter_mut()) {
-        *x *= rise;
-    }
+    let next = next.with_loads_scaled((1.0 + rho).powi(h as i32));
     let (vm, _) = power_flow_of(scn, &next, &a).unwrap();
     vm.iter().copied().fold(f64::INFINITY, f64::min)
 }
@@ -485,13 +484,7 @@ fn recovery_min_vm(scn: &Scenario, action: &[f64], state: &OwnedState, h: usize)
 fn two_steps_of_reserve_see_two_load_rises_in_a_row() {
     let scn = ieee69();
     let (peak, idle) = peak_step_state(&scn);
-    let scaled = |f: f64| {
-        let mut s = OwnedState::of_parts(&peak);
-        for x in s.pd_mw.iter_mut().chain(s.qd_mvar.iter_mut()) {
-            *x *= f;
-        }
-        s
-    };
+    let scaled = |f: f64| peak.with_loads_scaled(f);
     // The DGs at the top of this step's ramp window.
     let dev = &scn.devices;
     let mut at_ramp = idle.clone();
