@@ -109,6 +109,7 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     let cfg = ReproduceConfig {
         case_dir: case_dir(),
         run_dir,
+        rl2_run: None,
         out_dir: out.clone(),
         seeds: 2,
         episodes: 2,

@@ -1,10 +1,14 @@
-//! `rl2 reproduce`: the paper's Table III and figures from one command.
+//! `rl2 reproduce`: the paper's Table III and figures from one command, as a campaign
+//! of jobs run here (the default), submitted to Slurm, or run one by one from its plan.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use super::CliError;
-use crate::paper::{self, ReproduceConfig};
-use crate::refine::{self, RunConfig};
+use crate::llm::{DesignerChoice, ENV_BASE_URL, ENV_MODEL};
+use crate::paper::slurm::{self, SlurmOptions, SubmitReport};
+use crate::paper::{
+    self, plan, Campaign, JobRun, LlmSettings, Plan, ReproduceConfig, Rl2RunSettings,
+};
 
 /// Regenerates Table III (cost and VVR, mean and std over seeds, for the initial,
 /// intermediate and final designs of an RL2 run, the MISOCP optimum and two policies
@@ -12,6 +16,11 @@ use crate::refine::{self, RunConfig};
 ///
 /// Without --from, an RL2 run is made first (offline designer unless --designer says
 /// otherwise) and its rounds are used.
+///
+/// The campaign is a plan of jobs (DIR/plan.json): the RL2 run, one training per design
+/// and seed, the MISOCP, the report. Each job skips work whose result file exists, so
+/// running the same command again does only what is missing. `--executor slurm` submits
+/// the plan as one job array per stage; `--status DIR` and `--resubmit DIR` follow it.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Scenario directory.
@@ -64,77 +73,93 @@ pub struct Args {
     /// The SAC-Lag row's budget d on the mean per-step VVR + BVR [default: 1e-3].
     #[arg(long, value_name = "D", conflicts_with = "no_sac_lag")]
     pub cost_limit: Option<f64>,
+    /// Write DIR/plan.json (every job with its command line, output directory, result
+    /// file and the jobs it waits for) and run nothing.
+    #[arg(long, conflicts_with = "executor")]
+    pub plan_only: bool,
+    /// Where the jobs run: here (local) or as Slurm job arrays (slurm).
+    #[arg(long, value_enum, default_value_t = Executor::Local)]
+    pub executor: Executor,
+    /// The Slurm partition of every array (default: the cluster's).
+    #[arg(long, value_name = "P")]
+    pub slurm_partition: Option<String>,
+    /// At most M tasks of an array run at once (`--array=...%M`).
+    #[arg(long, value_name = "M")]
+    pub slurm_max_parallel: Option<usize>,
+    /// Each task's time limit in Slurm's format, e.g. 2:00:00 (default: the partition's).
+    #[arg(long, value_name = "T")]
+    pub slurm_time: Option<String>,
+    /// With --executor slurm or --resubmit: write the batch scripts to DIR/slurm/ and
+    /// print the sbatch commands, without submitting.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Run one job of a plan (what each Slurm task runs); with --job.
+    #[arg(long, value_name = "PLAN_JSON", requires = "job")]
+    pub plan: Option<PathBuf>,
+    /// The id of the job to run (`rl2-run`, `train/fin-seed1`, `misocp`, `report`).
+    #[arg(long, value_name = "ID", requires = "plan")]
+    pub job: Option<String>,
+    /// Show each job of the campaign in DIR: done, running, pending, failed, not started.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["plan", "resubmit"])]
+    pub status: Option<PathBuf>,
+    /// Submit to Slurm again only the jobs of the campaign in DIR that are neither done
+    /// nor queued (cancelling first the tasks left waiting on a failed one).
+    #[arg(long, value_name = "DIR", conflicts_with = "plan")]
+    pub resubmit: Option<PathBuf>,
+}
+
+/// Where a campaign's jobs run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Executor {
+    Local,
+    Slurm,
 }
 
 pub fn run(args: &Args) -> Result<(), CliError> {
-    let feeder = args
-        .case
-        .file_name()
-        .map_or("feeder".to_string(), |n| n.to_string_lossy().into_owned());
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("results/paper").join(&feeder));
-    let episodes = args.episodes.unwrap_or(500);
-    let preset = super::train::read_preset(args.preset.as_deref())?;
-    // The command as a user types it: `rl2 …`, whatever path the binary was run from.
-    let command = std::iter::once("rl2".to_string())
-        .chain(std::env::args().skip(1))
-        .map(|a| if a.contains(' ') { format!("{a:?}") } else { a })
-        .collect::<Vec<_>>()
-        .join(" ");
-    let run_dir = match &args.from {
-        Some(d) => d.clone(),
-        None => {
-            // The run is kept beside the tables; an interrupted reproduce resumes it.
-            let run_dir = out.join("rl2-run");
-            let mut designer = super::run::make_designer(args.designer.as_deref(), &args.llm)?;
-            let run_cfg = RunConfig {
-                case_dir: args.case.clone(),
-                out_dir: run_dir.clone(),
-                rounds: args.rounds,
-                episodes,
-                seed: args.run_seed,
-                request: refine::DEFAULT_REQUEST.to_string(),
-                violation_threshold: 10,
-                max_design_attempts: 3,
-                prompts_dir: None,
-                preset: preset.clone(),
-                // A killed reproduce continues a round's training from its checkpoint.
-                checkpoint_every: 50,
-                command: std::env::args().collect(),
-                progress: !args.quiet,
-                resume: run_dir.join("run.json").is_file(),
-                stop_after_round: None,
-                stop_training_after: None,
-                validate: false,
-            };
-            refine::run(&run_cfg, designer.as_mut())?;
-            run_dir
+    if let Some(dir) = &args.status {
+        print!("{}", paper::status::status_report(&Plan::read(dir)?)?);
+        return Ok(());
+    }
+    if let Some(dir) = &args.resubmit {
+        return resubmit(args, dir);
+    }
+    if let (Some(plan_file), Some(id)) = (&args.plan, &args.job) {
+        return run_job(plan_file, id, !args.quiet);
+    }
+    if args.dry_run && args.executor != Executor::Slurm {
+        return Err(CliError::Usage(
+            "--dry-run goes with --executor slurm or --resubmit DIR".into(),
+        ));
+    }
+    let cfg = config(args)?;
+    let binary = std::env::current_exe().map_err(|e| {
+        CliError::Usage(format!(
+            "cannot find the path of the running rl2 binary: {e}"
+        ))
+    })?;
+    let plan = cfg.plan(&binary)?;
+    let plan_file = plan.write()?;
+    if args.plan_only {
+        println!("wrote {}:", plan_file.display());
+        for stage in plan.stages() {
+            let ids: Vec<&str> = plan.stage_jobs(stage).map(|j| j.id.as_str()).collect();
+            println!("  stage {stage}: {}", ids.join(", "));
         }
-    };
-    let threads = args.threads.unwrap_or_else(|| {
-        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
-    });
-    let cfg = ReproduceConfig {
-        case_dir: args.case.clone(),
-        run_dir,
-        out_dir: out.clone(),
-        seeds: args.seeds,
-        episodes,
-        threads,
-        solve_misocp: !args.no_misocp,
-        misocp_time_limit_s: args.misocp_time_limit,
-        command,
-        progress: !args.quiet,
-        preset: preset.clone(),
-        sac_lag: (!args.no_sac_lag).then(|| {
-            let mut lag = crate::sac::LagrangianConfig::default();
-            lag.cost_limit = args.cost_limit.unwrap_or(lag.cost_limit);
-            lag
-        }),
-    };
-    let outcome = paper::reproduce(&cfg)?;
+        println!(
+            "run one job with `rl2 reproduce --plan {} --job ID`, or all of them with the \
+             same command without --plan-only (add --executor slurm for Slurm)",
+            plan_file.display()
+        );
+        return Ok(());
+    }
+    if args.executor == Executor::Slurm {
+        let report = slurm::submit(&plan, &slurm_options(args, None), false, args.dry_run)?;
+        print_submission(&plan, &report, args.dry_run);
+        return Ok(());
+    }
+    let campaign = Campaign::new(plan)?;
+    let outcome = paper::run_local(&campaign, cfg.threads, cfg.progress)?;
+    let out = &campaign.plan.settings.out_dir;
     let table = std::fs::read_to_string(out.join("table3.md")).unwrap_or_default();
     println!("{}", table.trim_end());
     println!(
@@ -145,4 +170,154 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         outcome.seeds.len()
     );
     Ok(())
+}
+
+/// The campaign the flags ask for.
+fn config(args: &Args) -> Result<ReproduceConfig, CliError> {
+    let feeder = args
+        .case
+        .file_name()
+        .map_or("feeder".to_string(), |n| n.to_string_lossy().into_owned());
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("results/paper").join(&feeder));
+    let argv: Vec<String> = std::env::args().collect();
+    let (run_dir, rl2_run) = match &args.from {
+        Some(d) => (d.clone(), None),
+        // The run is kept beside the tables; an interrupted reproduce resumes it.
+        None => (out.join("rl2-run"), Some(rl2_run_settings(args, &argv)?)),
+    };
+    let threads = args.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+    });
+    Ok(ReproduceConfig {
+        case_dir: args.case.clone(),
+        run_dir,
+        rl2_run,
+        out_dir: out,
+        seeds: args.seeds,
+        episodes: args.episodes.unwrap_or(500),
+        threads,
+        solve_misocp: !args.no_misocp,
+        misocp_time_limit_s: args.misocp_time_limit,
+        command: plan::campaign_command(&argv),
+        progress: !args.quiet,
+        preset: super::train::read_preset(args.preset.as_deref())?,
+        sac_lag: (!args.no_sac_lag).then(|| {
+            let mut lag = crate::sac::LagrangianConfig::default();
+            lag.cost_limit = args.cost_limit.unwrap_or(lag.cost_limit);
+            lag
+        }),
+    })
+}
+
+/// The RL2 run's settings, the designer and the endpoint resolved now: a job on a
+/// node with another environment makes the same choice (the API key is not resolved:
+/// it is read from each job's environment and never written down).
+fn rl2_run_settings(args: &Args, argv: &[String]) -> Result<Rl2RunSettings, CliError> {
+    let chat = args.llm.settings();
+    let choice = match args.designer.as_deref() {
+        Some(c) => c.parse::<DesignerChoice>()?,
+        None => DesignerChoice::default_for(&chat),
+    };
+    let choice = match choice {
+        DesignerChoice::Replay(file) => {
+            DesignerChoice::Replay(std::path::absolute(&file).map_err(|e| {
+                CliError::Usage(format!("--designer replay:{}: {e}", file.display()))
+            })?)
+        }
+        c => c,
+    };
+    let env = |name: &str| std::env::var(name).ok().filter(|v| !v.trim().is_empty());
+    Ok(Rl2RunSettings {
+        rounds: args.rounds,
+        designer: choice.to_string(),
+        run_seed: args.run_seed,
+        llm: LlmSettings {
+            base_url: chat.base_url.clone().or_else(|| env(ENV_BASE_URL)),
+            model: chat.model.clone().or_else(|| env(ENV_MODEL)),
+            temperature: chat.temperature,
+            top_p: chat.top_p,
+            max_tokens: chat.max_tokens,
+            timeout_s: chat.timeout_s,
+            response_format: chat.response_format,
+        },
+        argv: argv.to_vec(),
+    })
+}
+
+/// `--plan P --job ID`: one job, at once if it is done.
+fn run_job(plan_file: &Path, id: &str, progress: bool) -> Result<(), CliError> {
+    let campaign = Campaign::open(plan_file)?;
+    let job = campaign.plan.job(id)?;
+    match campaign.run_job(job, progress)? {
+        JobRun::AlreadyDone => println!("{id}: already done ({})", job.result.display()),
+        JobRun::Ran(line) => println!("{id}: {line}"),
+    }
+    Ok(())
+}
+
+/// The flags' Slurm options, each falling back to the last submission's.
+fn slurm_options(args: &Args, last: Option<&SlurmOptions>) -> SlurmOptions {
+    let last = last.cloned().unwrap_or_default();
+    SlurmOptions {
+        partition: args.slurm_partition.clone().or(last.partition),
+        max_parallel: args.slurm_max_parallel.or(last.max_parallel),
+        time: args.slurm_time.clone().or(last.time),
+    }
+}
+
+fn resubmit(args: &Args, dir: &Path) -> Result<(), CliError> {
+    let plan = Plan::read(dir)?;
+    let last = slurm::Submitted::read_if_any(&plan.settings.out_dir)?;
+    let opts = slurm_options(args, last.as_ref().map(|s| &s.options));
+    let report = slurm::submit(&plan, &opts, true, args.dry_run)?;
+    print_submission(&plan, &report, args.dry_run);
+    Ok(())
+}
+
+fn print_submission(plan: &Plan, report: &SubmitReport, dry_run: bool) {
+    let out = &plan.settings.out_dir;
+    for task in &report.cancelled {
+        println!("cancelled {task} (it waited on a job that failed)");
+    }
+    if report.submitted.is_empty() {
+        println!(
+            "nothing to submit: {} jobs done, {} queued",
+            report.skipped_done, report.skipped_queued
+        );
+    }
+    if dry_run {
+        println!(
+            "# --dry-run: the scripts are in {}; to submit them:",
+            out.join("slurm").display()
+        );
+        for c in &report.commands {
+            println!("{c}");
+        }
+        return;
+    }
+    for s in &report.submitted {
+        let ids: Vec<&str> = s.tasks.values().map(String::as_str).collect();
+        println!(
+            "submitted stage {} as Slurm job {} ({} tasks{}): {}",
+            s.stage,
+            s.slurm_job,
+            s.tasks.len(),
+            s.dependency
+                .as_ref()
+                .map_or_else(String::new, |d| format!(", after {d}")),
+            ids.join(", ")
+        );
+    }
+    if !report.submitted.is_empty() {
+        println!(
+            "left alone: {} done, {} queued; logs in {}; follow with `rl2 reproduce --status {}`",
+            report.skipped_done,
+            report.skipped_queued,
+            out.join("slurm/logs").display(),
+            out.display()
+        );
+    }
 }

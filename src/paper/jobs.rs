@@ -1,9 +1,9 @@
-//! Training every (design, seed) pair on a pool of worker threads, with progress and an
-//! estimate of the time left.
+//! One training job of a campaign: a design (or SAC-Lag) with one seed, trained,
+//! tested on the typical day and the validation days (and behind the shield for the
+//! final design), its result in `train/<row>-seed<N>/seed_run.json`.
 
-use std::collections::VecDeque;
 use std::path::Path;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -17,7 +17,6 @@ use crate::report::TableRow;
 use crate::sac::lagrangian::LAMBDA_COLUMN;
 use crate::sac::{self, LagrangianConfig, Preset, TrainConfig};
 
-use super::ReproduceConfig;
 use crate::refine::persist::{read_json, write_json};
 
 /// A job's record of what it was asked (written when it starts).
@@ -62,20 +61,20 @@ pub struct ShieldedRun {
 pub const SHIELDED_DESIGN: &str = "Fin.";
 
 /// One design (Init., Mid., Fin.) over all its seeds.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct DesignRuns {
     pub name: String,
     pub round: usize,
     pub design: PenaltyDesign,
     /// The SAC-Lag row: its constraint (the design then only fed the logged penalties).
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lagrangian: Option<LagrangianConfig>,
     pub seeds: Vec<SeedRun>,
 }
 
 /// One row of trainings: a design (of a round) and the preset it trains with.
 pub struct Row<'a> {
-    pub name: &'static str,
+    pub name: &'a str,
     pub round: &'a RoundRecord,
     pub preset: Preset,
 }
@@ -144,115 +143,9 @@ impl DesignRuns {
     }
 }
 
-struct Job {
-    design: usize,
-    seed: u64,
-}
-
-/// Seconds left when `done` of `total` jobs ended `elapsed_s` after the start. The
-/// workers run in parallel, so `elapsed_s / done` is already the wall time per job at the
-/// pool's pace: no further division by the number of threads.
-fn time_left_s(elapsed_s: f64, done: usize, total: usize) -> f64 {
-    elapsed_s / done.max(1) as f64 * total.saturating_sub(done) as f64
-}
-
-/// Trains and tests every row with every seed; seeds run in parallel.
-pub fn run_all(
-    scenario: &Arc<Scenario>,
-    limits: &Limits,
-    picked: &[Row<'_>],
-    seeds: &[u64],
-    cfg: &ReproduceConfig,
-) -> Result<Vec<DesignRuns>, RefineError> {
-    let penalties: Vec<Arc<dyn SafetyPenalty>> = picked
-        .iter()
-        .map(|row| {
-            CompiledDesign::compile(&row.round.design, limits)
-                .map(|c| Arc::new(c) as Arc<dyn SafetyPenalty>)
-        })
-        .collect::<Result<_, _>>()?;
-    let queue: VecDeque<Job> = (0..picked.len())
-        .flat_map(|design| seeds.iter().map(move |&seed| Job { design, seed }))
-        .collect();
-    let total = queue.len();
-    let queue = Mutex::new(queue);
-    let results: Mutex<Vec<(usize, SeedRun)>> = Mutex::new(Vec::new());
-    let first_error: Mutex<Option<RefineError>> = Mutex::new(None);
-    let started = Instant::now();
-    let threads = cfg.threads.clamp(1, total.max(1));
-
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| loop {
-                let job = match queue.lock() {
-                    Ok(mut q) => q.pop_front(),
-                    Err(_) => None,
-                };
-                let Some(job) = job else { break };
-                if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
-                    break;
-                }
-                let row = &picked[job.design];
-                let name = row.name;
-                if cfg.progress {
-                    eprintln!("reproduce: training {name} with seed {} ({} episodes)", job.seed, cfg.episodes);
-                }
-                match run_one(scenario, penalties[job.design].clone(), job.seed, row, cfg) {
-                    Ok(run) => {
-                        let mut r = results.lock().expect("no worker panics while holding the lock");
-                        if cfg.progress {
-                            let done = r.len() + 1;
-                            let left = time_left_s(started.elapsed().as_secs_f64(), done, total);
-                            eprintln!(
-                                "reproduce: [{done}/{total}] {name} seed {} done: cost {:.3} k, VVR {:.2e}, violations {}+{}; about {:.0} min left",
-                                run.seed,
-                                run.test.cost_k,
-                                run.test.vvr_mean,
-                                run.test.voltage_violations,
-                                run.test.branch_violations,
-                                left / 60.0
-                            );
-                        }
-                        r.push((job.design, run));
-                    }
-                    Err(e) => {
-                        if let Ok(mut slot) = first_error.lock() {
-                            slot.get_or_insert(e);
-                        }
-                    }
-                }
-            });
-        }
-    });
-    if let Some(e) = first_error.into_inner().ok().flatten() {
-        return Err(e);
-    }
-    let mut results = results.into_inner().unwrap_or_default();
-    results.sort_by_key(|(d, r)| (*d, r.seed));
-    let mut out: Vec<DesignRuns> = picked
-        .iter()
-        .map(|row| DesignRuns {
-            name: row.name.to_string(),
-            round: row.round.round,
-            design: row.round.design.clone(),
-            lagrangian: row.preset.sac.lagrangian.clone(),
-            seeds: Vec::new(),
-        })
-        .collect();
-    for (d, run) in results {
-        out[d].seeds.push(run);
-    }
-    Ok(out)
-}
-
 /// What a job was asked to do, written to `job.json` when it starts: a re-run of
 /// `reproduce` reuses a job's directory only for the same job.
-fn job_key(
-    scenario: &Scenario,
-    seed: u64,
-    row: &Row<'_>,
-    cfg: &ReproduceConfig,
-) -> serde_json::Value {
+fn job_key(scenario: &Scenario, seed: u64, row: &Row<'_>, episodes: usize) -> serde_json::Value {
     serde_json::json!({
         "scenario": scenario.name,
         "row": row.name,
@@ -260,7 +153,7 @@ fn job_key(
         "voltage_penalty": row.round.design.voltage_penalty.formula,
         "branch_penalty": row.round.design.branch_penalty.formula,
         "seed": seed,
-        "episodes": cfg.episodes,
+        "episodes": episodes,
         "preset": row.preset,
     })
 }
@@ -285,25 +178,36 @@ fn finished_job(dir: &Path, key: &serde_json::Value) -> Result<Option<SeedRun>, 
     Ok(read_json(&dir.join(SEED_RUN_FILE)).ok())
 }
 
-fn run_one(
+/// Whether a job found its result on disk or made it now.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Freshness {
+    AlreadyDone,
+    Trained,
+}
+
+/// Trains `row` with `seed` for `episodes` in `dir`, or returns the result a finished
+/// run of this very job left there; an interrupted one resumes from its checkpoint.
+pub fn run_one(
     scenario: &Arc<Scenario>,
-    penalty: Arc<dyn SafetyPenalty>,
+    limits: &Limits,
     seed: u64,
     row: &Row<'_>,
-    cfg: &ReproduceConfig,
-) -> Result<SeedRun, RefineError> {
+    episodes: usize,
+    dir: &Path,
+) -> Result<(SeedRun, Freshness), RefineError> {
     let started = Instant::now();
-    let tag = row.name.trim_end_matches('.').to_lowercase();
-    let dir = cfg.out_dir.join("train").join(format!("{tag}-seed{seed}"));
-    let key = job_key(scenario, seed, row, cfg);
-    if let Some(done) = finished_job(&dir, &key)? {
-        return Ok(done);
+    let key = job_key(scenario, seed, row, episodes);
+    if let Some(done) = finished_job(dir, &key)? {
+        return Ok((done, Freshness::AlreadyDone));
     }
+    let penalty: Arc<dyn SafetyPenalty> =
+        Arc::new(CompiledDesign::compile(&row.round.design, limits)?);
+    let dir = dir.to_path_buf();
     std::fs::create_dir_all(&dir)
         .map_err(|e| RefineError::Resume(format!("cannot create {}: {e}", dir.display())))?;
     write_json(&dir.join(JOB_FILE), &key)?;
     let train_cfg = TrainConfig {
-        episodes: cfg.episodes,
+        episodes,
         seed,
         // A killed reproduce resumes each interrupted training from its checkpoint.
         checkpoint_every: JOB_CHECKPOINT_EVERY,
@@ -362,7 +266,7 @@ fn run_one(
         shielded,
     };
     write_json(&dir.join(SEED_RUN_FILE), &run)?;
-    Ok(run)
+    Ok((run, Freshness::Trained))
 }
 
 /// `agent` behind the shield on the test day and the validation days.
@@ -380,18 +284,4 @@ fn shielded_run(
         validation,
         validation_shield: v_shield.unwrap_or_default(),
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::time_left_s;
-
-    #[test]
-    fn time_left_counts_the_parallel_pace_once() {
-        // Two workers, 8-minute jobs: 4 of 15 done after 16 minutes, 11 left at two at a
-        // time is 44 minutes (the old estimate divided by the threads again: 22).
-        assert_eq!(time_left_s(16.0 * 60.0, 4, 15) / 60.0, 44.0);
-        assert_eq!(time_left_s(100.0, 5, 5), 0.0);
-        assert_eq!(time_left_s(0.0, 0, 3), 0.0);
-    }
 }

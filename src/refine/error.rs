@@ -26,6 +26,9 @@ pub enum RefineError {
     Sac(crate::sac::SacError),
     /// `--resume` of a directory whose run.json does not match, or is missing.
     Resume(String),
+    /// A campaign of `rl2 reproduce` (its plan, a job, the Slurm executor) cannot go on;
+    /// the message names the file, job or tool at fault and what to do.
+    Campaign(String),
     /// The run was asked to stop after a number of rounds, or in a round's training
     /// after `(round, episodes)` (used to test resume).
     Stopped {
@@ -57,6 +60,7 @@ impl fmt::Display for RefineError {
             ),
             RefineError::Sac(e) => write!(f, "{e}"),
             RefineError::Resume(m) => write!(f, "cannot resume: {m}"),
+            RefineError::Campaign(m) => f.write_str(m),
             RefineError::Stopped {
                 in_round: Some((round, episodes)),
                 ..

@@ -1,0 +1,186 @@
+//! One job of a plan, run from the plan alone (`rl2 reproduce --plan P --job ID`): every
+//! job is idempotent, it returns at once when its result file is there (a training
+//! also checks that its directory holds this very job), so an executor may run a job
+//! again after a crash, a cancel or a resubmission and only what is missing is done.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use crate::baseline;
+use crate::env::Scenario;
+use crate::llm::DesignerChoice;
+use crate::refine::persist::{read_json, write_json, RunDir};
+use crate::refine::{self, RefineError, RoundRecord, RunConfig};
+
+use super::jobs::{self, Freshness, Row};
+use super::plan::{Plan, PlannedJob, Task, SAC_LAG_ROW};
+
+/// A plan with its scenario loaded once, for every job run in this process.
+pub struct Campaign {
+    pub plan: Plan,
+    pub scenario: Arc<Scenario>,
+}
+
+/// What running a job did.
+#[derive(Clone, Debug, PartialEq)]
+pub enum JobRun {
+    /// Its result was on disk already.
+    AlreadyDone,
+    /// It ran now; a line on what it found, for the progress output.
+    Ran(String),
+}
+
+impl Campaign {
+    pub fn new(plan: Plan) -> Result<Campaign, RefineError> {
+        let scenario = Arc::new(Scenario::load(&plan.settings.case_dir)?);
+        Ok(Campaign { plan, scenario })
+    }
+
+    pub fn open(plan_file: &Path) -> Result<Campaign, RefineError> {
+        Campaign::new(Plan::read(plan_file)?)
+    }
+
+    /// Runs `job` unless it is done; `progress` lets the RL2 run print its rounds.
+    pub fn run_job(&self, job: &PlannedJob, progress: bool) -> Result<JobRun, RefineError> {
+        match &job.task {
+            Task::Train { row, round, seed } => self.train(job, row, *round, *seed),
+            _ if job.is_done() => Ok(JobRun::AlreadyDone),
+            Task::Rl2Run => self.rl2_run(progress),
+            Task::Misocp => self.misocp(job),
+            Task::Report => {
+                let outcome = super::collect::report(self)?;
+                Ok(JobRun::Ran(format!(
+                    "report: {} designs × {} seeds into {}",
+                    outcome.designs.len(),
+                    outcome.seeds.len(),
+                    self.plan.settings.out_dir.display()
+                )))
+            }
+        }
+    }
+
+    fn rl2_run(&self, progress: bool) -> Result<JobRun, RefineError> {
+        let s = &self.plan.settings;
+        let Some(run) = &s.rl2_run else {
+            return Err(RefineError::Campaign(format!(
+                "{}: job `rl2-run` but no field `settings.rl2_run`",
+                self.plan.path().display()
+            )));
+        };
+        let chat = run.llm.chat();
+        let mut designer = run.designer.parse::<DesignerChoice>()?.open(&chat)?;
+        let cfg = RunConfig {
+            case_dir: s.case_dir.clone(),
+            out_dir: s.run_dir.clone(),
+            rounds: run.rounds,
+            episodes: s.episodes,
+            seed: run.run_seed,
+            request: refine::DEFAULT_REQUEST.to_string(),
+            violation_threshold: 10,
+            max_design_attempts: 3,
+            prompts_dir: None,
+            preset: s.preset.clone(),
+            // A killed job continues a round's training from its checkpoint.
+            checkpoint_every: 50,
+            command: run.argv.clone(),
+            progress,
+            // An interrupted run resumes at its first unfinished round.
+            resume: RunDir::new(&s.run_dir).run_json().is_file(),
+            stop_after_round: None,
+            stop_training_after: None,
+            validate: false,
+        };
+        let outcome = refine::run(&cfg, designer.as_mut())?;
+        Ok(JobRun::Ran(format!(
+            "RL2 run: {} rounds in {}",
+            outcome.rounds.len(),
+            outcome.dir.display()
+        )))
+    }
+
+    /// The round a training needs, with a hint when the RL2 run has not made it yet.
+    pub fn round(&self, job_id: &str, round: usize) -> Result<RoundRecord, RefineError> {
+        let run = RunDir::new(&self.plan.settings.run_dir);
+        let file = run.round_record(round);
+        if !file.is_file() {
+            return Err(RefineError::Campaign(format!(
+                "job `{job_id}` trains the design of round {round}, but {} does not exist: \
+                 the RL2 run (job `rl2-run`) has not finished that round",
+                file.display()
+            )));
+        }
+        read_json(&file)
+    }
+
+    fn train(
+        &self,
+        job: &PlannedJob,
+        row: &str,
+        round: usize,
+        seed: u64,
+    ) -> Result<JobRun, RefineError> {
+        let s = &self.plan.settings;
+        let record = self.round(&job.id, round)?;
+        let mut preset = s.preset.clone();
+        if row == SAC_LAG_ROW {
+            preset.sac.lagrangian = s.sac_lag.clone();
+        }
+        let row = Row {
+            name: row,
+            round: &record,
+            preset,
+        };
+        let limits = self.scenario.limits();
+        let (run, fresh) = jobs::run_one(
+            &self.scenario,
+            &limits,
+            seed,
+            &row,
+            s.episodes,
+            &job.out_dir,
+        )?;
+        Ok(match fresh {
+            Freshness::AlreadyDone => JobRun::AlreadyDone,
+            Freshness::Trained => JobRun::Ran(format!(
+                "{} seed {seed} done: cost {:.3} k, VVR {:.2e}, violations {}+{}",
+                row.name,
+                run.test.cost_k,
+                run.test.vvr_mean,
+                run.test.voltage_violations,
+                run.test.branch_violations
+            )),
+        })
+    }
+
+    /// The MISOCP of the test day, solved and checked with the AC power flow; its
+    /// summary (or why there is none) is the job's result, so a solver that found no
+    /// optimum is an outcome the report prints, not a failed job.
+    fn misocp(&self, job: &PlannedJob) -> Result<JobRun, RefineError> {
+        let Some(m) = &self.plan.settings.misocp else {
+            return Err(RefineError::Campaign(format!(
+                "{}: job `misocp` but no field `settings.misocp`",
+                self.plan.path().display()
+            )));
+        };
+        let day = self.scenario.test_day();
+        let mut opts = baseline::RunOptions::default();
+        opts.solver.time_limit_s = m.time_limit_s;
+        let summary = match baseline::run_day(self.scenario.clone(), day, &job.out_dir, &opts) {
+            Ok(outcome) if outcome.is_optimal() => outcome.summary_json(),
+            Ok(outcome) => {
+                let mut v = outcome.summary_json();
+                let status = v["status"].as_str().unwrap_or("unknown").to_string();
+                v["error"] = serde_json::json!(format!(
+                    "the solver ended with status {status}, not an optimum"
+                ));
+                v
+            }
+            Err(e) => serde_json::json!({ "status": "not solved", "error": e.to_string() }),
+        };
+        write_json(&job.result, &summary)?;
+        Ok(JobRun::Ran(format!(
+            "MISOCP: {}",
+            summary["status"].as_str().unwrap_or("unknown")
+        )))
+    }
+}

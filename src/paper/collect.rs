@@ -1,0 +1,309 @@
+//! The report job: every training's `seed_run.json` and the MISOCP's `summary.json`,
+//! read back from disk whichever executor made them, into Table III (Markdown, CSV),
+//! the figures and `results.json` (written last: the job's done marker). Reading the
+//! results from their files, also after a local run, is what makes a local and a
+//! Slurm campaign print the same bytes.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use crate::env::policy::{run_day, IdlePolicy, Policy, RulePolicy};
+use crate::env::{DayMetrics, Scenario};
+use crate::refine::persist::{read_json, write_atomic, write_json};
+use crate::refine::{RefineError, RoundRecord};
+use crate::report::{self, TableRow};
+
+use super::campaign::Campaign;
+use super::jobs::{DesignRuns, SeedRun};
+use super::plan::{CampaignSettings, Task, SAC_LAG_ROW};
+use super::{feeder_label, read_rounds, ReproduceOutcome};
+
+/// Writes the tables, figures and results.json of a campaign whose jobs are done.
+pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
+    let plan = &campaign.plan;
+    let cfg = &plan.settings;
+    let scenario = &campaign.scenario;
+    let rounds = read_rounds(&cfg.run_dir)?;
+    let mut designs: Vec<DesignRuns> = Vec::new();
+    let mut missing: Vec<PathBuf> = Vec::new();
+    for job in &plan.jobs {
+        let Task::Train { row, round, .. } = &job.task else {
+            continue;
+        };
+        if !designs.iter().any(|d| &d.name == row) {
+            let record = rounds.get(round - 1).ok_or_else(|| {
+                RefineError::Campaign(format!(
+                    "job `{}` trains round {round}, but {} holds {} finished rounds",
+                    job.id,
+                    cfg.run_dir.display(),
+                    rounds.len()
+                ))
+            })?;
+            designs.push(DesignRuns {
+                name: row.clone(),
+                round: record.round,
+                design: record.design.clone(),
+                lagrangian: (row == SAC_LAG_ROW).then(|| cfg.sac_lag.clone()).flatten(),
+                seeds: Vec::new(),
+            });
+        }
+        match read_json::<SeedRun>(&job.result) {
+            Ok(run) => {
+                let d = designs.iter_mut().find(|d| &d.name == row);
+                d.expect("pushed above").seeds.push(run);
+            }
+            Err(_) => missing.push(job.result.clone()),
+        }
+    }
+    let misocp_job = plan.jobs.iter().find(|j| j.task == Task::Misocp);
+    let misocp: Option<serde_json::Value> = match misocp_job {
+        Some(job) => match read_json(&job.result) {
+            Ok(v) => Some(v),
+            Err(_) => {
+                missing.push(job.result.clone());
+                None
+            }
+        },
+        None => None,
+    };
+    if !missing.is_empty() {
+        let files: Vec<String> = missing.iter().map(|p| p.display().to_string()).collect();
+        return Err(RefineError::Campaign(format!(
+            "the report needs every job's result, and these are missing or unreadable: {}; \
+             `rl2 reproduce --status {}` shows which jobs are left",
+            files.join(", "),
+            cfg.out_dir.display()
+        )));
+    }
+
+    let day = scenario.test_day();
+    let idle = run_day_metrics(scenario, &mut IdlePolicy, day)?;
+    let rule = run_day_metrics(scenario, &mut RulePolicy::default(), day)?;
+    let limits = scenario.limits();
+    let sys = feeder_label(scenario);
+    let mut rows: Vec<TableRow> = designs.iter().map(|d| d.table_row(&sys)).collect();
+    rows.extend(designs.iter().filter_map(|d| d.shield_row(&sys)));
+    if let Some(m) = &misocp {
+        rows.push(misocp_table_row(&sys, m));
+    }
+    rows.push(fixed_row(&sys, "idle policy", &idle));
+    rows.push(fixed_row(&sys, "rule policy", &rule));
+    let title = format!(
+        "Table III — test results on {} ({}), typical day {}, training preset `{}`",
+        sys, scenario.name, day, cfg.preset.name
+    );
+    write_atomic(
+        &cfg.out_dir.join("table3.md"),
+        report::markdown(&title, &rows, &plan.command).as_bytes(),
+    )?;
+    write_atomic(
+        &cfg.out_dir.join("table3.csv"),
+        report::csv(&rows, &plan.command).as_bytes(),
+    )?;
+    let mut references = vec![(format!("rule policy {:.2} k", rule.cost_k), rule.cost_k)];
+    if let Some(c) = misocp.as_ref().and_then(misocp_cost_k) {
+        references.insert(0, (format!("MISOCP {c:.2} k"), c));
+    }
+    write_figures(cfg, &sys, &designs, &rounds, &limits, &references)?;
+
+    let outcome = ReproduceOutcome {
+        rl2_version: crate::VERSION.to_string(),
+        scenario: scenario.name.clone(),
+        command: plan.command.clone(),
+        preset: cfg.preset.clone(),
+        run_dir: cfg.run_dir.display().to_string(),
+        seeds: (1..=cfg.seeds).collect(),
+        episodes: cfg.episodes,
+        designs,
+        misocp,
+        idle,
+        rule,
+    };
+    let results = plan
+        .jobs
+        .iter()
+        .find(|j| j.task == Task::Report)
+        .map_or_else(
+            || cfg.out_dir.join(super::plan::RESULTS_FILE),
+            |j| j.result.clone(),
+        );
+    write_json(&results, &outcome)?;
+    Ok(outcome)
+}
+
+fn run_day_metrics(
+    scenario: &Arc<Scenario>,
+    policy: &mut dyn Policy,
+    day: crate::env::Day,
+) -> Result<DayMetrics, RefineError> {
+    let zero = Arc::new(crate::env::FnPenalty(|_v: f64| 0.0, |_s: f64| 0.0));
+    let mut env = crate::env::AdnEnv::new(scenario.clone(), zero)?;
+    let (m, _) = run_day(&mut env, policy, day)?;
+    Ok(m)
+}
+
+fn fixed_row(sys: &str, name: &str, m: &DayMetrics) -> TableRow {
+    TableRow {
+        system: sys.into(),
+        design: name.into(),
+        cost_k: vec![m.cost_k],
+        vvr: vec![m.vvr_mean],
+        bvr: vec![m.bvr_mean],
+        voltage_violations: vec![f64::from(m.voltage_violations)],
+        branch_violations: vec![f64::from(m.branch_violations)],
+        note: "no learning".into(),
+    }
+}
+
+/// The AC cost of an optimal MISOCP result, if it is one.
+fn misocp_cost_k(m: &serde_json::Value) -> Option<f64> {
+    let optimal = m.get("optimal").and_then(serde_json::Value::as_bool) == Some(true);
+    m.get("ac_cost_k")
+        .and_then(serde_json::Value::as_f64)
+        .filter(|_| optimal)
+}
+
+fn misocp_table_row(sys: &str, m: &serde_json::Value) -> TableRow {
+    let num = |k: &str| m.get(k).and_then(serde_json::Value::as_f64);
+    match misocp_cost_k(m) {
+        Some(ac) => TableRow {
+            system: sys.into(),
+            design: "MISOCP".into(),
+            cost_k: vec![ac],
+            vvr: num("vvr_mean").into_iter().collect(),
+            bvr: num("bvr_mean").into_iter().collect(),
+            voltage_violations: num("voltage_violations").into_iter().collect(),
+            branch_violations: num("branch_violations").into_iter().collect(),
+            note: format!(
+                "AC re-check of the optimum; solver objective {:.3} k, largest cone gap {:.1e}",
+                num("objective_k").unwrap_or(f64::NAN),
+                num("max_cone_gap").unwrap_or(f64::NAN)
+            ),
+        },
+        None => TableRow {
+            system: sys.into(),
+            design: "MISOCP".into(),
+            note: format!(
+                "not solved: {}",
+                m.get("error").and_then(|e| e.as_str()).unwrap_or("unknown")
+            ),
+            ..Default::default()
+        },
+    }
+}
+
+fn write_figures(
+    cfg: &CampaignSettings,
+    sys: &str,
+    designs: &[DesignRuns],
+    rounds: &[RoundRecord],
+    limits: &crate::penalty::Limits,
+    references: &[(String, f64)],
+) -> Result<(), RefineError> {
+    let smooth = (cfg.episodes / 25).max(1);
+    let series = |f: fn(&SeedRun) -> &Vec<f64>| -> Vec<(String, Vec<Vec<f64>>)> {
+        designs
+            .iter()
+            .map(|d| {
+                (
+                    d.name.clone(),
+                    d.seeds.iter().map(|s| f(s).clone()).collect(),
+                )
+            })
+            .collect()
+    };
+    let cost = report::training_chart(
+        &format!("Training on {sys}: operating cost per episode"),
+        "episode",
+        "operating cost per day (k)",
+        &series(|s| &s.episode_cost_k),
+        smooth,
+    );
+    let vvr = report::training_chart(
+        &format!("Training on {sys}: voltage violation rate per episode"),
+        "episode",
+        "VVR (step mean)",
+        &series(|s| &s.episode_vvr),
+        smooth,
+    );
+    let evaluation: Vec<report::SeedEvaluations> = designs
+        .iter()
+        .map(|d| {
+            let seeds = d.seeds.iter().map(|s| s.evaluation_test_cost_k.clone());
+            (d.name.clone(), seeds.collect())
+        })
+        .collect();
+    let test_cost = report::evaluation_chart(
+        &format!(
+            "Training on {sys}: test-day cost of the deterministic policy ({})",
+            cfg.preset.name
+        ),
+        "test-day operating cost (k)",
+        &evaluation,
+        references,
+    );
+    write_atomic(
+        &cfg.out_dir.join("training.svg"),
+        report::render(&[test_cost, cost, vvr]).as_bytes(),
+    )?;
+
+    let vcost = report::training_chart(
+        &format!("Validation days on {sys}: operating cost"),
+        "validation day (1 = 2016-01-10, then every 12th day)",
+        "operating cost per day (k)",
+        &series(|s| &s.validation_cost_k),
+        1,
+    );
+    let vvvr = report::training_chart(
+        &format!("Validation days on {sys}: voltage violation rate"),
+        "validation day (1 = 2016-01-10, then every 12th day)",
+        "VVR (step mean)",
+        &series(|s| &s.validation_vvr),
+        1,
+    );
+    let vfig = report::render(&[vcost, vvvr]);
+    write_atomic(&cfg.out_dir.join("validation.svg"), vfig.as_bytes())?;
+    let pen = crate::refine::penalty_figure(rounds, limits)?;
+    write_atomic(&cfg.out_dir.join("penalties.svg"), pen.as_bytes())?;
+    lagrangian_figure(cfg, sys, designs, smooth)
+}
+
+/// `lagrangian.svg`: SAC-Lag's λ per episode, and its episode VVR beside the designs'.
+fn lagrangian_figure(
+    cfg: &CampaignSettings,
+    sys: &str,
+    designs: &[DesignRuns],
+    smooth: usize,
+) -> Result<(), RefineError> {
+    let Some(lag) = designs.iter().find(|d| d.lagrangian.is_some()) else {
+        return Ok(());
+    };
+    let budget = lag.lagrangian.as_ref().map_or(f64::NAN, |l| l.cost_limit);
+    let lambda = report::training_chart(
+        &format!("SAC-Lag on {sys}: Lagrange multiplier λ per episode (budget {budget} per step)"),
+        "episode",
+        "λ (per unit of VVR + BVR)",
+        &[(
+            lag.name.clone(),
+            lag.seeds.iter().map(|s| s.episode_lambda.clone()).collect(),
+        )],
+        smooth,
+    );
+    let vvr_series: Vec<(String, Vec<Vec<f64>>)> = designs
+        .iter()
+        .filter(|d| d.name == "Fin." || d.lagrangian.is_some())
+        .map(|d| {
+            let seeds = d.seeds.iter().map(|s| s.episode_vvr.clone());
+            (d.name.clone(), seeds.collect())
+        })
+        .collect();
+    let vvr = report::training_chart(
+        &format!("SAC-Lag on {sys}: voltage violation rate per episode"),
+        "episode",
+        "VVR (step mean)",
+        &vvr_series,
+        smooth,
+    );
+    let fig = report::render(&[lambda, vvr]);
+    write_atomic(&cfg.out_dir.join("lagrangian.svg"), fig.as_bytes())
+}

@@ -1,0 +1,408 @@
+//! The campaign as data: `DIR/plan.json` lists every job of a reproduction (the RL2
+//! run, one training per picked design and seed, the MISOCP, the report) with its
+//! command line, its output directory, the file that marks it done and the jobs it
+//! waits for. Every executor (local threads, Slurm) runs this same plan, and every job
+//! runs from the plan alone, so a node needs nothing but the binary and the plan.
+//!
+//! ```text
+//! stage rl2-run   rl2-run                                   (absent with --from)
+//! stage train     train/<row>-seed<N> ← rl2-run; misocp     (misocp absent with --no-misocp)
+//! stage report    report ← every train job and misocp
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::llm::{ChatSettings, OutputFormat};
+use crate::refine::persist::{read_json, write_json, RunDir};
+use crate::refine::RefineError;
+use crate::sac::{LagrangianConfig, Preset};
+
+use super::jobs::SEED_RUN_FILE;
+
+/// The plan's file name in the campaign directory.
+pub const PLAN_FILE: &str = "plan.json";
+/// The MISOCP job's result: the summary the report reads.
+pub const MISOCP_SUMMARY: &str = "summary.json";
+/// The report job's result (written after the tables and figures).
+pub const RESULTS_FILE: &str = "results.json";
+
+pub const STAGE_RL2_RUN: &str = "rl2-run";
+pub const STAGE_TRAIN: &str = "train";
+pub const STAGE_REPORT: &str = "report";
+/// The row name of the SAC-Lagrangian trainings.
+pub const SAC_LAG_ROW: &str = "SAC-Lag";
+
+/// A whole campaign.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    /// The rl2 that wrote the plan; another version refuses it (its jobs' results could
+    /// differ from the ones already on disk).
+    pub rl2_version: String,
+    /// The reproduce command as the user typed it, without the flags that only choose
+    /// how it runs (executor, threads, progress): the tables print it, so a local and a
+    /// Slurm run of the same campaign write the same bytes.
+    pub command: String,
+    pub settings: CampaignSettings,
+    pub jobs: Vec<PlannedJob>,
+}
+
+/// What every job of the campaign is run with (paths absolute).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CampaignSettings {
+    pub case_dir: PathBuf,
+    pub out_dir: PathBuf,
+    /// The RL2 run whose rounds give the designs (`out_dir/rl2-run` when the campaign
+    /// makes it, the `--from` directory otherwise).
+    pub run_dir: PathBuf,
+    pub seeds: u64,
+    pub episodes: usize,
+    /// The training preset itself, not a file name: a node may not have the file.
+    pub preset: Preset,
+    /// The SAC-Lag row's constraint (`None`: no such row).
+    pub sac_lag: Option<LagrangianConfig>,
+    /// `None`: no MISOCP job (`--no-misocp`).
+    pub misocp: Option<MisocpSettings>,
+    /// `None`: the run exists already (`--from`).
+    pub rl2_run: Option<Rl2RunSettings>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MisocpSettings {
+    pub time_limit_s: f64,
+}
+
+/// The RL2 run the campaign makes.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rl2RunSettings {
+    pub rounds: usize,
+    /// `offline`, `openai` or `replay:FILE`, resolved when the plan was written so that
+    /// a node with another environment makes the same choice.
+    pub designer: String,
+    pub run_seed: u64,
+    /// The model endpoint's settings; never the API key, which each job reads from its
+    /// environment.
+    pub llm: LlmSettings,
+    /// The command line recorded in the run's run.json.
+    pub argv: Vec<String>,
+}
+
+/// The non-secret chat settings (`rl2 run --llm-*`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LlmSettings {
+    pub base_url: Option<String>,
+    pub model: Option<String>,
+    pub temperature: Option<f64>,
+    pub top_p: Option<f64>,
+    pub max_tokens: Option<u32>,
+    pub timeout_s: Option<f64>,
+    pub response_format: Option<OutputFormat>,
+}
+
+impl LlmSettings {
+    pub fn chat(&self) -> ChatSettings {
+        ChatSettings {
+            base_url: self.base_url.clone(),
+            model: self.model.clone(),
+            temperature: self.temperature,
+            top_p: self.top_p,
+            max_tokens: self.max_tokens,
+            timeout_s: self.timeout_s,
+            response_format: self.response_format,
+        }
+    }
+}
+
+/// One job of the plan.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannedJob {
+    /// `rl2-run`, `train/<row>-seed<N>`, `misocp`, `report`.
+    pub id: String,
+    pub stage: String,
+    /// What runs it, alone: `<rl2> reproduce --plan <plan.json> --job <id>`.
+    pub command: Vec<String>,
+    pub out_dir: PathBuf,
+    /// The job is done when this file exists (its last write).
+    pub result: PathBuf,
+    pub depends_on: Vec<String>,
+    pub task: Task,
+}
+
+/// What a job does.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Task {
+    Rl2Run,
+    /// One seed of one row (`Init.`, `Mid.`, `Fin.`, `SAC-Lag`) on its round's design.
+    Train {
+        row: String,
+        round: usize,
+        seed: u64,
+    },
+    Misocp,
+    Report,
+}
+
+impl PlannedJob {
+    pub fn is_done(&self) -> bool {
+        self.result.is_file()
+    }
+}
+
+/// The rows of Table III for a run of `n` rounds: `(row, round)`, rounds from 1; the
+/// first, the middle and the last round (fewer rows when the run has fewer than three).
+pub fn picked_rounds(n: usize) -> Vec<(&'static str, usize)> {
+    match n {
+        0 => Vec::new(),
+        1 => vec![("Fin.", 1)],
+        2 => vec![("Init.", 1), ("Fin.", 2)],
+        n => vec![("Init.", 1), ("Mid.", (n - 1) / 2 + 1), ("Fin.", n)],
+    }
+}
+
+/// The directory name of a row's trainings: `init`, `mid`, `fin`, `sac-lag`.
+pub fn row_tag(row: &str) -> String {
+    row.trim_end_matches('.').to_lowercase()
+}
+
+impl Plan {
+    /// The plan of `settings`; `rounds` is the number of rounds of the RL2 run (planned,
+    /// or found in the `--from` run), `binary` the rl2 every job's command runs.
+    pub fn new(command: String, settings: CampaignSettings, rounds: usize, binary: &Path) -> Plan {
+        let plan_path = settings.out_dir.join(PLAN_FILE);
+        let job = |id: String, stage: &str, out_dir: PathBuf, result: PathBuf, deps, task| {
+            let command = vec![
+                binary.display().to_string(),
+                "reproduce".into(),
+                "--plan".into(),
+                plan_path.display().to_string(),
+                "--job".into(),
+                id.clone(),
+            ];
+            PlannedJob {
+                id,
+                stage: stage.into(),
+                command,
+                out_dir,
+                result,
+                depends_on: deps,
+                task,
+            }
+        };
+        let out = &settings.out_dir;
+        let mut jobs = Vec::new();
+        let mut after_run = Vec::new();
+        if settings.rl2_run.is_some() {
+            let run = RunDir::new(&settings.run_dir);
+            jobs.push(job(
+                "rl2-run".into(),
+                STAGE_RL2_RUN,
+                settings.run_dir.clone(),
+                run.round_record(rounds),
+                Vec::new(),
+                Task::Rl2Run,
+            ));
+            after_run.push("rl2-run".to_string());
+        }
+        let mut rows = picked_rounds(rounds);
+        if settings.sac_lag.is_some() && rounds > 0 {
+            rows.push((SAC_LAG_ROW, rounds));
+        }
+        let mut report_deps = Vec::new();
+        for (row, round) in rows {
+            for seed in 1..=settings.seeds {
+                let name = format!("{}-seed{seed}", row_tag(row));
+                let dir = out.join("train").join(&name);
+                let id = format!("train/{name}");
+                report_deps.push(id.clone());
+                let task = Task::Train {
+                    row: row.into(),
+                    round,
+                    seed,
+                };
+                let result = dir.join(SEED_RUN_FILE);
+                jobs.push(job(id, STAGE_TRAIN, dir, result, after_run.clone(), task));
+            }
+        }
+        if settings.misocp.is_some() {
+            let dir = out.join("misocp");
+            let result = dir.join(MISOCP_SUMMARY);
+            jobs.push(job(
+                "misocp".into(),
+                STAGE_TRAIN,
+                dir,
+                result,
+                Vec::new(),
+                Task::Misocp,
+            ));
+            report_deps.push("misocp".into());
+        }
+        jobs.push(job(
+            "report".into(),
+            STAGE_REPORT,
+            out.clone(),
+            out.join(RESULTS_FILE),
+            report_deps,
+            Task::Report,
+        ));
+        Plan {
+            rl2_version: crate::VERSION.to_string(),
+            command,
+            settings,
+            jobs,
+        }
+    }
+
+    pub fn path(&self) -> PathBuf {
+        self.settings.out_dir.join(PLAN_FILE)
+    }
+
+    /// Writes `out_dir/plan.json` atomically.
+    pub fn write(&self) -> Result<PathBuf, RefineError> {
+        let path = self.path();
+        write_json(&path, self)?;
+        Ok(path)
+    }
+
+    /// Reads a plan, refusing one of another rl2 version. `path` is the plan file or the
+    /// campaign directory that holds it.
+    pub fn read(path: &Path) -> Result<Plan, RefineError> {
+        let file = if path.is_dir() {
+            path.join(PLAN_FILE)
+        } else {
+            path.to_path_buf()
+        };
+        if !file.is_file() {
+            return Err(RefineError::Campaign(format!(
+                "{} is not a campaign plan (no such file); write one with `rl2 reproduce \
+                 --plan-only --out DIR` (or run `rl2 reproduce`, which writes it)",
+                file.display()
+            )));
+        }
+        let plan: Plan = read_json(&file)?;
+        if plan.rl2_version != crate::VERSION {
+            return Err(RefineError::Campaign(format!(
+                "{}: field `rl2_version`: the plan was written by rl2 {}, this is rl2 {}; run \
+                 its jobs with the rl2 that wrote it, or write the plan again with this one \
+                 (the same `rl2 reproduce` command with --plan-only)",
+                file.display(),
+                plan.rl2_version,
+                crate::VERSION
+            )));
+        }
+        Ok(plan)
+    }
+
+    /// The stages in the order they run.
+    pub fn stages(&self) -> Vec<&str> {
+        let mut stages: Vec<&str> = Vec::new();
+        for j in &self.jobs {
+            if !stages.contains(&j.stage.as_str()) {
+                stages.push(&j.stage);
+            }
+        }
+        stages
+    }
+
+    pub fn stage_jobs<'a>(&'a self, stage: &'a str) -> impl Iterator<Item = &'a PlannedJob> {
+        self.jobs.iter().filter(move |j| j.stage == stage)
+    }
+
+    /// The job named `id`, or an error listing the ids the plan has.
+    pub fn job(&self, id: &str) -> Result<&PlannedJob, RefineError> {
+        self.jobs.iter().find(|j| j.id == id).ok_or_else(|| {
+            let ids: Vec<&str> = self.jobs.iter().map(|j| j.id.as_str()).collect();
+            RefineError::Campaign(format!(
+                "{}: no job `{id}`; its jobs are: {}",
+                self.path().display(),
+                ids.join(", ")
+            ))
+        })
+    }
+}
+
+/// The command as it goes into the plan and the tables: `argv` without the flags that
+/// only choose how the campaign runs, so that every executor prints the same command.
+pub fn campaign_command(argv: &[String]) -> String {
+    const WITH_VALUE: [&str; 6] = [
+        "--executor",
+        "--slurm-partition",
+        "--slurm-max-parallel",
+        "--slurm-time",
+        "--threads",
+        "--plan",
+    ];
+    const ALONE: [&str; 3] = ["--plan-only", "--dry-run", "--quiet"];
+    let mut kept = vec!["rl2".to_string()];
+    let mut args = argv.iter().skip(1);
+    while let Some(a) = args.next() {
+        let flag = a.split('=').next().unwrap_or(a);
+        if ALONE.contains(&a.as_str()) {
+            continue;
+        }
+        if WITH_VALUE.contains(&flag) {
+            if !a.contains('=') {
+                args.next();
+            }
+            continue;
+        }
+        kept.push(if a.contains(' ') {
+            format!("{a:?}")
+        } else {
+            a.clone()
+        });
+    }
+    kept.join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_follow_the_number_of_rounds() {
+        assert_eq!(picked_rounds(1), vec![("Fin.", 1)]);
+        assert_eq!(picked_rounds(2), vec![("Init.", 1), ("Fin.", 2)]);
+        assert_eq!(
+            picked_rounds(5),
+            vec![("Init.", 1), ("Mid.", 3), ("Fin.", 5)]
+        );
+        assert_eq!(
+            picked_rounds(4),
+            vec![("Init.", 1), ("Mid.", 2), ("Fin.", 4)]
+        );
+        assert_eq!(row_tag("SAC-Lag"), "sac-lag");
+        assert_eq!(row_tag("Fin."), "fin");
+    }
+
+    #[test]
+    fn the_command_leaves_out_how_it_runs() {
+        let argv: Vec<String> = [
+            "/x/rl2",
+            "reproduce",
+            "--seeds",
+            "2",
+            "--executor",
+            "slurm",
+            "--slurm-max-parallel=1",
+            "--dry-run",
+            "--threads",
+            "2",
+            "--out",
+            "a b",
+        ]
+        .map(String::from)
+        .to_vec();
+        assert_eq!(
+            campaign_command(&argv),
+            r#"rl2 reproduce --seeds 2 --out "a b""#
+        );
+    }
+}
