@@ -23,6 +23,13 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
     let plan = &campaign.plan;
     let cfg = &plan.settings;
     let scenario = &campaign.scenario;
+    let missing: Vec<PathBuf> = plan
+        .jobs
+        .iter()
+        .filter(|j| j.task != Task::Report && !j.is_done())
+        .map(|j| j.result.clone())
+        .collect();
+    missing_results(&missing, cfg)?;
     let rounds = read_rounds(&cfg.run_dir)?;
     let mut designs: Vec<DesignRuns> = Vec::new();
     let mut missing: Vec<PathBuf> = Vec::new();
@@ -66,15 +73,7 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
         },
         None => None,
     };
-    if !missing.is_empty() {
-        let files: Vec<String> = missing.iter().map(|p| p.display().to_string()).collect();
-        return Err(RefineError::Campaign(format!(
-            "the report needs every job's result, and these are missing or unreadable: {}; \
-             `rl2 reproduce --status {}` shows which jobs are left",
-            files.join(", "),
-            cfg.out_dir.display()
-        )));
-    }
+    missing_results(&missing, cfg)?;
 
     let day = scenario.test_day();
     let idle = run_day_metrics(scenario, &mut IdlePolicy, day)?;
@@ -129,6 +128,20 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
         );
     write_json(&results, &outcome)?;
     Ok(outcome)
+}
+
+/// An error naming every result the report lacks, if any.
+fn missing_results(missing: &[PathBuf], cfg: &CampaignSettings) -> Result<(), RefineError> {
+    if missing.is_empty() {
+        return Ok(());
+    }
+    let files: Vec<String> = missing.iter().map(|p| p.display().to_string()).collect();
+    Err(RefineError::Campaign(format!(
+        "the report needs every job's result, and these are missing or unreadable: {}; \
+         `rl2 reproduce --status {}` shows which jobs are left",
+        files.join(", "),
+        cfg.out_dir.display()
+    )))
 }
 
 fn run_day_metrics(

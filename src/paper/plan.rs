@@ -264,10 +264,18 @@ impl Plan {
         self.settings.out_dir.join(PLAN_FILE)
     }
 
-    /// Writes `out_dir/plan.json` atomically.
+    /// Writes `out_dir/plan.json` atomically; the same plan found there is left as it
+    /// is, so running a finished campaign again changes no file.
     pub fn write(&self) -> Result<PathBuf, RefineError> {
         let path = self.path();
-        write_json(&path, self)?;
+        let same = std::fs::read_to_string(&path)
+            .ok()
+            .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
+            .zip(serde_json::to_value(self).ok())
+            .is_some_and(|(old, new)| old == new);
+        if !same {
+            write_json(&path, self)?;
+        }
         Ok(path)
     }
 

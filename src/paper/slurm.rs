@@ -102,14 +102,29 @@ fn quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))
 }
 
+/// Slurm's `--array` list of `indices` (ascending): runs as ranges, `0-5` or `1,3-4`.
+fn array_spec(indices: &[usize]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < indices.len() {
+        let mut j = i;
+        while j + 1 < indices.len() && indices[j + 1] == indices[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j > i {
+            format!("{}-{}", indices[i], indices[j])
+        } else {
+            indices[i].to_string()
+        });
+        i = j + 1;
+    }
+    parts.join(",")
+}
+
 /// The batch script of `stage`: an array over `indices` (positions in the stage).
 pub fn script(plan: &Plan, stage: &str, indices: &[usize], opts: &SlurmOptions) -> String {
     let jobs: Vec<&PlannedJob> = plan.stage_jobs(stage).collect();
-    let array = indices
-        .iter()
-        .map(usize::to_string)
-        .collect::<Vec<_>>()
-        .join(",");
+    let array = array_spec(indices);
     let mut s = String::from("#!/bin/bash\n");
     let _ = writeln!(s, "#SBATCH --job-name=rl2-{stage}");
     match opts.max_parallel {
@@ -219,8 +234,10 @@ fn scancel(task: &str) -> Result<(), RefineError> {
 }
 
 /// Submits every job of `plan` that is not done (and, with earlier submissions, not
-/// queued): `resubmit` first cancels the tasks Slurm will never start (they wait on a
-/// job that failed); `dry_run` writes the scripts and lists the commands only.
+/// queued). A plain submission refuses a campaign that still has tasks in the queue;
+/// `resubmit` cancels the tasks Slurm will never start (they wait on a job that failed)
+/// and sends their jobs again with the missing ones. `dry_run`
+/// writes the scripts and lists the commands (sbatch, scancel) only.
 pub fn submit(
     plan: &Plan,
     opts: &SlurmOptions,
@@ -233,15 +250,17 @@ pub fn submit(
     let out_dir = &plan.settings.out_dir;
     let mut record = Submitted::read_if_any(out_dir)?.unwrap_or_default();
     let mut report = SubmitReport::default();
-    let mut queue: Vec<QueueEntry> = if record.submissions.is_empty() || dry_run {
+    let mut queue: Vec<QueueEntry> = if record.submissions.is_empty() {
         Vec::new()
     } else {
         status::read_queue()?
     };
-    let ours = |q: &QueueEntry, rec: &Submitted| {
-        rec.submissions.iter().any(|s| s.slurm_job == q.array_job)
-    };
-    queue.retain(|q| ours(q, &record));
+    queue.retain(|q| {
+        record
+            .submissions
+            .iter()
+            .any(|s| s.slurm_job == q.array_job)
+    });
     if !resubmit && !queue.is_empty() {
         let tasks: Vec<String> = queue.iter().map(QueueEntry::task_id).collect();
         return Err(RefineError::Campaign(format!(
@@ -252,33 +271,51 @@ pub fn submit(
             out_dir.display()
         )));
     }
-    for q in queue.iter().filter(|q| q.reason == NEVER_SATISFIED) {
-        scancel(&q.task_id())?;
-        report.cancelled.push(q.task_id());
-    }
-    queue.retain(|q| q.reason != NEVER_SATISFIED);
     record.options = opts.clone();
     std::fs::create_dir_all(log_dir(out_dir)).map_err(|source| RefineError::Io {
         path: log_dir(out_dir),
         source,
     })?;
+    let cancel = |task: String, report: &mut SubmitReport| -> Result<(), RefineError> {
+        if dry_run {
+            report.commands.push(format!("scancel {task}"));
+        } else {
+            scancel(&task)?;
+        }
+        report.cancelled.push(task);
+        Ok(())
+    };
 
     // The Slurm name of whatever still makes each job: a queued task or a new array.
+    // A task Slurm will never start (it waits on one that failed) is cancelled and its
+    // job sent again.
     let mut live: BTreeMap<String, String> = BTreeMap::new();
     for job in &plan.jobs {
-        if let Some(e) = status::queued(plan, &record, &queue, job) {
-            live.insert(job.id.clone(), e.task_id());
+        match status::queued(plan, &record, &queue, job) {
+            Some(e) if e.reason == NEVER_SATISFIED => cancel(e.task_id(), &mut report)?,
+            Some(e) => {
+                live.insert(job.id.clone(), e.task_id());
+            }
+            None => {}
         }
     }
+    // Jobs sent in this submission: a queued task that waits on one of them waits on
+    // its failed predecessor, so it is never satisfied either and is sent again too.
+    let mut sending: Vec<&str> = Vec::new();
     for stage in plan.stages() {
         let mut indices = Vec::new();
         let mut waits: Vec<String> = Vec::new();
         for (i, job) in plan.stage_jobs(stage).enumerate() {
+            let doomed = job.depends_on.iter().any(|d| sending.contains(&d.as_str()));
             if job.is_done() {
                 report.skipped_done += 1;
-            } else if live.contains_key(&job.id) {
+            } else if live.contains_key(&job.id) && !doomed {
                 report.skipped_queued += 1;
             } else {
+                if let Some(task) = live.remove(&job.id) {
+                    cancel(task, &mut report)?;
+                }
+                sending.push(&job.id);
                 indices.push(i);
                 for dep in &job.depends_on {
                     if let Some(slurm) = live.get(dep).filter(|s| !waits.contains(s)) {
@@ -328,4 +365,21 @@ pub fn submit(
         report.submitted.push(sub);
     }
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn array_lists_are_ranges() {
+        assert_eq!(array_spec(&[0, 1, 2, 3, 4, 5]), "0-5");
+        assert_eq!(array_spec(&[1, 3, 4, 7]), "1,3-4,7");
+        assert_eq!(array_spec(&[0]), "0");
+    }
+
+    #[test]
+    fn quoted_for_bash() {
+        assert_eq!(quote("it's"), r"'it'\''s'");
+    }
 }

@@ -213,6 +213,9 @@ pub fn status_report(plan: &Plan) -> Result<String, RefineError> {
             JobState::Pending { task, reason } if reason == NEVER_SATISFIED => {
                 format!(" (slurm {task}: {reason}, a job it waits for failed; --resubmit)")
             }
+            JobState::Pending { task, reason } if reason.is_empty() || reason == "None" => {
+                format!(" (slurm {task})")
+            }
             JobState::Pending { task, reason } => format!(" (slurm {task}: {reason})"),
             JobState::Failed { log: Some(log) } => format!(" (log {})", log.display()),
             _ => String::new(),
