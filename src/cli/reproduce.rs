@@ -279,8 +279,10 @@ fn resubmit(args: &Args, dir: &Path) -> Result<(), CliError> {
 
 fn print_submission(plan: &Plan, report: &SubmitReport, dry_run: bool) {
     let out = &plan.settings.out_dir;
-    for task in &report.cancelled {
-        println!("cancelled {task} (it waited on a job that failed)");
+    if !dry_run {
+        for task in &report.cancelled {
+            println!("cancelled {task} (it waited on a job that failed)");
+        }
     }
     if report.submitted.is_empty() {
         println!(
