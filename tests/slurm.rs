@@ -171,6 +171,14 @@ fn a_slurm_campaign_writes_the_local_table_and_resubmits_a_cancelled_task() {
         "scancel {task}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // While its tasks are queued, the campaign is theirs: the same command again (with
+    // either executor) is refused rather than rewriting their plan or racing them.
+    let again = rl2(&w, &mini.args(&slurm_flags));
+    let text = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        !again.status.success() && text.contains("in the queue"),
+        "{text}"
+    );
     let dir = w.join("campaign");
     let others = [
         "init-seed1",

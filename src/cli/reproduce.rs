@@ -138,6 +138,8 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         ))
     })?;
     let plan = cfg.plan(&binary)?;
+    // Queued Slurm tasks read this plan and write these job directories.
+    slurm::refuse_if_queued(&plan.settings.out_dir)?;
     let plan_file = plan.write()?;
     if args.plan_only {
         println!("wrote {}:", plan_file.display());

@@ -233,6 +233,41 @@ fn scancel(task: &str) -> Result<(), RefineError> {
     Ok(())
 }
 
+/// The queued Slurm tasks of the campaign in `out_dir` (none when it was never
+/// submitted, or where there is no Slurm to ask).
+pub fn queued_tasks(out_dir: &Path) -> Result<Vec<String>, RefineError> {
+    let Some(record) = Submitted::read_if_any(out_dir)? else {
+        return Ok(Vec::new());
+    };
+    let queue = status::read_queue().unwrap_or_default();
+    Ok(queue
+        .iter()
+        .filter(|q| {
+            record
+                .submissions
+                .iter()
+                .any(|s| s.slurm_job == q.array_job)
+        })
+        .map(QueueEntry::task_id)
+        .collect())
+}
+
+/// An error when the campaign in `out_dir` has tasks in the Slurm queue: its plan and
+/// job directories are theirs until they end (or are cancelled).
+pub fn refuse_if_queued(out_dir: &Path) -> Result<(), RefineError> {
+    let tasks = queued_tasks(out_dir)?;
+    if tasks.is_empty() {
+        return Ok(());
+    }
+    Err(RefineError::Campaign(format!(
+        "{} has Slurm tasks of this campaign in the queue ({}); see `rl2 reproduce --status \
+         {}`, use --resubmit to send only what is missing, or scancel them first",
+        out_dir.display(),
+        tasks.join(", "),
+        out_dir.display()
+    )))
+}
+
 /// Submits every job of `plan` that is not done (and, with earlier submissions, not
 /// queued). A plain submission refuses a campaign that still has tasks in the queue;
 /// `resubmit` cancels the tasks Slurm will never start (they wait on a job that failed)
@@ -262,14 +297,7 @@ pub fn submit(
             .any(|s| s.slurm_job == q.array_job)
     });
     if !resubmit && !queue.is_empty() {
-        let tasks: Vec<String> = queue.iter().map(QueueEntry::task_id).collect();
-        return Err(RefineError::Campaign(format!(
-            "{} has Slurm tasks of this campaign in the queue ({}); see `rl2 reproduce --status \
-             {}`, and use --resubmit to send only what is missing",
-            out_dir.display(),
-            tasks.join(", "),
-            out_dir.display()
-        )));
+        refuse_if_queued(out_dir)?;
     }
     record.options = opts.clone();
     std::fs::create_dir_all(log_dir(out_dir)).map_err(|source| RefineError::Io {
