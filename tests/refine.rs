@@ -4,7 +4,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use rl2::llm::OfflineDesigner;
+use rl2::llm::{DesignRequest, Designer, LlmError, OfflineDesigner};
 use rl2::refine::{self, RefineError, RunConfig};
 use rl2::sac::{Preset, SacConfig};
 
@@ -199,4 +199,54 @@ fn a_round_killed_mid_training_continues_from_its_checkpoint() {
     assert_eq!(a["design"], b["design"]);
     assert_eq!(a["test"], b["test"]);
     assert_eq!(a["converged_reward"], b["converged_reward"]);
+}
+
+/// A designer that answers the same design every round.
+struct SameEveryRound;
+
+impl Designer for SameEveryRound {
+    fn label(&self) -> String {
+        "the same design every round".into()
+    }
+    fn answer(&mut self, _req: &DesignRequest) -> Result<String, LlmError> {
+        Ok(r#"{"voltage_penalty": {"formula": "100 * (max(v_min - v, 0) + max(v - v_max, 0))", "rationale": "L1"},
+ "branch_penalty": {"formula": "10 * max(s - s_max, 0)", "rationale": "L1"}}"#
+            .into())
+    }
+}
+
+/// A design seen before (same seed and episodes) reuses that round's training and
+/// tests: training is deterministic, so it would only train the same agent again.
+#[test]
+fn a_repeated_design_reuses_the_earlier_rounds_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut cfg = config(&out, 3);
+    cfg.validate = true;
+    let outcome = refine::run(&cfg, &mut SameEveryRound).unwrap();
+    assert_eq!(outcome.rounds.len(), 3);
+    let (r1, r2, r3) = (&outcome.rounds[0], &outcome.rounds[1], &outcome.rounds[2]);
+    assert_eq!(r1.same_training_as_round, None);
+    assert_eq!(r2.same_training_as_round, Some(1));
+    assert_eq!(r3.same_training_as_round, Some(1));
+    assert_eq!((r2.round, r3.round), (2, 3));
+    assert_eq!(r2.test, r1.test);
+    assert_eq!(r3.validation, r1.validation);
+    assert!(out.join("round-01/train/checkpoint.rl2").is_file());
+    assert!(
+        !out.join("round-02/train").exists(),
+        "round 2 trained again"
+    );
+    let t1: serde_json::Value =
+        serde_json::from_slice(&read(&out.join("round-01/test.json"))).unwrap();
+    let t3: serde_json::Value =
+        serde_json::from_slice(&read(&out.join("round-03/test.json"))).unwrap();
+    assert_eq!(t3["round"], 3);
+    assert_eq!(t3["typical_day"], t1["typical_day"]);
+    assert_eq!(t3["validation_days"], t1["validation_days"]);
+    // The reuse is what an honest retraining would give: a run of one round with the
+    // same design and seed tests the same.
+    let straight = dir.path().join("straight");
+    let again = refine::run(&config(&straight, 1), &mut SameEveryRound).unwrap();
+    assert_eq!(again.rounds[0].test, r1.test);
 }

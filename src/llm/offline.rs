@@ -10,8 +10,11 @@
 //!    the run;
 //! 4. **Parameter adjustment**: after "bad", tighten the violated penalty (weight × 1.5…3
 //!    by how far the violations exceed the threshold, and a margin inside the limit);
-//!    after "good", relax a penalty with no violations by 15 % toward lower cost, and hold
-//!    the parameters once relaxing stops lowering the cost.
+//!    after "good", relax a penalty with no violations by 15 % toward lower cost; once
+//!    relaxing stops lowering the cost, go back to the parameters of the cheapest good
+//!    round so far and hold them (holding the last, dearer ones would end the run on a
+//!    design it has already seen do worse: ieee33, rl2 preset, rounds 1–3 cost 19.23,
+//!    18.98 and 20.01 k, and rounds 4–5 used to repeat round 3).
 //!
 //! Here x = depth / r is the violation depth scaled by a reference depth (r = 0.02 pu for
 //! voltages, 0.1·S_max for branch power) so that every shape equals w at x = 1 ± a factor
@@ -125,7 +128,18 @@ struct Plan {
     pattern_fixed: bool,
     /// Cost of the last good round, to see whether relaxing still pays.
     last_good_cost_k: Option<f64>,
+    /// The cheapest good round so far: its cost and the parameters that made it.
+    best_good: Option<(f64, Parameters)>,
     reason: String,
+}
+
+/// The numbers a design is made of, once its shape is fixed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Parameters {
+    w_voltage: f64,
+    w_branch: f64,
+    margin_v_pu: f64,
+    margin_s_frac: f64,
 }
 
 impl Plan {
@@ -140,6 +154,7 @@ impl Plan {
             margin_s_frac: 0.0,
             pattern_fixed: false,
             last_good_cost_k: None,
+            best_good: None,
             reason: "first round: a simple linear penalty on each constraint".into(),
         }
     }
@@ -147,6 +162,10 @@ impl Plan {
     /// The next plan after one round's feedback.
     fn after(mut self, fb: &RoundFeedback) -> Self {
         let t = &fb.test;
+        // `self` still holds the parameters that made round `fb.round`.
+        if fb.label == Label::Good && self.best_good.is_none_or(|(c, _)| t.cost_k < c) {
+            self.best_good = Some((t.cost_k, self.parameters()));
+        }
         match (self.pattern_fixed, fb.label) {
             (false, Label::Bad) => {
                 self.stage = Stage::Exploration;
@@ -189,17 +208,35 @@ impl Plan {
                         "round {} was good: relaxing the penalties with no violations, same shape",
                         fb.round
                     );
-                } else {
-                    self.last_good_cost_k = Some(t.cost_k);
+                } else if let Some((best_cost, best)) = self.best_good {
+                    self.set_parameters(best);
+                    self.last_good_cost_k = Some(best_cost);
                     self.reason = format!(
-                        "round {} was good but relaxing did not lower the cost: holding the \
-                         parameters",
-                        fb.round
+                        "round {} was good but relaxing did not lower the cost ({:.3} k): \
+                         back to the parameters of the cheapest good round ({best_cost:.3} k), \
+                         held from now on",
+                        fb.round, t.cost_k
                     );
                 }
             }
         }
         self
+    }
+
+    fn parameters(&self) -> Parameters {
+        Parameters {
+            w_voltage: self.w_voltage,
+            w_branch: self.w_branch,
+            margin_v_pu: self.margin_v_pu,
+            margin_s_frac: self.margin_s_frac,
+        }
+    }
+
+    fn set_parameters(&mut self, p: Parameters) {
+        self.w_voltage = p.w_voltage;
+        self.w_branch = p.w_branch;
+        self.margin_v_pu = p.margin_v_pu;
+        self.margin_s_frac = p.margin_s_frac;
     }
 
     fn tighten(&mut self, fb: &RoundFeedback) {

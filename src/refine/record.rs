@@ -88,6 +88,10 @@ pub struct RoundRecord {
     pub train_seconds: f64,
     pub test: DayMetrics,
     pub validation: ValidationSummary,
+    /// The earlier round whose training and tests this round reused: the same design,
+    /// seed and episodes train the same agent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub same_training_as_round: Option<usize>,
 }
 
 impl RoundRecord {

@@ -143,12 +143,9 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
             .iter()
             .filter(|m| m.role == Role::Assistant)
             .count();
-        // A round killed mid-training continues from its checkpoint, but only with the
-        // design it was training: a designer that answers differently this time (a
-        // sampling model) starts the round's training afresh.
-        let checkpoint = dir.train_dir(k).join(sac::CHECKPOINT_FILE);
-        let resume_training =
-            checkpoint.is_file() && recorded_design(&dir, k).as_ref() == Some(&design);
+        // Read before design.json is written again below: a round killed mid-training
+        // continues only with the design it was training.
+        let same_as_interrupted = recorded_design(&dir, k).as_ref() == Some(&design);
         write_json(
             &dir.design(k),
             &serde_json::json!({
@@ -160,104 +157,58 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
                 "design": design,
             }),
         )?;
-
-        let penalty: Arc<dyn SafetyPenalty> = Arc::new(CompiledDesign::compile(&design, &limits)?);
-        say(
-            cfg,
-            &format!(
-                "round {k}/{}: training SAC for {} episodes (seed {})",
-                cfg.rounds, cfg.episodes, cfg.seed
-            ),
-        );
-        let started = Instant::now();
-        let train_cfg = TrainConfig {
-            episodes: cfg.episodes,
-            seed: cfg.seed,
-            checkpoint_every: cfg.checkpoint_every,
-            out_dir: Some(dir.train_dir(k)),
-            progress: cfg.progress,
-            stop_after: cfg
-                .stop_training_after
-                .and_then(|(round, episodes)| (round == k).then_some(episodes)),
-            ..TrainConfig::default()
-        };
-        let mut env = AdnEnv::with_observation(scenario.clone(), penalty, cfg.preset.observation)?;
-        let outcome = if resume_training {
-            say(
+        // The same design, seed and budget as an earlier round train the same agent
+        // (training is deterministic): its results are that round's, without the
+        // minutes of training again. A designer that holds its best design (the offline
+        // one does) would otherwise spend every remaining round on a known answer.
+        let same = rounds
+            .iter()
+            .find(|r| r.design == design && r.seed == cfg.seed && r.episodes == cfg.episodes);
+        let rec = match same {
+            Some(earlier) => {
+                say(
+                    cfg,
+                    &format!(
+                        "round {k}/{}: the design of round {} again, with the same seed and \
+                         episodes: its training and tests are reused",
+                        cfg.rounds, earlier.round
+                    ),
+                );
+                let mut test: TestRecord = read_json(&dir.test(earlier.round))?;
+                test.round = k;
+                write_json(&dir.test(k), &test)?;
+                RoundRecord {
+                    round: k,
+                    design_attempts: attempt,
+                    same_training_as_round: Some(earlier.round),
+                    ..earlier.clone()
+                }
+            }
+            None => train_round(
                 cfg,
-                &format!(
-                    "round {k}: continuing its training from {}",
-                    checkpoint.display()
-                ),
-            );
-            sac::adn::resume(&mut env, &cfg.preset, &checkpoint, &train_cfg)?
-        } else {
-            sac::adn::train(&mut env, &cfg.preset, &train_cfg)?
-        };
-        if let Some(episodes) = train_cfg.stop_after.filter(|&e| e < cfg.episodes) {
-            return Err(RefineError::Stopped {
-                after_round: k - 1,
-                in_round: Some((k, episodes)),
-            });
-        }
-        // The training's own clock, summed over the sessions of a resumed round.
-        let train_seconds = outcome
-            .log
-            .last()
-            .map_or_else(|| started.elapsed().as_secs_f64(), |e| e.wall_s);
-
-        let test = sac::adn::test_day(&outcome.agent, &mut env, scenario.test_day());
-        let validation_days: Vec<DayMetrics> = if cfg.validate {
-            scenario
-                .validation_days()
-                .iter()
-                .map(|d| sac::adn::test_day(&outcome.agent, &mut env, *d))
-                .collect()
-        } else {
-            Vec::new()
-        };
-        let violations = test.voltage_violations + test.branch_violations;
-        let label = Label::from_violations(violations, cfg.violation_threshold);
-        let rec = RoundRecord {
-            rl2_version: crate::VERSION.to_string(),
-            scenario: scenario.name.clone(),
-            seed: cfg.seed,
-            round: k,
-            designer: designer.label(),
-            design_attempts: attempt,
-            design: design.clone(),
-            label: label_text(label).to_string(),
-            violation_threshold: cfg.violation_threshold,
-            episodes: cfg.episodes,
-            converged_reward: outcome.converged_reward,
-            train_seconds,
-            validation: ValidationSummary::from_days(&validation_days, cfg.violation_threshold),
-            test: test.clone(),
+                &scenario,
+                &dir,
+                RoundToTrain {
+                    k,
+                    design: &design,
+                    designer: designer.label(),
+                    attempt,
+                    same_as_interrupted,
+                },
+            )?,
         };
         say(
             cfg,
             &format!(
                 "round {k}/{}: cost {:.3} k, VVR {:.2e}, violations {} (V) + {} (branch) → {}",
                 cfg.rounds,
-                test.cost_k,
-                test.vvr_mean,
-                test.voltage_violations,
-                test.branch_violations,
+                rec.test.cost_k,
+                rec.test.vvr_mean,
+                rec.test.voltage_violations,
+                rec.test.branch_violations,
                 rec.label
             ),
         );
-        write_json(
-            &dir.test(k),
-            &TestRecord {
-                rl2_version: crate::VERSION.to_string(),
-                scenario: scenario.name.clone(),
-                seed: cfg.seed,
-                round: k,
-                design: design.clone(),
-                typical_day: test,
-                validation_days,
-            },
-        )?;
 
         let feedback = feedback_of(&rec);
         let reinforcement = prompts.reinforcement(&feedback);
@@ -282,6 +233,127 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
         best_round: best_round(&rounds).map(|r| r.round),
         rounds,
     })
+}
+
+/// A round whose design is settled, to be trained.
+struct RoundToTrain<'a> {
+    k: usize,
+    design: &'a crate::penalty::PenaltyDesign,
+    designer: String,
+    /// Answers the design took.
+    attempt: usize,
+    /// design.json held this very design before the round started (a killed run's).
+    same_as_interrupted: bool,
+}
+
+/// Trains the round's agent on its design (continuing an interrupted training of the
+/// same design from its checkpoint) and tests it; writes `test.json`.
+fn train_round(
+    cfg: &RunConfig,
+    scenario: &Arc<Scenario>,
+    dir: &RunDir,
+    round: RoundToTrain<'_>,
+) -> Result<RoundRecord, RefineError> {
+    let RoundToTrain {
+        k,
+        design,
+        designer,
+        attempt,
+        same_as_interrupted,
+    } = round;
+    let limits = scenario.limits();
+    // A round killed mid-training continues from its checkpoint, but only with the
+    // design it was training: a designer that answers differently this time (a
+    // sampling model) starts the round's training afresh.
+    let checkpoint = dir.train_dir(k).join(sac::CHECKPOINT_FILE);
+    let resume_training = checkpoint.is_file() && same_as_interrupted;
+    let penalty: Arc<dyn SafetyPenalty> = Arc::new(CompiledDesign::compile(design, &limits)?);
+    say(
+        cfg,
+        &format!(
+            "round {k}/{}: training SAC for {} episodes (seed {})",
+            cfg.rounds, cfg.episodes, cfg.seed
+        ),
+    );
+    let started = Instant::now();
+    let train_cfg = TrainConfig {
+        episodes: cfg.episodes,
+        seed: cfg.seed,
+        checkpoint_every: cfg.checkpoint_every,
+        out_dir: Some(dir.train_dir(k)),
+        progress: cfg.progress,
+        stop_after: cfg
+            .stop_training_after
+            .and_then(|(round, episodes)| (round == k).then_some(episodes)),
+        ..TrainConfig::default()
+    };
+    let mut env = AdnEnv::with_observation(scenario.clone(), penalty, cfg.preset.observation)?;
+    let outcome = if resume_training {
+        say(
+            cfg,
+            &format!(
+                "round {k}: continuing its training from {}",
+                checkpoint.display()
+            ),
+        );
+        sac::adn::resume(&mut env, &cfg.preset, &checkpoint, &train_cfg)?
+    } else {
+        sac::adn::train(&mut env, &cfg.preset, &train_cfg)?
+    };
+    if let Some(episodes) = train_cfg.stop_after.filter(|&e| e < cfg.episodes) {
+        return Err(RefineError::Stopped {
+            after_round: k - 1,
+            in_round: Some((k, episodes)),
+        });
+    }
+    // The training's own clock, summed over the sessions of a resumed round.
+    let train_seconds = outcome
+        .log
+        .last()
+        .map_or_else(|| started.elapsed().as_secs_f64(), |e| e.wall_s);
+
+    let test = sac::adn::test_day(&outcome.agent, &mut env, scenario.test_day());
+    let validation_days: Vec<DayMetrics> = if cfg.validate {
+        scenario
+            .validation_days()
+            .iter()
+            .map(|d| sac::adn::test_day(&outcome.agent, &mut env, *d))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let violations = test.voltage_violations + test.branch_violations;
+    let label = Label::from_violations(violations, cfg.violation_threshold);
+    let rec = RoundRecord {
+        rl2_version: crate::VERSION.to_string(),
+        scenario: scenario.name.clone(),
+        seed: cfg.seed,
+        round: k,
+        designer,
+        design_attempts: attempt,
+        design: design.clone(),
+        label: label_text(label).to_string(),
+        violation_threshold: cfg.violation_threshold,
+        episodes: cfg.episodes,
+        converged_reward: outcome.converged_reward,
+        train_seconds,
+        validation: ValidationSummary::from_days(&validation_days, cfg.violation_threshold),
+        test: test.clone(),
+        same_training_as_round: None,
+    };
+    write_json(
+        &dir.test(k),
+        &TestRecord {
+            rl2_version: crate::VERSION.to_string(),
+            scenario: scenario.name.clone(),
+            seed: cfg.seed,
+            round: k,
+            design: design.clone(),
+            typical_day: test,
+            validation_days,
+        },
+    )?;
+    Ok(rec)
 }
 
 fn label_text(l: Label) -> &'static str {

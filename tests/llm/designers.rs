@@ -245,6 +245,56 @@ fn the_offline_designer_tightens_after_bad_and_keeps_the_pattern_after_good() {
     assert!(branch_at(&d3, 6.0) > branch_at(&d2, 6.0));
 }
 
+/// When relaxing stops paying, the designer goes back to the cheapest good round's
+/// design and holds it (the ieee33 run of 2026-12-15: 19.23, 18.98, 20.01 k).
+#[test]
+fn the_offline_designer_returns_to_its_cheapest_good_design_and_holds_it() {
+    let (_, d0) = offline(&[]);
+    let h1 = [fb(1, Label::Good, 0, 0, 19.23, d0.clone())];
+    let (_, d1) = offline(&h1);
+    let h2 = [h1[0].clone(), fb(2, Label::Good, 0, 0, 18.98, d1.clone())];
+    let (_, d2) = offline(&h2);
+    assert!(
+        voltage_at(&d2, 0.94) < voltage_at(&d1, 0.94),
+        "relaxed again after a cheaper good round"
+    );
+    let h3 = [
+        h2[0].clone(),
+        h2[1].clone(),
+        fb(3, Label::Good, 0, 0, 20.01, d2.clone()),
+    ];
+    let (t3, d3) = offline(&h3);
+    assert_eq!(
+        d3.voltage_penalty.formula, d1.voltage_penalty.formula,
+        "{t3}"
+    );
+    assert_eq!(d3.branch_penalty.formula, d1.branch_penalty.formula);
+    assert!(
+        d3.voltage_penalty.rationale.contains("cheapest good round"),
+        "{}",
+        d3.voltage_penalty.rationale
+    );
+    // The same design again gives the same cost: it is held.
+    let h4 = [
+        h3[0].clone(),
+        h3[1].clone(),
+        h3[2].clone(),
+        fb(4, Label::Good, 0, 0, 18.98, d3.clone()),
+    ];
+    let (_, d4) = offline(&h4);
+    assert_eq!(d4.voltage_penalty.formula, d1.voltage_penalty.formula);
+    // A bad round after that tightens from the held design, as before.
+    let h5 = [
+        h4[0].clone(),
+        h4[1].clone(),
+        h4[2].clone(),
+        h4[3].clone(),
+        fb(5, Label::Bad, 30, 0, 18.5, d4.clone()),
+    ];
+    let (_, d5) = offline(&h5);
+    assert!(voltage_at(&d5, 0.94) > voltage_at(&d4, 0.94));
+}
+
 #[test]
 fn every_offline_design_verifies_and_is_deterministic() {
     // All label sequences of four rounds, with both kinds of violation.
