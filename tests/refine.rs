@@ -201,17 +201,19 @@ fn a_round_killed_mid_training_continues_from_its_checkpoint() {
     assert_eq!(a["converged_reward"], b["converged_reward"]);
 }
 
-/// A designer that answers the same design every round.
+/// A designer that answers the same formulas every round, in other words each time.
 struct SameEveryRound;
 
 impl Designer for SameEveryRound {
     fn label(&self) -> String {
         "the same design every round".into()
     }
-    fn answer(&mut self, _req: &DesignRequest) -> Result<String, LlmError> {
-        Ok(r#"{"voltage_penalty": {"formula": "100 * (max(v_min - v, 0) + max(v - v_max, 0))", "rationale": "L1"},
- "branch_penalty": {"formula": "10 * max(s - s_max, 0)", "rationale": "L1"}}"#
-            .into())
+    fn answer(&mut self, req: &DesignRequest) -> Result<String, LlmError> {
+        let round = req.history.len() + 1;
+        Ok(format!(
+            r#"{{"voltage_penalty": {{"formula": "100 * (max(v_min - v, 0) + max(v - v_max, 0))", "rationale": "L1, round {round}"}},
+ "branch_penalty": {{"formula": "10 * max(s - s_max, 0)", "rationale": "L1, said again in round {round}"}}}}"#
+        ))
     }
 }
 

@@ -64,6 +64,12 @@ fn say(cfg: &RunConfig, msg: &str) {
     }
 }
 
+/// Both penalties have the same formulas (the rationales may differ: they are words).
+fn same_formulas(a: &crate::penalty::PenaltyDesign, b: &crate::penalty::PenaltyDesign) -> bool {
+    a.voltage_penalty.formula == b.voltage_penalty.formula
+        && a.branch_penalty.formula == b.branch_penalty.formula
+}
+
 /// The design of round `k` as `design.json` recorded it, if it did.
 fn recorded_design(dir: &RunDir, k: usize) -> Option<crate::penalty::PenaltyDesign> {
     let v: serde_json::Value = read_json(&dir.design(k)).ok()?;
@@ -145,7 +151,8 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
             .count();
         // Read before design.json is written again below: a round killed mid-training
         // continues only with the design it was training.
-        let same_as_interrupted = recorded_design(&dir, k).as_ref() == Some(&design);
+        let same_as_interrupted =
+            recorded_design(&dir, k).is_some_and(|d| same_formulas(&d, &design));
         write_json(
             &dir.design(k),
             &serde_json::json!({
@@ -161,9 +168,9 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
         // (training is deterministic): its results are that round's, without the
         // minutes of training again. A designer that holds its best design (the offline
         // one does) would otherwise spend every remaining round on a known answer.
-        let same = rounds
-            .iter()
-            .find(|r| r.design == design && r.seed == cfg.seed && r.episodes == cfg.episodes);
+        let same = rounds.iter().find(|r| {
+            same_formulas(&r.design, &design) && r.seed == cfg.seed && r.episodes == cfg.episodes
+        });
         let rec = match same {
             Some(earlier) => {
                 say(
