@@ -233,6 +233,8 @@ fn a_repeated_design_reuses_the_earlier_rounds_training() {
     assert_eq!(r3.same_training_as_round, Some(1));
     assert_eq!((r2.round, r3.round), (2, 3));
     assert_eq!(r2.test, r1.test);
+    assert_eq!(r2.train_seconds, 0.0);
+    assert!(r3.design.voltage_penalty.rationale.ends_with("round 3"));
     assert_eq!(r3.validation, r1.validation);
     assert!(out.join("round-01/train/checkpoint.rl2").is_file());
     assert!(

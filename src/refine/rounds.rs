@@ -183,10 +183,15 @@ pub fn run(cfg: &RunConfig, designer: &mut dyn Designer) -> Result<RunOutcome, R
                 );
                 let mut test: TestRecord = read_json(&dir.test(earlier.round))?;
                 test.round = k;
+                test.design = design.clone();
                 write_json(&dir.test(k), &test)?;
+                // This round's own words with the earlier round's figures; it trained for
+                // no time.
                 RoundRecord {
                     round: k,
                     design_attempts: attempt,
+                    design: design.clone(),
+                    train_seconds: 0.0,
                     same_training_as_round: Some(earlier.round),
                     ..earlier.clone()
                 }
