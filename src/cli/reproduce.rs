@@ -4,11 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use super::CliError;
-use crate::llm::{DesignerChoice, ENV_BASE_URL, ENV_MODEL};
+use crate::llm::{ChatSettings, DesignerChoice, ENV_BASE_URL, ENV_MODEL};
 use crate::paper::slurm::{self, SlurmOptions, SubmitReport};
-use crate::paper::{
-    self, plan, Campaign, JobRun, LlmSettings, Plan, ReproduceConfig, Rl2RunSettings,
-};
+use crate::paper::{self, plan, Campaign, JobRun, Plan, ReproduceConfig, Rl2RunSettings};
 
 /// Regenerates Table III (cost and VVR, mean and std over seeds, for the initial,
 /// intermediate and final designs of an RL2 run, the MISOCP optimum and two policies
@@ -236,14 +234,10 @@ fn rl2_run_settings(args: &Args, argv: &[String]) -> Result<Rl2RunSettings, CliE
         rounds: args.rounds,
         designer: choice.to_string(),
         run_seed: args.run_seed,
-        llm: LlmSettings {
+        llm: ChatSettings {
             base_url: chat.base_url.clone().or_else(|| env(ENV_BASE_URL)),
             model: chat.model.clone().or_else(|| env(ENV_MODEL)),
-            temperature: chat.temperature,
-            top_p: chat.top_p,
-            max_tokens: chat.max_tokens,
-            timeout_s: chat.timeout_s,
-            response_format: chat.response_format,
+            ..chat.clone()
         },
         argv: argv.to_vec(),
     })

@@ -49,8 +49,10 @@ impl fmt::Debug for ApiKey {
     }
 }
 
-/// Chat settings given on the command line; `None` falls back to the environment.
-#[derive(Clone, Debug, Default, PartialEq)]
+/// Chat settings given on the command line; `None` falls back to the environment. No
+/// key among them: a campaign plan records them as they are.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ChatSettings {
     pub base_url: Option<String>,
     pub model: Option<String>,

@@ -67,7 +67,7 @@ impl Campaign {
                 self.plan.path().display()
             )));
         };
-        let chat = run.llm.chat();
+        let chat = run.llm.clone();
         let mut designer = run.designer.parse::<DesignerChoice>()?.open(&chat)?;
         let cfg = RunConfig {
             case_dir: s.case_dir.clone(),

@@ -31,7 +31,7 @@ use crate::refine::{RefineError, RoundRecord};
 
 pub use campaign::{Campaign, JobRun};
 pub use jobs::{DesignRuns, Row, SeedRun, ShieldedRun, SHIELDED_DESIGN};
-pub use plan::{CampaignSettings, LlmSettings, MisocpSettings, Plan, PlannedJob, Rl2RunSettings};
+pub use plan::{CampaignSettings, MisocpSettings, Plan, PlannedJob, Rl2RunSettings};
 
 /// What `rl2 reproduce` needs.
 #[derive(Clone, Debug)]

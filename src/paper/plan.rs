@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::llm::{ChatSettings, OutputFormat};
+use crate::llm::ChatSettings;
 use crate::refine::persist::{read_json, write_json, RunDir};
 use crate::refine::RefineError;
 use crate::sac::{LagrangianConfig, Preset};
@@ -87,36 +87,10 @@ pub struct Rl2RunSettings {
     pub run_seed: u64,
     /// The model endpoint's settings; never the API key, which each job reads from its
     /// environment.
-    pub llm: LlmSettings,
+    /// The non-secret chat settings (`rl2 run --llm-*`).
+    pub llm: ChatSettings,
     /// The command line recorded in the run's run.json.
     pub argv: Vec<String>,
-}
-
-/// The non-secret chat settings (`rl2 run --llm-*`).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LlmSettings {
-    pub base_url: Option<String>,
-    pub model: Option<String>,
-    pub temperature: Option<f64>,
-    pub top_p: Option<f64>,
-    pub max_tokens: Option<u32>,
-    pub timeout_s: Option<f64>,
-    pub response_format: Option<OutputFormat>,
-}
-
-impl LlmSettings {
-    pub fn chat(&self) -> ChatSettings {
-        ChatSettings {
-            base_url: self.base_url.clone(),
-            model: self.model.clone(),
-            temperature: self.temperature,
-            top_p: self.top_p,
-            max_tokens: self.max_tokens,
-            timeout_s: self.timeout_s,
-            response_format: self.response_format,
-        }
-    }
 }
 
 /// One job of the plan.
