@@ -278,3 +278,102 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         "{err}"
     );
 }
+
+/// A job whose seed, design, episodes and preset are those of a round of the RL2 run
+/// takes that round's training instead of training again (rounds 4-5 of a run already
+/// reuse round 3's the same way), and comes out exactly as a fresh training of it does.
+#[test]
+fn a_job_with_the_runs_seed_takes_its_rounds_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_dir = dir.path().join("run");
+    let preset = Preset {
+        sac: SacConfig {
+            warmup_steps: 96,
+            ..Preset::rl2().sac
+        },
+        ..Preset::rl2()
+    };
+    let run_cfg = RunConfig {
+        case_dir: case_dir(),
+        out_dir: run_dir.clone(),
+        rounds: 2,
+        episodes: 2,
+        seed: 1,
+        request: refine::DEFAULT_REQUEST.to_string(),
+        violation_threshold: 10,
+        max_design_attempts: 3,
+        prompts_dir: None,
+        preset: preset.clone(),
+        checkpoint_every: 0,
+        command: vec!["test".into()],
+        progress: false,
+        resume: false,
+        stop_after_round: None,
+        stop_training_after: None,
+        validate: false,
+    };
+    refine::run(&run_cfg, &mut OfflineDesigner::new()).unwrap();
+    let reproduce_into = |name: &str| {
+        let out = dir.path().join(name);
+        let cfg = ReproduceConfig {
+            case_dir: case_dir(),
+            run_dir: run_dir.clone(),
+            rl2_run: None,
+            out_dir: out.clone(),
+            seeds: 2,
+            episodes: 2,
+            threads: 2,
+            solve_misocp: false,
+            misocp_time_limit_s: 1.0,
+            command: "test".into(),
+            progress: false,
+            preset: preset.clone(),
+            sac_lag: None,
+        };
+        paper::reproduce(&cfg).unwrap();
+        out
+    };
+    let read = |path: PathBuf| -> serde_json::Value {
+        serde_json::from_str(&fs::read_to_string(&path).unwrap()).unwrap()
+    };
+    let seed_run = |out: &Path, job: &str| read(out.join("train").join(job).join("seed_run.json"));
+
+    let reused = reproduce_into("reused");
+    let rounds = [("init-seed1", 1), ("fin-seed1", 2)];
+    for (job, round) in rounds {
+        let run = seed_run(&reused, job);
+        assert_eq!(run["same_training_as_round"], round, "{job}");
+        let round_dir = run_dir.join(format!("round-0{round}"));
+        let record = read(round_dir.join("round.json"));
+        assert_eq!(run["test"], record["test"], "{job}");
+        assert_eq!(
+            fs::read(round_dir.join("train/train.jsonl")).unwrap(),
+            fs::read(reused.join("train").join(job).join("train.jsonl")).unwrap(),
+            "{job}"
+        );
+    }
+    for job in ["init-seed2", "fin-seed2"] {
+        assert!(seed_run(&reused, job)
+            .get("same_training_as_round")
+            .is_none());
+    }
+
+    // Without the rounds' checkpoints the jobs train afresh, to the same figures.
+    for round in [1, 2] {
+        fs::remove_file(run_dir.join(format!("round-0{round}/train/checkpoint.rl2"))).unwrap();
+    }
+    let fresh = reproduce_into("fresh");
+    for (job, _) in rounds {
+        let (a, b) = (seed_run(&reused, job), seed_run(&fresh, job));
+        assert!(b.get("same_training_as_round").is_none(), "{job}");
+        for field in [
+            "test",
+            "validation_cost_k",
+            "validation_vvr",
+            "episode_cost_k",
+        ] {
+            assert_eq!(a[field], b[field], "{job}: {field}");
+        }
+        assert_eq!(a["shielded"], b["shielded"], "{job}");
+    }
+}

@@ -10,9 +10,10 @@ use crate::baseline;
 use crate::env::Scenario;
 use crate::llm::DesignerChoice;
 use crate::refine::persist::{read_json, write_json, RunDir};
-use crate::refine::{self, RefineError, RoundRecord, RunConfig};
+use crate::refine::{self, RefineError, RoundRecord, RunConfig, RunRecord};
+use crate::sac;
 
-use super::jobs::{self, Freshness, Row};
+use super::jobs::{self, Freshness, Row, SameTraining};
 use super::plan::{Plan, PlannedJob, Task, SAC_LAG_ROW};
 
 /// A plan with its scenario loaded once, for every job run in this process.
@@ -131,6 +132,12 @@ impl Campaign {
             preset,
         };
         let limits = self.scenario.limits();
+        let run_dir = RunDir::new(&s.run_dir);
+        let same_round = self.same_training(&run_dir, &row, seed)?;
+        let train_dir = same_round.map(|k| run_dir.train_dir(k));
+        let same = same_round
+            .zip(train_dir.as_deref())
+            .map(|(round, train_dir)| SameTraining { round, train_dir });
         let (run, fresh) = jobs::run_one(
             &self.scenario,
             &limits,
@@ -138,6 +145,7 @@ impl Campaign {
             &row,
             s.episodes,
             &job.out_dir,
+            same,
         )?;
         Ok(match fresh {
             Freshness::AlreadyDone => JobRun::AlreadyDone,
@@ -150,6 +158,40 @@ impl Campaign {
                 run.test.branch_violations
             )),
         })
+    }
+
+    /// The RL2 run's round that already trained `row` with `seed`: the same scenario,
+    /// design, seed, episodes and preset (read from run.json), and its checkpoint still
+    /// on disk. Its training is the job's, bit for bit, so the job takes it.
+    fn same_training(
+        &self,
+        run_dir: &RunDir,
+        row: &Row<'_>,
+        seed: u64,
+    ) -> Result<Option<usize>, RefineError> {
+        let record = row.round;
+        if record.seed != seed
+            || record.episodes != self.plan.settings.episodes
+            || record.scenario != self.scenario.name
+        {
+            return Ok(None);
+        }
+        let Ok(run) = read_json::<RunRecord>(&run_dir.run_json()) else {
+            return Ok(None);
+        };
+        let preset = serde_json::to_value(&row.preset)
+            .map_err(|e| RefineError::Campaign(format!("the preset does not serialise: {e}")))?;
+        let same_case = std::fs::canonicalize(&run.case_dir).ok()
+            == std::fs::canonicalize(&self.plan.settings.case_dir).ok();
+        if run.preset != preset || !same_case {
+            return Ok(None);
+        }
+        let k = record.same_training_as_round.unwrap_or(record.round);
+        Ok(run_dir
+            .train_dir(k)
+            .join(sac::CHECKPOINT_FILE)
+            .is_file()
+            .then_some(k))
     }
 
     /// The MISOCP of the test day, solved and checked with the AC power flow; its

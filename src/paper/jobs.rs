@@ -46,6 +46,19 @@ pub struct SeedRun {
     /// SAC-Lag's multiplier λ at the end of every episode (empty for SAC).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub episode_lambda: Vec<f64>,
+    /// The RL2 run's round whose training this job took instead of training again: the
+    /// same design, seed, episodes and preset train the same agent (its `train_seconds`
+    /// are that training's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub same_training_as_round: Option<usize>,
+}
+
+/// A finished training of the RL2 run that a job may take as its own: the round and its
+/// training directory (`checkpoint.rl2`, `train.jsonl`).
+#[derive(Clone, Copy, Debug)]
+pub struct SameTraining<'a> {
+    pub round: usize,
+    pub train_dir: &'a Path,
 }
 
 /// A trained policy tested behind the AC power-flow safety shield.
@@ -187,6 +200,9 @@ pub enum Freshness {
 
 /// Trains `row` with `seed` for `episodes` in `dir`, or returns the result a finished
 /// run of this very job left there; an interrupted one resumes from its checkpoint.
+/// With `same_training` (the caller has checked that it trained this design with this
+/// seed, episodes and preset), its checkpoint and log are copied in and the job only
+/// tests the agent: the training would come out bit for bit the same.
 pub fn run_one(
     scenario: &Arc<Scenario>,
     limits: &Limits,
@@ -194,6 +210,7 @@ pub fn run_one(
     row: &Row<'_>,
     episodes: usize,
     dir: &Path,
+    same_training: Option<SameTraining<'_>>,
 ) -> Result<(SeedRun, Freshness), RefineError> {
     let started = Instant::now();
     let key = job_key(scenario, seed, row, episodes);
@@ -218,6 +235,21 @@ pub fn run_one(
     let preset = &row.preset;
     let mut env = AdnEnv::with_observation(scenario.clone(), penalty, preset.observation)?;
     let checkpoint = dir.join(sac::CHECKPOINT_FILE);
+    let mark = dir.join(SAME_TRAINING_MARK);
+    let same_training_as_round: Option<usize> = match same_training {
+        Some(same) if !checkpoint.is_file() => {
+            // The mark first: a job killed after the copy still knows where it came from.
+            write_json(&mark, &same.round)?;
+            copy_atomic(
+                &same.train_dir.join(sac::LOG_FILE),
+                &dir.join(sac::LOG_FILE),
+            )?;
+            copy_atomic(&same.train_dir.join(sac::CHECKPOINT_FILE), &checkpoint)?;
+            Some(same.round)
+        }
+        _ if mark.is_file() && checkpoint.is_file() => read_json(&mark)?,
+        _ => None,
+    };
     let outcome = if checkpoint.is_file() {
         sac::adn::resume(&mut env, preset, &checkpoint, &train_cfg)?
     } else {
@@ -264,9 +296,26 @@ pub fn run_one(
             None => Vec::new(),
         },
         shielded,
+        same_training_as_round,
     };
     write_json(&dir.join(SEED_RUN_FILE), &run)?;
     Ok((run, Freshness::Trained))
+}
+
+/// Marks a job directory whose checkpoint was copied from the RL2 run (so a resumed
+/// job still records where its training came from).
+const SAME_TRAINING_MARK: &str = "same_training_as_round.json";
+
+/// Copies `from` to `to` through a temporary file and a rename.
+fn copy_atomic(from: &Path, to: &Path) -> Result<(), RefineError> {
+    let bytes = std::fs::read(from).map_err(|source| RefineError::Io {
+        path: from.to_path_buf(),
+        source,
+    })?;
+    crate::atomic::write_file(to, &bytes).map_err(|source| RefineError::Io {
+        path: to.to_path_buf(),
+        source,
+    })
 }
 
 /// `agent` behind the shield on the test day and the validation days.
