@@ -23,6 +23,7 @@ mod error;
 mod figures;
 pub mod persist;
 mod record;
+mod round_training;
 mod rounds;
 mod summary;
 mod transcript;
