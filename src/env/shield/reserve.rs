@@ -20,29 +20,23 @@ use super::projection::HalfSpace;
 use super::{ControlKind, Shield, StepState};
 
 impl Shield {
-    /// Per horizon h = 1..=`reserve_steps` and bus: V'_i = constant_i + coefficient_i · z
-    /// over the controls (only the DGs' active powers have non-zero coefficients),
-    /// linearised at `x`. After h steps the loads may have risen by (1 + ρ)^h − 1 and
-    /// the DGs by h ramps: one step of reserve cannot see two steep rises in a row
-    /// (ieee69, 2016-01-22 07:30–08:00: +26 % then +29 %), which the DGs then meet
-    /// at full ramp a step too late.
-    fn reserve_model(&self, x: &[f64]) -> Vec<(f64, Vec<f64>)> {
-        (1..=self.config.reserve_steps.max(1))
-            .flat_map(|h| self.reserve_model_at(x, h))
-            .collect()
-    }
-
-    /// [`reserve_model`](Self::reserve_model) at horizon `h` steps.
-    fn reserve_model_at(&self, x: &[f64], h: usize) -> Vec<(f64, Vec<f64>)> {
-        let rho = (1.0 + self.config.reserve_load_rise_frac).powi(h as i32) - 1.0;
+    /// Visits, per horizon h = 1..=`reserve_steps` and bus i, the linearised V'_i =
+    /// constant + coefficient · z over the controls (only the DGs' active powers have
+    /// non-zero coefficients), at `x`: `visit(i, constant, coefficient)`. One buffer
+    /// serves every row; the shield checks every step. After h steps the loads may have
+    /// risen by (1 + ρ)^h − 1 and the DGs by h ramps: one step of reserve cannot see
+    /// two steep rises in a row (ieee69, 2016-01-22 07:30–08:00: +26 % then +29 %),
+    /// which the DGs then meet at full ramp a step too late.
+    fn for_each_reserve_row(&self, x: &[f64], mut visit: impl FnMut(usize, f64, &[f64])) {
         let dev = &self.scenario.devices;
-        let m = self.controls.len();
         let vm = self.pf.vm_pu();
-        (0..vm.len())
-            .map(|i| {
+        let mut coefficient = vec![0.0; self.controls.len()];
+        for h in 1..=self.config.reserve_steps.max(1) {
+            let rho = (1.0 + self.config.reserve_load_rise_frac).powi(h as i32) - 1.0;
+            for (i, &vm_i) in vm.iter().enumerate() {
                 let mut constant =
-                    vm[i] + rho * self.load_sensitivity.dvm_pu.get(i).copied().unwrap_or(0.0);
-                let mut coefficient = vec![0.0; m];
+                    vm_i + rho * self.load_sensitivity.dvm_pu.get(i).copied().unwrap_or(0.0);
+                coefficient.fill(0.0);
                 for (k, c) in self.controls.iter().enumerate() {
                     let s = self.dvm_per_action(k, i);
                     let xk = x[c.slot];
@@ -63,9 +57,9 @@ impl Shield {
                         }
                     }
                 }
-                (constant, coefficient)
-            })
-            .collect()
+                visit(i, constant, &coefficient);
+            }
+        }
     }
 
     /// (shortfall pu, bus index, V'_i) at the bus (and horizon) of the largest shortfall, for the
@@ -77,18 +71,17 @@ impl Shield {
     ) -> Option<(f64, usize, f64)> {
         self.refresh_sensitivities(state, x)?;
         let v_min = self.scenario.v_min_pu;
-        // The model's rows run bus by bus for every horizon in turn.
-        let n_buses = self.pf.vm_pu().len().max(1);
         let xc: Vec<f64> = self.controls.iter().map(|c| x[c.slot]).collect();
-        self.reserve_model(x)
-            .into_iter()
-            .enumerate()
-            .map(|(i, (constant, coefficient))| {
-                let v_next =
-                    constant + coefficient.iter().zip(&xc).map(|(a, b)| a * b).sum::<f64>();
-                (v_min - v_next, i % n_buses, v_next)
-            })
-            .max_by(|a, b| a.0.total_cmp(&b.0))
+        let mut worst: Option<(f64, usize, f64)> = None;
+        self.for_each_reserve_row(x, |bus, constant, coefficient| {
+            let v_next = constant + coefficient.iter().zip(&xc).map(|(a, b)| a * b).sum::<f64>();
+            // The last of equal shortfalls, as `Iterator::max_by` picks.
+            if worst.is_none_or(|(shortfall, _, _)| (v_min - v_next).total_cmp(&shortfall).is_ge())
+            {
+                worst = Some((v_min - v_next, bus, v_next));
+            }
+        });
+        worst
     }
 
     /// The reserve as rows −coefficient_i · z ≤ constant_i − (v_min + margin), for the
@@ -105,30 +98,30 @@ impl Shield {
         let floor = self.scenario.v_min_pu + self.config.margin_vm_pu;
         let xc: Vec<f64> = self.controls.iter().map(|c| x[c.slot]).collect();
         let mut rows = Vec::new();
-        for (constant, coefficient) in self.reserve_model(x) {
+        let mut best = vec![0.0; xc.len()];
+        self.for_each_reserve_row(x, |_, constant, coefficient| {
             let at =
                 |z: &[f64]| constant + coefficient.iter().zip(z).map(|(a, b)| a * b).sum::<f64>();
             if at(&xc) >= floor + 0.005 || coefficient.iter().all(|&a| a == 0.0) {
-                continue;
+                return;
             }
             // The most this row's V' can reach: each DG at the end of its window that
             // raises it.
-            let best: Vec<f64> = coefficient
-                .iter()
-                .zip(zhi.iter().zip(&xc))
-                .map(|(&a, (&hi, &now))| if a > 0.0 { hi } else { now })
-                .collect();
+            for ((b, &a), (&hi, &now)) in best.iter_mut().zip(coefficient).zip(zhi.iter().zip(&xc))
+            {
+                *b = if a > 0.0 { hi } else { now };
+            }
             if at(&best) < floor {
-                for (r, &a) in raise.iter_mut().zip(&coefficient) {
+                for (r, &a) in raise.iter_mut().zip(coefficient) {
                     *r |= a > 0.0;
                 }
-                continue;
+                return;
             }
             rows.push(HalfSpace {
                 g: coefficient.iter().map(|a| -a).collect(),
                 h: constant - floor,
             });
-        }
+        });
         rows
     }
 }
