@@ -45,7 +45,7 @@ fn bench_warm(c: &mut Criterion, group: &str, name: &str, net: &Network) {
     g.bench_function(BenchmarkId::from_parameter(name), |b| {
         b.iter(|| {
             k += 1;
-            set_load(&mut pf, net, if k % 2 == 0 { 1.0 } else { 0.99 });
+            set_load(&mut pf, net, if k.is_multiple_of(2) { 1.0 } else { 0.99 });
             black_box(pf.solve(Start::Warm).unwrap())
         })
     });

@@ -133,3 +133,22 @@ fn non_convergence_fails_and_says_so() {
     let err = String::from_utf8(out.stderr).unwrap();
     assert!(err.contains("did not converge"), "{err}");
 }
+
+/// Output into a pipe whose reader has gone (`rl2 pf ... | head -c 0`) ends the process
+/// quietly by SIGPIPE, as `cat` does, instead of a panic "failed printing to stdout".
+#[cfg(unix)]
+#[test]
+fn a_closed_stdout_pipe_ends_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = Command::new(env!("CARGO_BIN_EXE_rl2"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["pf", "--case", "cases/ieee33/case33bw.m", "--json"])
+        .stdout(writer)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.signal(), Some(13), "{:?} {stderr}", out.status);
+}

@@ -365,7 +365,8 @@ fn run<E: Environment>(
             ]);
         }
         let every = cfg.evaluate_every;
-        if every > 0 && (st.episodes_done % every == 0 || st.episodes_done == cfg.episodes) {
+        if every > 0 && (st.episodes_done.is_multiple_of(every) || st.episodes_done == cfg.episodes)
+        {
             let agent = &st.agent;
             let scores = env.evaluate(&mut |o, a| agent.act_deterministic(o, a));
             summary.extend(scores.into_iter().map(|(k, v)| (k.to_string(), v)));
@@ -397,7 +398,8 @@ fn run<E: Environment>(
         st.log.push(entry);
         if let Some(dir) = &cfg.out_dir {
             write_log(dir, &st.log)?;
-            let due = cfg.checkpoint_every > 0 && st.episodes_done % cfg.checkpoint_every == 0;
+            let due =
+                cfg.checkpoint_every > 0 && st.episodes_done.is_multiple_of(cfg.checkpoint_every);
             if due || st.episodes_done == end {
                 save_state(&dir.join(CHECKPOINT_FILE), &st)?;
                 saved_at = Some(st.episodes_done);
