@@ -5,7 +5,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use rl2::llm::OfflineDesigner;
+use rl2::llm::{DesignRequest, Designer, LlmError, OfflineDesigner};
 use rl2::paper::{self, ReproduceConfig};
 use rl2::refine::{self, RunConfig};
 use rl2::sac::{LagrangianConfig, Preset, SacConfig};
@@ -279,11 +279,29 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     );
 }
 
-/// A job whose seed, design, episodes and preset are those of a round of the RL2 run
-/// takes that round's training instead of training again (rounds 4-5 of a run already
-/// reuse round 3's the same way), and comes out exactly as a fresh training of it does.
+/// A designer that answers the same formulas every round (as the offline designer does
+/// once it holds a design), so Init., Mid. and Fin. are one design.
+struct SameEveryRound;
+
+impl Designer for SameEveryRound {
+    fn label(&self) -> String {
+        "the same design every round".into()
+    }
+    fn answer(&mut self, req: &DesignRequest) -> Result<String, LlmError> {
+        let round = req.history.len() + 1;
+        Ok(format!(
+            r#"{{"voltage_penalty": {{"formula": "100 * (max(v_min - v, 0) + max(v - v_max, 0))", "rationale": "L1, round {round}"}},
+ "branch_penalty": {{"formula": "10 * max(s - s_max, 0)", "rationale": "L1, round {round}"}}}}"#
+        ))
+    }
+}
+
+/// A training job takes a finished training of the same agent instead of training it
+/// again: the RL2 run's round of its design when its seed is the run's (seed 1 here),
+/// else the first job of the same design and seed (Mid. and Fin. seed 2 take Init.
+/// seed 2's). What it takes comes out exactly as a fresh training of the job does.
 #[test]
-fn a_job_with_the_runs_seed_takes_its_rounds_training() {
+fn a_job_takes_a_finished_training_of_the_same_agent() {
     let dir = tempfile::tempdir().unwrap();
     let run_dir = dir.path().join("run");
     let preset = Preset {
@@ -296,7 +314,7 @@ fn a_job_with_the_runs_seed_takes_its_rounds_training() {
     let run_cfg = RunConfig {
         case_dir: case_dir(),
         out_dir: run_dir.clone(),
-        rounds: 2,
+        rounds: 3,
         episodes: 2,
         seed: 1,
         request: refine::DEFAULT_REQUEST.to_string(),
@@ -312,7 +330,7 @@ fn a_job_with_the_runs_seed_takes_its_rounds_training() {
         stop_training_after: None,
         validate: false,
     };
-    refine::run(&run_cfg, &mut OfflineDesigner::new()).unwrap();
+    refine::run(&run_cfg, &mut SameEveryRound).unwrap();
     let reproduce_into = |name: &str| {
         let out = dir.path().join(name);
         let cfg = ReproduceConfig {
@@ -337,43 +355,55 @@ fn a_job_with_the_runs_seed_takes_its_rounds_training() {
         serde_json::from_str(&fs::read_to_string(&path).unwrap()).unwrap()
     };
     let seed_run = |out: &Path, job: &str| read(out.join("train").join(job).join("seed_run.json"));
+    let taken = |out: &Path, job: &str| seed_run(out, job)["same_training_as"].clone();
+    let log =
+        |out: &Path, job: &str| fs::read(out.join("train").join(job).join("train.jsonl")).unwrap();
 
     let reused = reproduce_into("reused");
-    let rounds = [("init-seed1", 1), ("fin-seed1", 2)];
-    for (job, round) in rounds {
-        let run = seed_run(&reused, job);
-        assert_eq!(run["same_training_as_round"], round, "{job}");
-        let round_dir = run_dir.join(format!("round-0{round}"));
-        let record = read(round_dir.join("round.json"));
-        assert_eq!(run["test"], record["test"], "{job}");
+    let round_1 = read(run_dir.join("round-01/round.json"));
+    let round_1_log = fs::read(run_dir.join("round-01/train/train.jsonl")).unwrap();
+    for job in ["init-seed1", "mid-seed1", "fin-seed1"] {
+        assert_eq!(taken(&reused, job), "rl2-run/round-01", "{job}");
+        assert_eq!(seed_run(&reused, job)["test"], round_1["test"], "{job}");
+        assert_eq!(log(&reused, job), round_1_log, "{job}");
+    }
+    assert!(taken(&reused, "init-seed2").is_null());
+    for job in ["mid-seed2", "fin-seed2"] {
+        assert_eq!(taken(&reused, job), "train/init-seed2", "{job}");
+        assert_eq!(log(&reused, job), log(&reused, "init-seed2"), "{job}");
         assert_eq!(
-            fs::read(round_dir.join("train/train.jsonl")).unwrap(),
-            fs::read(reused.join("train").join(job).join("train.jsonl")).unwrap(),
-            "{job}"
+            seed_run(&reused, job)["validation_cost_k"],
+            seed_run(&reused, "init-seed2")["validation_cost_k"]
         );
     }
-    for job in ["init-seed2", "fin-seed2"] {
-        assert!(seed_run(&reused, job)
-            .get("same_training_as_round")
-            .is_none());
-    }
+    // Seeds 1 and 2 are different agents.
+    assert_ne!(log(&reused, "init-seed1"), log(&reused, "init-seed2"));
 
-    // Without the rounds' checkpoints the jobs train afresh, to the same figures.
-    for round in [1, 2] {
-        fs::remove_file(run_dir.join(format!("round-0{round}/train/checkpoint.rl2"))).unwrap();
-    }
+    // Without the round's checkpoint Init. seed 1 trains afresh, to the same figures,
+    // and Mid. and Fin. seed 1 take its training.
+    fs::remove_file(run_dir.join("round-01/train/checkpoint.rl2")).unwrap();
     let fresh = reproduce_into("fresh");
-    for (job, _) in rounds {
-        let (a, b) = (seed_run(&reused, job), seed_run(&fresh, job));
-        assert!(b.get("same_training_as_round").is_none(), "{job}");
-        for field in [
-            "test",
-            "validation_cost_k",
-            "validation_vvr",
-            "episode_cost_k",
-        ] {
-            assert_eq!(a[field], b[field], "{job}: {field}");
-        }
-        assert_eq!(a["shielded"], b["shielded"], "{job}");
+    assert!(taken(&fresh, "init-seed1").is_null());
+    assert_eq!(taken(&fresh, "fin-seed1"), "train/init-seed1");
+    let (a, b) = (
+        seed_run(&reused, "fin-seed1"),
+        seed_run(&fresh, "init-seed1"),
+    );
+    for field in [
+        "test",
+        "validation_cost_k",
+        "validation_vvr",
+        "episode_cost_k",
+    ] {
+        assert_eq!(a[field], b[field], "{field}");
     }
+    let (a, b) = (
+        seed_run(&reused, "fin-seed1"),
+        seed_run(&fresh, "fin-seed1"),
+    );
+    assert_eq!(a["shielded"], b["shielded"]);
+    assert_eq!(
+        fs::read_to_string(reused.join("table3.csv")).unwrap(),
+        fs::read_to_string(fresh.join("table3.csv")).unwrap()
+    );
 }

@@ -249,7 +249,7 @@ fn run_job(plan_file: &Path, id: &str, progress: bool) -> Result<(), CliError> {
     let job = campaign.plan.job(id)?;
     match campaign.run_job(job, progress)? {
         JobRun::AlreadyDone => println!("{id}: already done ({})", job.result.display()),
-        JobRun::Ran(line) => println!("{id}: {line}"),
+        JobRun::Ran(line) | JobRun::TookTraining(line) => println!("{id}: {line}"),
     }
     Ok(())
 }

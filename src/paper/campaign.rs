@@ -11,9 +11,9 @@ use crate::env::Scenario;
 use crate::llm::DesignerChoice;
 use crate::refine::persist::{read_json, write_json, RunDir};
 use crate::refine::{self, RefineError, RoundRecord, RunConfig, RunRecord};
-use crate::sac;
+use crate::sac::{self, Preset};
 
-use super::jobs::{self, Freshness, Row, SameTraining};
+use super::jobs::{self, Freshness, Row, TrainingSource};
 use super::plan::{Plan, PlannedJob, Task, SAC_LAG_ROW};
 
 /// A plan with its scenario loaded once, for every job run in this process.
@@ -29,6 +29,8 @@ pub enum JobRun {
     AlreadyDone,
     /// It ran now; a line on what it found, for the progress output.
     Ran(String),
+    /// It ran now on another's finished training (the same agent): it only tested.
+    TookTraining(String),
 }
 
 impl Campaign {
@@ -113,6 +115,33 @@ impl Campaign {
         read_json(&file)
     }
 
+    /// The preset a row trains with: the campaign's, with SAC-Lag's constraint for its row.
+    fn row_preset(&self, row: &str) -> Preset {
+        let s = &self.plan.settings;
+        let mut preset = s.preset.clone();
+        if row == SAC_LAG_ROW {
+            preset.sac.lagrangian = s.sac_lag.clone();
+        }
+        preset
+    }
+
+    /// What a training job trains ([`jobs::training_key`]); None for the other jobs.
+    /// Jobs with the same key train the same agent: the local executor runs them one
+    /// after the other on one worker, and all but the first take its training.
+    pub fn training_key(&self, job: &PlannedJob) -> Result<Option<serde_json::Value>, RefineError> {
+        let Task::Train { row, round, seed } = &job.task else {
+            return Ok(None);
+        };
+        let record = self.round(&job.id, *round)?;
+        Ok(Some(jobs::training_key(
+            &self.scenario,
+            *seed,
+            &record.design,
+            &self.row_preset(row),
+            self.plan.settings.episodes,
+        )))
+    }
+
     fn train(
         &self,
         job: &PlannedJob,
@@ -122,22 +151,13 @@ impl Campaign {
     ) -> Result<JobRun, RefineError> {
         let s = &self.plan.settings;
         let record = self.round(&job.id, round)?;
-        let mut preset = s.preset.clone();
-        if row == SAC_LAG_ROW {
-            preset.sac.lagrangian = s.sac_lag.clone();
-        }
         let row = Row {
             name: row,
             round: &record,
-            preset,
+            preset: self.row_preset(row),
         };
         let limits = self.scenario.limits();
-        let run_dir = RunDir::new(&s.run_dir);
-        let same_round = self.same_training(&run_dir, &row, seed)?;
-        let train_dir = same_round.map(|k| run_dir.train_dir(k));
-        let same = same_round
-            .zip(train_dir.as_deref())
-            .map(|(round, train_dir)| SameTraining { round, train_dir });
+        let source = self.finished_training(job, &row, seed)?;
         let (run, fresh) = jobs::run_one(
             &self.scenario,
             &limits,
@@ -145,25 +165,66 @@ impl Campaign {
             &row,
             s.episodes,
             &job.out_dir,
-            same,
+            source.as_ref(),
         )?;
+        let result = format!(
+            "{} seed {seed} done: cost {:.3} k, VVR {:.2e}, violations {}+{}",
+            row.name,
+            run.test.cost_k,
+            run.test.vvr_mean,
+            run.test.voltage_violations,
+            run.test.branch_violations
+        );
         Ok(match fresh {
             Freshness::AlreadyDone => JobRun::AlreadyDone,
-            Freshness::Trained => JobRun::Ran(format!(
-                "{} seed {seed} done: cost {:.3} k, VVR {:.2e}, violations {}+{}",
-                row.name,
-                run.test.cost_k,
-                run.test.vvr_mean,
-                run.test.voltage_violations,
-                run.test.branch_violations
-            )),
+            Freshness::Trained => JobRun::Ran(result),
+            Freshness::TookTraining(label) => {
+                JobRun::TookTraining(format!("{result} (the training of {label})"))
+            }
         })
+    }
+
+    /// A finished training of the same agent as `job`'s, if there is one on disk: the
+    /// RL2 run's round of the design (its seed, episodes and preset as recorded in
+    /// run.json), else another job of the plan with the same [`training_key`] that is
+    /// done. Its training is the job's, bit for bit, so the job takes it.
+    fn finished_training(
+        &self,
+        job: &PlannedJob,
+        row: &Row<'_>,
+        seed: u64,
+    ) -> Result<Option<TrainingSource>, RefineError> {
+        let run_dir = RunDir::new(&self.plan.settings.run_dir);
+        if let Some(k) = self.same_round_training(&run_dir, row, seed)? {
+            return Ok(Some(TrainingSource {
+                label: format!("rl2-run/round-{k:02}"),
+                train_dir: run_dir.train_dir(k),
+            }));
+        }
+        let Some(key) = self.training_key(job)? else {
+            return Ok(None);
+        };
+        for twin in &self.plan.jobs {
+            if twin.id == job.id || !twin.is_done() {
+                continue;
+            }
+            if !twin.out_dir.join(sac::CHECKPOINT_FILE).is_file() {
+                continue;
+            }
+            if self.training_key(twin)?.as_ref() == Some(&key) {
+                return Ok(Some(TrainingSource {
+                    label: twin.id.clone(),
+                    train_dir: twin.out_dir.clone(),
+                }));
+            }
+        }
+        Ok(None)
     }
 
     /// The RL2 run's round that already trained `row` with `seed`: the same scenario,
     /// design, seed, episodes and preset (read from run.json), and its checkpoint still
-    /// on disk. Its training is the job's, bit for bit, so the job takes it.
-    fn same_training(
+    /// on disk.
+    fn same_round_training(
         &self,
         run_dir: &RunDir,
         row: &Row<'_>,

@@ -46,19 +46,19 @@ pub struct SeedRun {
     /// SAC-Lag's multiplier λ at the end of every episode (empty for SAC).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub episode_lambda: Vec<f64>,
-    /// The RL2 run's round whose training this job took instead of training again: the
-    /// same design, seed, episodes and preset train the same agent (its `train_seconds`
-    /// are that training's).
+    /// Whose training this job took instead of training again (`rl2-run/round-01`, or
+    /// another row's job such as `train/init-seed2`): the same design, seed, episodes
+    /// and preset train the same agent. Its `train_seconds` are that training's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub same_training_as_round: Option<usize>,
+    pub same_training_as: Option<String>,
 }
 
-/// A finished training of the RL2 run that a job may take as its own: the round and its
-/// training directory (`checkpoint.rl2`, `train.jsonl`).
-#[derive(Clone, Copy, Debug)]
-pub struct SameTraining<'a> {
-    pub round: usize,
-    pub train_dir: &'a Path,
+/// A finished training that a job may take as its own: whose it is (a round of the RL2
+/// run or another job) and its directory (`checkpoint.rl2`, `train.jsonl`).
+#[derive(Clone, Debug)]
+pub struct TrainingSource {
+    pub label: String,
+    pub train_dir: std::path::PathBuf,
 }
 
 /// A trained policy tested behind the AC power-flow safety shield.
@@ -156,6 +156,25 @@ impl DesignRuns {
     }
 }
 
+/// What makes two trainings the same (the same agent, bit for bit): scenario, design
+/// formulas, seed, episodes and preset; the row and round do not enter.
+pub fn training_key(
+    scenario: &Scenario,
+    seed: u64,
+    design: &PenaltyDesign,
+    preset: &Preset,
+    episodes: usize,
+) -> serde_json::Value {
+    serde_json::json!({
+        "scenario": scenario.name,
+        "voltage_penalty": design.voltage_penalty.formula,
+        "branch_penalty": design.branch_penalty.formula,
+        "seed": seed,
+        "episodes": episodes,
+        "preset": preset,
+    })
+}
+
 /// What a job was asked to do, written to `job.json` when it starts: a re-run of
 /// `reproduce` reuses a job's directory only for the same job.
 fn job_key(scenario: &Scenario, seed: u64, row: &Row<'_>, episodes: usize) -> serde_json::Value {
@@ -191,18 +210,21 @@ fn finished_job(dir: &Path, key: &serde_json::Value) -> Result<Option<SeedRun>, 
     Ok(read_json(&dir.join(SEED_RUN_FILE)).ok())
 }
 
-/// Whether a job found its result on disk or made it now.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Whether a job found its result on disk, made it now, or made it now from another's
+/// training (named).
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Freshness {
     AlreadyDone,
     Trained,
+    TookTraining(String),
 }
 
 /// Trains `row` with `seed` for `episodes` in `dir`, or returns the result a finished
 /// run of this very job left there; an interrupted one resumes from its checkpoint.
 /// With `same_training` (the caller has checked that it trained this design with this
-/// seed, episodes and preset), its checkpoint and log are copied in and the job only
-/// tests the agent: the training would come out bit for bit the same.
+/// seed, episodes and preset: the same [`training_key`]), its checkpoint and log are
+/// copied in and the job only tests the agent: the training would come out bit for bit
+/// the same.
 pub fn run_one(
     scenario: &Arc<Scenario>,
     limits: &Limits,
@@ -210,7 +232,7 @@ pub fn run_one(
     row: &Row<'_>,
     episodes: usize,
     dir: &Path,
-    same_training: Option<SameTraining<'_>>,
+    same_training: Option<&TrainingSource>,
 ) -> Result<(SeedRun, Freshness), RefineError> {
     let started = Instant::now();
     let key = job_key(scenario, seed, row, episodes);
@@ -236,16 +258,16 @@ pub fn run_one(
     let mut env = AdnEnv::with_observation(scenario.clone(), penalty, preset.observation)?;
     let checkpoint = dir.join(sac::CHECKPOINT_FILE);
     let mark = dir.join(SAME_TRAINING_MARK);
-    let same_training_as_round: Option<usize> = match same_training {
+    let same_training_as: Option<String> = match same_training {
         Some(same) if !checkpoint.is_file() => {
             // The mark first: a job killed after the copy still knows where it came from.
-            write_json(&mark, &same.round)?;
+            write_json(&mark, &same.label)?;
             copy_atomic(
                 &same.train_dir.join(sac::LOG_FILE),
                 &dir.join(sac::LOG_FILE),
             )?;
             copy_atomic(&same.train_dir.join(sac::CHECKPOINT_FILE), &checkpoint)?;
-            Some(same.round)
+            Some(same.label.clone())
         }
         _ if mark.is_file() && checkpoint.is_file() => read_json(&mark)?,
         _ => None,
@@ -296,15 +318,19 @@ pub fn run_one(
             None => Vec::new(),
         },
         shielded,
-        same_training_as_round,
+        same_training_as: same_training_as.clone(),
     };
     write_json(&dir.join(SEED_RUN_FILE), &run)?;
-    Ok((run, Freshness::Trained))
+    let freshness = match same_training_as {
+        Some(label) => Freshness::TookTraining(label),
+        None => Freshness::Trained,
+    };
+    Ok((run, freshness))
 }
 
 /// Marks a job directory whose checkpoint was copied from the RL2 run (so a resumed
 /// job still records where its training came from).
-const SAME_TRAINING_MARK: &str = "same_training_as_round.json";
+const SAME_TRAINING_MARK: &str = "same_training_as.json";
 
 /// Copies `from` to `to` through a temporary file and a rename.
 fn copy_atomic(from: &Path, to: &Path) -> Result<(), RefineError> {

@@ -30,7 +30,7 @@ pub fn run(
         }
         ran_any |= if jobs.len() == 1 {
             let outcome = campaign.run_job(jobs[0], progress)?;
-            if let (true, JobRun::Ran(line)) = (progress, &outcome) {
+            if let (true, JobRun::Ran(line) | JobRun::TookTraining(line)) = (progress, &outcome) {
                 eprintln!("reproduce: {line}");
             }
             outcome != JobRun::AlreadyDone
@@ -58,16 +58,45 @@ fn time_left_s(elapsed_s: f64, done: usize, total: usize) -> f64 {
     elapsed_s / done.max(1) as f64 * total.saturating_sub(done) as f64
 }
 
+/// `jobs` in groups of trainings of the same agent (the same
+/// [`Campaign::training_key`]: with a designer that holds its design, Init., Mid. and
+/// Fin. may be one design), each group where its first job stands; other jobs alone.
+fn twin_groups<'a>(
+    campaign: &Campaign,
+    jobs: &[&'a PlannedJob],
+) -> Result<Vec<Vec<&'a PlannedJob>>, RefineError> {
+    let mut groups: Vec<(Option<serde_json::Value>, Vec<&'a PlannedJob>)> = Vec::new();
+    for &job in jobs {
+        let key = campaign.training_key(job)?;
+        let twin = key
+            .as_ref()
+            .and_then(|k| groups.iter_mut().find(|(g, _)| g.as_ref() == Some(k)));
+        match twin {
+            Some((_, members)) => members.push(job),
+            None => groups.push((key, vec![job])),
+        }
+    }
+    Ok(groups.into_iter().map(|(_, members)| members).collect())
+}
+
 /// Runs `jobs` on `threads` workers; whether any of them ran (was not done already).
+/// The jobs of a group of twins run one after the other on one worker, so that all but
+/// the first take its training instead of training the same agent again beside it.
 fn run_pool(
     campaign: &Campaign,
     jobs: &[&PlannedJob],
     threads: usize,
     progress: bool,
 ) -> Result<bool, RefineError> {
+    let groups = twin_groups(campaign, jobs)?;
     // Jobs finished before this process are instant and count in no estimate: the
-    // time left is what the jobs trained here took, times those still to train.
+    // time left is what the trainings made here took, times the groups still to train
+    // (a group whose training an RL2 round already made is counted too: an upper bound).
     let to_run = jobs.iter().filter(|j| !j.is_done()).count();
+    let to_train = groups
+        .iter()
+        .filter(|g| g.iter().any(|j| !j.is_done()))
+        .count();
     if progress && to_run < jobs.len() {
         eprintln!(
             "reproduce: {} of {} jobs of this stage already done; {to_run} to run",
@@ -75,8 +104,9 @@ fn run_pool(
             jobs.len()
         );
     }
-    let queue: Mutex<VecDeque<&PlannedJob>> = Mutex::new(jobs.iter().copied().collect());
-    let ran: Mutex<usize> = Mutex::new(0);
+    let queue: Mutex<VecDeque<Vec<&PlannedJob>>> = Mutex::new(groups.into_iter().collect());
+    // (jobs run, trainings made) in this process.
+    let ran: Mutex<(usize, usize)> = Mutex::new((0, 0));
     let first_error: Mutex<Option<RefineError>> = Mutex::new(None);
     let started = Instant::now();
     let threads = threads.clamp(1, jobs.len().max(1));
@@ -85,36 +115,41 @@ fn run_pool(
     std::thread::scope(|scope| {
         for _ in 0..threads {
             scope.spawn(|| loop {
-                let job = queue.lock().ok().and_then(|mut q| q.pop_front());
-                let Some(job) = job else { break };
-                if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
-                    break;
-                }
-                if progress && !job.is_done() {
-                    if let Task::Train { row, seed, .. } = &job.task {
-                        eprintln!(
-                            "reproduce: training {row} with seed {seed} ({episodes} episodes)"
-                        );
+                let group = queue.lock().ok().and_then(|mut q| q.pop_front());
+                let Some(group) = group else { break };
+                for (i, job) in group.into_iter().enumerate() {
+                    if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
+                        return;
                     }
-                }
-                match campaign.run_job(job, false) {
-                    Ok(JobRun::AlreadyDone) => {}
-                    Ok(JobRun::Ran(line)) => {
-                        let Ok(mut n) = ran.lock() else { break };
-                        *n += 1;
-                        if progress {
-                            let left = time_left_s(started.elapsed().as_secs_f64(), *n, to_run);
+                    // The group's later jobs take the first one's training.
+                    if progress && !job.is_done() && i == 0 {
+                        if let Task::Train { row, seed, .. } = &job.task {
                             eprintln!(
-                                "reproduce: [{}/{to_run}] {line}; about {:.0} min left",
-                                *n,
-                                left / 60.0
+                                "reproduce: training {row} with seed {seed} ({episodes} episodes)"
                             );
                         }
                     }
-                    Err(e) => {
-                        if let Ok(mut slot) = first_error.lock() {
-                            slot.get_or_insert(e);
+                    let (line, trained) = match campaign.run_job(job, false) {
+                        Ok(JobRun::AlreadyDone) => continue,
+                        Ok(JobRun::Ran(line)) => (line, true),
+                        Ok(JobRun::TookTraining(line)) => (line, false),
+                        Err(e) => {
+                            if let Ok(mut slot) = first_error.lock() {
+                                slot.get_or_insert(e);
+                            }
+                            return;
                         }
+                    };
+                    let Ok(mut n) = ran.lock() else { return };
+                    n.0 += 1;
+                    n.1 += usize::from(trained);
+                    if progress {
+                        let left = time_left_s(started.elapsed().as_secs_f64(), n.1, to_train);
+                        eprintln!(
+                            "reproduce: [{}/{to_run}] {line}; about {:.0} min left",
+                            n.0,
+                            left / 60.0
+                        );
                     }
                 }
             });
@@ -123,7 +158,7 @@ fn run_pool(
     if let Some(e) = first_error.into_inner().ok().flatten() {
         return Err(e);
     }
-    Ok(ran.into_inner().map_or(true, |n| n > 0))
+    Ok(ran.into_inner().map_or(true, |n| n.0 > 0))
 }
 
 #[cfg(test)]
