@@ -5,14 +5,13 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use rl2::llm::{DesignRequest, Designer, LlmError, OfflineDesigner};
-use rl2::paper::{self, ReproduceConfig};
-use rl2::refine::{self, RunConfig};
-use rl2::sac::{LagrangianConfig, Preset, SacConfig};
+mod support;
 
-fn case_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33")
-}
+use rl2::llm::OfflineDesigner;
+use rl2::paper::{self, ReproduceConfig};
+use rl2::refine;
+use rl2::sac::LagrangianConfig;
+use support::{case_dir, SameEveryRound};
 
 /// A small well-formedness check: every tag closes in order, attributes are quoted,
 /// and text holds no raw `<` or unescaped `&`.
@@ -73,32 +72,8 @@ fn series_names(svg: &str) -> Vec<String> {
 fn tiny_reproduce_writes_every_table_and_figure() {
     let dir = tempfile::tempdir().unwrap();
     let run_dir = dir.path().join("run");
-    let preset = Preset {
-        sac: SacConfig {
-            warmup_steps: 96,
-            ..Preset::rl2().sac
-        },
-        ..Preset::rl2()
-    };
-    let run_cfg = RunConfig {
-        case_dir: case_dir(),
-        out_dir: run_dir.clone(),
-        rounds: 3,
-        episodes: 2,
-        seed: 3,
-        request: refine::DEFAULT_REQUEST.to_string(),
-        violation_threshold: 10,
-        max_design_attempts: 3,
-        prompts_dir: None,
-        preset: preset.clone(),
-        checkpoint_every: 0,
-        command: vec!["test".into()],
-        progress: false,
-        resume: false,
-        stop_after_round: None,
-        stop_training_after: None,
-        validate: false,
-    };
+    let preset = support::tiny_preset();
+    let run_cfg = support::tiny_run(&run_dir, 3, 3);
     refine::run(&run_cfg, &mut OfflineDesigner::new()).unwrap();
 
     let out = dir.path().join("paper");
@@ -279,23 +254,6 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     );
 }
 
-/// A designer that answers the same formulas every round (as the offline designer does
-/// once it holds a design), so Init., Mid. and Fin. are one design.
-struct SameEveryRound;
-
-impl Designer for SameEveryRound {
-    fn label(&self) -> String {
-        "the same design every round".into()
-    }
-    fn answer(&mut self, req: &DesignRequest) -> Result<String, LlmError> {
-        let round = req.history.len() + 1;
-        Ok(format!(
-            r#"{{"voltage_penalty": {{"formula": "100 * (max(v_min - v, 0) + max(v - v_max, 0))", "rationale": "L1, round {round}"}},
- "branch_penalty": {{"formula": "10 * max(s - s_max, 0)", "rationale": "L1, round {round}"}}}}"#
-        ))
-    }
-}
-
 /// A training job takes a finished training of the same agent instead of training it
 /// again: the RL2 run's round of its design when its seed is the run's (seed 1 here),
 /// else the first job of the same design and seed (Mid. and Fin. seed 2 take Init.
@@ -304,32 +262,8 @@ impl Designer for SameEveryRound {
 fn a_job_takes_a_finished_training_of_the_same_agent() {
     let dir = tempfile::tempdir().unwrap();
     let run_dir = dir.path().join("run");
-    let preset = Preset {
-        sac: SacConfig {
-            warmup_steps: 96,
-            ..Preset::rl2().sac
-        },
-        ..Preset::rl2()
-    };
-    let run_cfg = RunConfig {
-        case_dir: case_dir(),
-        out_dir: run_dir.clone(),
-        rounds: 3,
-        episodes: 2,
-        seed: 1,
-        request: refine::DEFAULT_REQUEST.to_string(),
-        violation_threshold: 10,
-        max_design_attempts: 3,
-        prompts_dir: None,
-        preset: preset.clone(),
-        checkpoint_every: 0,
-        command: vec!["test".into()],
-        progress: false,
-        resume: false,
-        stop_after_round: None,
-        stop_training_after: None,
-        validate: false,
-    };
+    let preset = support::tiny_preset();
+    let run_cfg = support::tiny_run(&run_dir, 3, 1);
     refine::run(&run_cfg, &mut SameEveryRound).unwrap();
     let reproduce_into = |name: &str| {
         let out = dir.path().join(name);

@@ -2,42 +2,16 @@
 //! interruption leaves finished rounds byte-identical, and the run is reproducible.
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use rl2::llm::{DesignRequest, Designer, LlmError, OfflineDesigner};
+mod support;
+
+use rl2::llm::OfflineDesigner;
 use rl2::refine::{self, RefineError, RunConfig};
-use rl2::sac::{Preset, SacConfig};
-
-fn case_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33")
-}
+use support::SameEveryRound;
 
 fn config(out: &Path, rounds: usize) -> RunConfig {
-    RunConfig {
-        case_dir: case_dir(),
-        out_dir: out.to_path_buf(),
-        rounds,
-        episodes: 2,
-        seed: 7,
-        request: refine::DEFAULT_REQUEST.to_string(),
-        violation_threshold: 10,
-        max_design_attempts: 3,
-        prompts_dir: None,
-        preset: Preset {
-            sac: SacConfig {
-                warmup_steps: 96,
-                ..Preset::rl2().sac
-            },
-            ..Preset::rl2()
-        },
-        checkpoint_every: 0,
-        command: vec!["test".into()],
-        progress: false,
-        resume: false,
-        stop_after_round: None,
-        stop_training_after: None,
-        validate: false,
-    }
+    support::tiny_run(out, rounds, 7)
 }
 
 fn read(p: &Path) -> Vec<u8> {
@@ -199,22 +173,6 @@ fn a_round_killed_mid_training_continues_from_its_checkpoint() {
     assert_eq!(a["design"], b["design"]);
     assert_eq!(a["test"], b["test"]);
     assert_eq!(a["converged_reward"], b["converged_reward"]);
-}
-
-/// A designer that answers the same formulas every round, in other words each time.
-struct SameEveryRound;
-
-impl Designer for SameEveryRound {
-    fn label(&self) -> String {
-        "the same design every round".into()
-    }
-    fn answer(&mut self, req: &DesignRequest) -> Result<String, LlmError> {
-        let round = req.history.len() + 1;
-        Ok(format!(
-            r#"{{"voltage_penalty": {{"formula": "100 * (max(v_min - v, 0) + max(v - v_max, 0))", "rationale": "L1, round {round}"}},
- "branch_penalty": {{"formula": "10 * max(s - s_max, 0)", "rationale": "L1, said again in round {round}"}}}}"#
-        ))
-    }
 }
 
 /// A design seen before (same seed and episodes) reuses that round's training and
