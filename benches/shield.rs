@@ -7,16 +7,19 @@
 //! Run: `cargo bench --bench shield`.
 
 use std::hint::black_box;
+use std::path::Path;
 use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rl2::env::shield::{Shield, ShieldConfig, ShieldedPolicy, StepState};
-use rl2::env::{run_day, DayChoice, IdlePolicy, Policy, RulePolicy};
+use rl2::env::{run_day, AdnEnv, DayChoice, IdlePolicy, Policy, RulePolicy};
+use rl2::sac::adn::test_day_detail;
+use rl2::sac::{Preset, SacAgent};
 
 mod shared;
-use shared::env_for;
+use shared::{bench_penalty, env_for};
 
 fn bench_shield(c: &mut Criterion) {
     let mut env = env_for("cases/ieee33");
@@ -89,5 +92,41 @@ fn bench_shield(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench_shield);
+/// A trained policy's shielded test day, what the 5 ms target is about: `rl2 test
+/// --shield`'s day (the policy, the shield, the environment's steps and the trace)
+/// beside the same day unshielded. Checkpoints are not committed, so it runs only with
+/// `RL2_BENCH_POLICY` set to an ieee33 checkpoint of the `rl2` preset, e.g.
+/// `RL2_BENCH_POLICY=results/paper/ieee33/train/fin-seed1/checkpoint.rl2 cargo bench
+/// --bench shield -- trained` after `rl2 reproduce --case cases/ieee33`.
+fn bench_trained_policy(c: &mut Criterion) {
+    let Ok(path) = std::env::var("RL2_BENCH_POLICY") else {
+        eprintln!("shield/day-trained: skipped (set RL2_BENCH_POLICY to an ieee33 checkpoint)");
+        return;
+    };
+    let agent = SacAgent::load(Path::new(&path)).expect("RL2_BENCH_POLICY loads");
+    let scn = env_for("cases/ieee33").scenario_arc();
+    let pen = bench_penalty(&scn);
+    let mut env = AdnEnv::with_observation(Arc::clone(&scn), pen, Preset::rl2().observation)
+        .expect("environment builds");
+    let mut shield = Shield::new(Arc::clone(&scn), ShieldConfig::default()).unwrap();
+    let day = scn.test_day();
+    c.bench_function("shield/day-trained/ieee33", |b| {
+        b.iter(|| {
+            let t = test_day_detail(&agent, &mut env, day, Some(&mut shield)).unwrap();
+            black_box(t.metrics.cost_k)
+        })
+    });
+    c.bench_function("shield/day-trained-unshielded/ieee33", |b| {
+        b.iter(|| {
+            black_box(
+                test_day_detail(&agent, &mut env, day, None)
+                    .unwrap()
+                    .metrics
+                    .cost_k,
+            )
+        })
+    });
+}
+
+criterion_group!(benches, bench_shield, bench_trained_policy);
 criterion_main!(benches);

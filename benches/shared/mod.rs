@@ -11,6 +11,12 @@ use rl2::penalty::{CompiledDesign, PenaltyDesign, PenaltySpec};
 pub fn env_for(dir: &str) -> AdnEnv {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let s = Arc::new(Scenario::load(&root.join(dir)).expect("shipped scenario loads"));
+    let pen = bench_penalty(&s);
+    AdnEnv::new(s, pen).expect("environment builds")
+}
+
+/// The quadratic voltage and linear branch penalty of [`env_for`], on `s`'s limits.
+pub fn bench_penalty(s: &Scenario) -> Arc<CompiledDesign> {
     let spec = |f: &str| PenaltySpec {
         formula: f.into(),
         rationale: String::new(),
@@ -19,6 +25,5 @@ pub fn env_for(dir: &str) -> AdnEnv {
         voltage_penalty: spec("1000 * max(0, v_min - v, v - v_max) ** 2"),
         branch_penalty: spec("10 * max(0, s - s_max) / s_max"),
     };
-    let pen = CompiledDesign::compile(&design, &s.limits()).expect("formulas compile");
-    AdnEnv::new(s, Arc::new(pen)).expect("environment builds")
+    Arc::new(CompiledDesign::compile(&design, &s.limits()).expect("formulas compile"))
 }
