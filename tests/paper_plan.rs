@@ -220,4 +220,43 @@ fn jobs_run_one_by_one_write_the_local_runs_table() {
     assert_eq!(snapshot(&dir), before);
     let status = rl2_ok(&local, &strings(&["reproduce", "--status", "campaign"]));
     assert!(status.ends_with("8 jobs: 8 done\n"), "{status}");
+
+    // A campaign directory moved elsewhere (a fresh clone of results/paper/) is read
+    // where it is: its status, and a job run from its plan, concern the copy, never the
+    // directory the plan was written in.
+    let moved = mini.workdir("moved").join("campaign");
+    copy_dir(&local.join("campaign"), &moved);
+    fs::remove_file(moved.join("train/fin-seed2/seed_run.json")).unwrap();
+    let status = rl2_ok(&local, &strings(&["reproduce", "--status", "campaign"]));
+    assert!(status.ends_with("8 jobs: 8 done\n"), "{status}");
+    let plan = moved.join("plan.json").display().to_string();
+    let status = rl2_ok(&local, &strings(&["reproduce", "--status", &plan]));
+    assert!(status.ends_with("8 jobs: 7 done, 1 started\n"), "{status}");
+    let before = snapshot(&local.join("campaign"));
+    rl2_ok(
+        &local,
+        &strings(&[
+            "reproduce",
+            "--plan",
+            &plan,
+            "--job",
+            "train/fin-seed2",
+            "--quiet",
+        ]),
+    );
+    assert!(moved.join("train/fin-seed2/seed_run.json").is_file());
+    assert_eq!(snapshot(&local.join("campaign")), before);
+}
+
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    fs::create_dir_all(to).unwrap();
+    for entry in fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            fs::copy(entry.path(), target).unwrap();
+        }
+    }
 }

@@ -268,7 +268,7 @@ impl Plan {
                 file.display()
             )));
         }
-        let plan: Plan = read_json(&file)?;
+        let mut plan: Plan = read_json(&file)?;
         if plan.rl2_version != crate::VERSION {
             return Err(RefineError::Campaign(format!(
                 "{}: field `rl2_version`: the plan was written by rl2 {}, this is rl2 {}; run \
@@ -279,7 +279,37 @@ impl Plan {
                 crate::VERSION
             )));
         }
+        if let Some(here) = file.parent().and_then(|d| std::fs::canonicalize(d).ok()) {
+            let recorded = std::fs::canonicalize(&plan.settings.out_dir).ok();
+            if recorded.as_deref() != Some(here.as_path()) {
+                plan.relocate(&here);
+            }
+        }
         Ok(plan)
+    }
+
+    /// Moves every path under the recorded `out_dir` to `here`, the directory the plan
+    /// was read from: a campaign directory moved or cloned elsewhere (results/paper/ in a
+    /// fresh clone) is read where it is, never where it was written. Paths outside it
+    /// (the case directory, the binary, a `--from` run) are left as recorded.
+    fn relocate(&mut self, here: &Path) {
+        let old = self.settings.out_dir.clone();
+        let moved = |p: &Path| match p.strip_prefix(&old) {
+            Ok(rest) => here.join(rest),
+            Err(_) => p.to_path_buf(),
+        };
+        self.settings.run_dir = moved(&self.settings.run_dir);
+        for job in &mut self.jobs {
+            job.out_dir = moved(&job.out_dir);
+            job.result = moved(&job.result);
+            for arg in &mut job.command {
+                let p = Path::new(arg.as_str());
+                if p.starts_with(&old) {
+                    *arg = moved(p).display().to_string();
+                }
+            }
+        }
+        self.settings.out_dir = here.to_path_buf();
     }
 
     /// The stages in the order they run.
