@@ -15,9 +15,12 @@ this file only adapts it to gymnasium (spaces, seeding, argument checks).
 
 Finding a case: ``case`` is a scenario directory (holding ``scenario.json``), absolute or
 relative to the working directory. A relative path that does not exist there is looked up
-under ``$RL2_CASES`` and then under the ``cases/`` directory of the repository the
-package was built from, both as a name (``"ieee33"``) and as a repository path
-(``"cases/ieee33"``). Bad arguments raise ``ValueError`` with the engine's reason.
+under ``$RL2_CASES``, then under the ``cases/`` directory of the repository the package
+was built from, then among the shipped cases compiled into the extension (``ieee33``,
+``ieee69``; unpacked on first use under ``$XDG_CACHE_HOME/rl2/<version>/cases``, by
+default ``~/.cache/...``, with their licence notes), each as a name (``"ieee33"``) and as
+a repository path (``"cases/ieee33"``). Bad arguments raise ``ValueError`` with the
+engine's reason.
 """
 
 from __future__ import annotations
@@ -68,11 +71,29 @@ def find_case(case: PathLike) -> str:
         return str(p)
     roots = [r for r in (os.environ.get("RL2_CASES"), _rl2.SOURCE_CASES) if r]
     for root in roots:
-        root = Path(root)
-        for candidate in (root / p, root.parent / p):
-            if (candidate / "scenario.json").is_file() or candidate.is_file():
-                return str(candidate.resolve())
+        found = _case_under(Path(root), p)
+        if found:
+            return found
+    # The cases compiled into the extension, unpacked only when nothing else has it.
+    if p.parts and (p.parts[-1] in _BUNDLED_CASES):
+        return _case_under(Path(_rl2.unpack_bundled_cases(str(_bundle_dir()))), p) or str(p)
     return str(p)
+
+
+#: The scenarios the extension carries (python/src/bundled.rs).
+_BUNDLED_CASES = ("ieee33", "ieee69")
+
+
+def _case_under(root: Path, p: Path) -> Optional[str]:
+    for candidate in (root / p, root.parent / p):
+        if (candidate / "scenario.json").is_file() or candidate.is_file():
+            return str(candidate.resolve())
+    return None
+
+
+def _bundle_dir() -> Path:
+    cache = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(cache) / "rl2" / __version__ / "cases"
 
 
 def _penalty_args(penalty: Penalty) -> dict:

@@ -14,6 +14,8 @@
 //! design, the actions come in as one `(n, action_dim)` array, and the step runs with the
 //! GIL released, split over the rayon pool for larger n.
 
+mod bundled;
+
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
@@ -697,13 +699,14 @@ fn _rl2(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<VecEngine>()?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(check_penalty, m)?)?;
+    m.add_function(wrap_pyfunction!(bundled::unpack_bundled_cases, m)?)?;
     m.add(
         "PenaltyVerificationError",
         m.py().get_type::<PenaltyVerificationError>(),
     )?;
     m.add("VERSION", rl2::VERSION)?;
     // Where the repository's cases/ was when this extension was built (the case lookup
-    // of rl2/__init__.py falls back on it).
+    // of rl2/__init__.py tries it before the cases bundled in the extension).
     m.add(
         "SOURCE_CASES",
         concat!(env!("CARGO_MANIFEST_DIR"), "/../cases"),

@@ -255,6 +255,28 @@ def test_case_lookup(monkeypatch, tmp_path):
     assert rl2.find_case(absolute) == absolute
 
 
+def test_bundled_cases_without_the_clone(monkeypatch, tmp_path):
+    # An installed package whose build clone is gone: the cases compiled into the
+    # extension are unpacked into the cache and give the same environment.
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("RL2_CASES", raising=False)
+    monkeypatch.setattr(rl2._rl2, "SOURCE_CASES", str(tmp_path / "no-clone" / "cases"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    found = Path(rl2.find_case("ieee69"))
+    assert found == (tmp_path / "cache/rl2" / rl2.__version__ / "cases/ieee69").resolve()
+    assert (found.parent / "profiles/NOTICE").is_file()
+    assert (found.parent / "LICENSE-MATPOWER").is_file()
+    for name in ("scenario.json", "case69.m"):
+        assert (found / name).read_bytes() == (REPO / "cases/ieee69" / name).read_bytes()
+    bundled = rl2.AdnEnv(case="cases/ieee69")
+    repo = rl2.AdnEnv(case=str(REPO / "cases/ieee69"))
+    a, _ = bundled.reset(seed=3)
+    b, _ = repo.reset(seed=3)
+    np.testing.assert_array_equal(a, b)
+    # A name that is not shipped stays as given, for the engine's error.
+    assert rl2.find_case("ieee118") == "ieee118"
+
+
 def test_shielded_env_steps():
     env = rl2.AdnEnv(case="cases/ieee33", shield=True, day=TEST_DAY)
     env.reset(seed=0)
