@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use rand::SeedableRng;
 
-use super::train::fail;
+use super::fail;
 use super::CliError;
 use crate::env::{
     run_day, AdnEnv, Day, DayChoice, NoPenalty, RulePolicy, Scenario, Setpoints, TraceRow,

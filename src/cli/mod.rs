@@ -9,11 +9,13 @@ use clap::{Parser, Subcommand};
 
 pub mod baseline;
 mod dispatch;
+mod files;
 pub mod penalty;
 pub mod pf;
 pub mod reproduce;
 pub mod run;
 pub mod simulate;
+mod summary;
 pub mod test;
 pub mod train;
 
@@ -87,6 +89,28 @@ impl fmt::Display for CliError {
             CliError::Verdict(m) | CliError::Usage(m) => f.write_str(m),
         }
     }
+}
+
+/// An error whose message already names the file, field and cause: printed as is.
+#[derive(Debug)]
+pub(crate) struct Failure(pub String);
+
+impl fmt::Display for Failure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Failure {}
+
+pub(crate) fn fail(msg: impl Into<String>) -> CliError {
+    CliError::Layer(Box::new(Failure(msg.into())))
+}
+
+/// `SacError` (and `NnError`) messages include their cause already; printing them flat
+/// keeps `CliError`'s source chain from repeating it.
+pub(crate) fn flat(e: impl std::error::Error) -> CliError {
+    fail(e.to_string())
 }
 
 impl CliError {

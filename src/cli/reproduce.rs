@@ -203,7 +203,7 @@ fn config(args: &Args) -> Result<ReproduceConfig, CliError> {
         misocp_time_limit_s: args.misocp_time_limit,
         command: plan::campaign_command(&argv),
         progress: !args.quiet,
-        preset: super::train::read_preset(args.preset.as_deref())?,
+        preset: super::files::read_preset(args.preset.as_deref())?,
         sac_lag: (!args.no_sac_lag).then(|| {
             let mut lag = crate::sac::LagrangianConfig::default();
             lag.cost_limit = args.cost_limit.unwrap_or(lag.cost_limit);

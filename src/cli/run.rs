@@ -169,7 +169,7 @@ fn config_from_args(args: &Args) -> Result<(RunConfig, Option<String>), CliError
             violation_threshold: args.threshold,
             max_design_attempts: args.max_attempts,
             prompts_dir: args.prompts.clone(),
-            preset: super::train::read_preset(args.preset.as_deref())?,
+            preset: super::files::read_preset(args.preset.as_deref())?,
             checkpoint_every: args.checkpoint_every,
             command: std::env::args().collect(),
             progress: true,

@@ -84,7 +84,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     } else {
         print_summary(&scenario, &label, &m);
         if let Some(s) = &shield {
-            super::train::print_shield("day", s);
+            super::summary::print_shield("day", s);
         }
     }
     Ok(())

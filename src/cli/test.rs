@@ -10,12 +10,12 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use super::files::{read_design_file, verified_penalty};
 use super::simulate::{print_summary, summary_json, write_trace_file};
-use super::train::{
-    default_design, fail, flat, print_shield, print_yardsticks, read_design_file, verified_penalty,
-    DESIGN_FILE, RECORD_FILE,
-};
+use super::summary::{print_shield, print_yardsticks};
+use super::train::{default_design, DESIGN_FILE, RECORD_FILE};
 use super::CliError;
+use super::{fail, flat};
 use crate::env::{Scenario, Shield, ShieldConfig, Yardsticks};
 use crate::penalty::PenaltyDesign;
 use crate::sac::{self, SacAgent, CHECKPOINT_FILE};

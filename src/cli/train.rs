@@ -19,20 +19,20 @@
 //! max(0, v − v_max)²)` and `C_brch(s) = max(0, s − s_max)²`, zero inside the limits and
 //! quadratic outside ([`crate::penalty::default_design`]).
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use super::files::{read_design_file, read_preset, verified_penalty, write_json};
 use super::simulate::print_summary;
-use super::CliError;
-use crate::atomic::write_file as write_atomic;
+use super::summary::{print_shield, print_yardsticks};
+use super::{fail, flat, CliError};
 use crate::env::{
     AdnEnv, DayMetrics, DaysSummary, Scenario, Shield, ShieldConfig, ShieldSummary, Yardsticks,
 };
 pub use crate::penalty::default_design;
-use crate::penalty::{compile_verified, CompiledDesign, PenaltyDesign, RejectedDesign};
+use crate::penalty::PenaltyDesign;
 use crate::sac::{self, Preset, SacConfig, TrainConfig, CHECKPOINT_FILE, LOG_FILE};
 
 /// The design file written at the start of a training, beside the checkpoint.
@@ -145,62 +145,6 @@ pub struct TrainRecord {
     pub validation_shield: Option<ShieldSummary>,
 }
 
-/// An error whose message already names the file, field and cause: printed as is.
-#[derive(Debug)]
-pub(crate) struct Failure(pub String);
-
-impl fmt::Display for Failure {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for Failure {}
-
-pub(crate) fn fail(msg: impl Into<String>) -> CliError {
-    CliError::Layer(Box::new(Failure(msg.into())))
-}
-
-/// `SacError` (and `NnError`) messages include their cause already; printing them flat
-/// keeps `CliError`'s source chain from repeating it.
-pub(crate) fn flat(e: impl std::error::Error) -> CliError {
-    fail(e.to_string())
-}
-
-/// The design in a design file (see [`crate::penalty::read_design_file`]).
-pub(crate) fn read_design_file(path: &Path) -> Result<PenaltyDesign, CliError> {
-    crate::penalty::read_design_file(path).map_err(|e| fail(e.to_string()))
-}
-
-/// Verifies `design` on the scenario's limits and compiles it; a failing design is a
-/// negative verdict, its report printed on stderr.
-pub(crate) fn verified_penalty(
-    design: &PenaltyDesign,
-    source: &str,
-    scenario: &Scenario,
-) -> Result<CompiledDesign, CliError> {
-    match compile_verified(design, &scenario.limits()) {
-        Ok(c) => Ok(c),
-        Err(RejectedDesign::Failed(report)) => {
-            eprintln!("{report}");
-            Err(CliError::Verdict(format!(
-                "{source}: the penalty design failed verification on the limits of {} \
-                 (report above; `rl2 penalty check --case DIR FILE` shows it again)",
-                scenario.name
-            )))
-        }
-        Err(RejectedDesign::Compile(e)) => Err(e.into()),
-    }
-}
-
-/// Writes `value` as pretty JSON to `path` atomically.
-pub(crate) fn write_json(path: &Path, value: &impl Serialize) -> Result<(), CliError> {
-    let mut text = serde_json::to_string_pretty(value)?;
-    text.push('\n');
-    write_atomic(path, text.as_bytes())
-        .map_err(|e| fail(format!("cannot write {}: {e}", path.display())))
-}
-
 fn same_formulas(a: &PenaltyDesign, b: &PenaltyDesign) -> bool {
     a.voltage_penalty.formula == b.voltage_penalty.formula
         && a.branch_penalty.formula == b.branch_penalty.formula
@@ -253,26 +197,6 @@ fn choose_design(
         ))),
         _ => Ok((recorded, source, seed)),
     }
-}
-
-/// `--preset NAME|FILE` (default `rl2`).
-pub(crate) fn read_preset(arg: Option<&str>) -> Result<Preset, CliError> {
-    let Some(arg) = arg else {
-        return Ok(Preset::rl2());
-    };
-    if let Some(p) = Preset::named(arg) {
-        return Ok(p);
-    }
-    let path = Path::new(arg);
-    if !path.is_file() {
-        return Err(CliError::Usage(format!(
-            "--preset {arg}: neither a preset name ({}) nor a file",
-            Preset::NAMES.join(", ")
-        )));
-    }
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| fail(format!("cannot read {}: {e}", path.display())))?;
-    Preset::from_overlay_json(&text, &path.display().to_string()).map_err(flat)
 }
 
 /// The preset of a new training: `--preset`, with `--sac` and `--warmup-steps` on top.
@@ -475,85 +399,4 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         args.out.display()
     );
     Ok(())
-}
-
-/// What the shield did, in one line.
-pub(crate) fn print_shield(label: &str, s: &ShieldSummary) {
-    println!(
-        "  shield ({label}) {} interventions in {} steps, {} unsafe; mean move {:.3} (action units), cost change {:+.3} k",
-        s.interventions, s.steps, s.unsafe_steps, s.mean_action_distance, s.cost_change_k
-    );
-}
-
-/// The agent beside the idle and rule policies, on the test day and the validation days.
-pub(crate) fn print_yardsticks(test: &DayMetrics, validation: &DaysSummary, y: &Yardsticks) {
-    println!(
-        "  yardsticks          {:>14} {:>10} {:>10}   (cost k · VVR; validation: mean of {} days)",
-        "agent", "rule", "idle", validation.days
-    );
-    let row = |label: &str, v: [f64; 3], digits: usize| {
-        println!(
-            "    {label:<17} {:>14.digits$} {:>10.digits$} {:>10.digits$}",
-            v[0], v[1], v[2]
-        );
-    };
-    row(
-        "test day cost",
-        [test.cost_k, y.rule.cost_k, y.idle.cost_k],
-        2,
-    );
-    row(
-        "test day VVR",
-        [test.vvr_mean, y.rule.vvr_mean, y.idle.vvr_mean],
-        5,
-    );
-    let (rv, iv) = (&y.rule_validation, &y.idle_validation);
-    row(
-        "validation cost",
-        [validation.mean_cost_k, rv.mean_cost_k, iv.mean_cost_k],
-        2,
-    );
-    row(
-        "validation VVR",
-        [validation.mean_vvr, rv.mean_vvr, iv.mean_vvr],
-        5,
-    );
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn design_files_with_and_without_design_key() {
-        let dir = tempfile::tempdir().unwrap();
-        let d = default_design();
-        let plain = dir.path().join("plain.json");
-        std::fs::write(&plain, serde_json::to_string(&d).unwrap()).unwrap();
-        let wrapped = dir.path().join("design.json");
-        std::fs::write(
-            &wrapped,
-            serde_json::json!({"round": 1, "design": d}).to_string(),
-        )
-        .unwrap();
-        let fenced = dir.path().join("answer.md");
-        std::fs::write(
-            &fenced,
-            format!(
-                "Here:\n```json\n{}\n```",
-                serde_json::to_string(&d).unwrap()
-            ),
-        )
-        .unwrap();
-        for p in [&plain, &wrapped, &fenced] {
-            assert_eq!(read_design_file(p).unwrap(), d, "{}", p.display());
-        }
-        let bad = dir.path().join("bad.json");
-        std::fs::write(&bad, r#"{"design": {"voltage_penalty": {"formula": "v"}}}"#).unwrap();
-        let msg = read_design_file(&bad).unwrap_err().to_string();
-        assert!(
-            msg.contains("bad.json") && msg.contains("branch_penalty"),
-            "{msg}"
-        );
-    }
 }
