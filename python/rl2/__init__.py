@@ -74,9 +74,14 @@ def find_case(case: PathLike) -> str:
         found = _case_under(Path(root), p)
         if found:
             return found
-    # The cases compiled into the extension, unpacked only when nothing else has it.
+    # The cases compiled into the extension, unpacked once (a case's scenario.json is
+    # written last, so its presence means the case is whole).
     if p.parts and (p.parts[-1] in _BUNDLED_CASES):
-        return _case_under(Path(_rl2.unpack_bundled_cases(str(_bundle_dir()))), p) or str(p)
+        bundle = _bundle_dir()
+        found = _case_under(bundle, p)
+        if found is None:
+            found = _case_under(Path(_rl2.unpack_bundled_cases(str(bundle))), p)
+        return found or str(p)
     return str(p)
 
 

@@ -18,16 +18,18 @@ macro_rules! bundled {
     };
 }
 
-/// (path under cases/, contents).
+/// (path under cases/, contents). Every `scenario.json` comes after the files it needs:
+/// the Python side takes a case's `scenario.json` as the sign that it is unpacked whole
+/// (each file is written atomically, in this order).
 const FILES: &[(&str, &[u8])] = bundled!(
-    "ieee33/scenario.json",
-    "ieee33/case33bw.m",
-    "ieee69/scenario.json",
-    "ieee69/case69.m",
-    "profiles/simbench-mv-profiles-2016.csv",
+    "LICENSE-MATPOWER",
     "profiles/NOTICE",
     "profiles/README.md",
-    "LICENSE-MATPOWER",
+    "profiles/simbench-mv-profiles-2016.csv",
+    "ieee33/case33bw.m",
+    "ieee69/case69.m",
+    "ieee33/scenario.json",
+    "ieee69/scenario.json",
 );
 
 /// Writes the bundled cases under `dir` (created if needed) and returns it. A file

@@ -133,13 +133,17 @@ impl Campaign {
             return Ok(None);
         };
         let record = self.round(&job.id, *round)?;
-        Ok(Some(jobs::training_key(
+        Ok(Some(self.key_of(&record, &self.row_preset(row), *seed)))
+    }
+
+    fn key_of(&self, record: &RoundRecord, preset: &Preset, seed: u64) -> serde_json::Value {
+        jobs::training_key(
             &self.scenario,
-            *seed,
+            seed,
             &record.design,
-            &self.row_preset(row),
+            preset,
             self.plan.settings.episodes,
-        )))
+        )
     }
 
     fn train(
@@ -201,9 +205,7 @@ impl Campaign {
                 train_dir: run_dir.train_dir(k),
             }));
         }
-        let Some(key) = self.training_key(job)? else {
-            return Ok(None);
-        };
+        let key = self.key_of(row.round, &row.preset, seed);
         for twin in &self.plan.jobs {
             if twin.id == job.id || !twin.is_done() {
                 continue;

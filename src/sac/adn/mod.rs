@@ -263,12 +263,22 @@ pub fn train_shielded(
     cfg: &TrainConfig,
     shield: Option<Shield>,
 ) -> Result<TrainOutcome, SacError> {
-    check_preset(env, preset)?;
-    let mut task = AdnTask::for_preset(env, preset);
-    if let Some(shield) = shield {
-        task = task.with_shield(shield);
-    }
+    let mut task = task_for(env, preset, shield)?;
     super::train(&mut task, &preset.sac, cfg)
+}
+
+/// The learner's view of `env` under `preset`, behind `shield` if given.
+fn task_for<'a>(
+    env: &'a mut AdnEnv,
+    preset: &Preset,
+    shield: Option<Shield>,
+) -> Result<AdnTask<'a>, SacError> {
+    check_preset(env, preset)?;
+    let task = AdnTask::for_preset(env, preset);
+    Ok(match shield {
+        Some(shield) => task.with_shield(shield),
+        None => task,
+    })
 }
 
 /// Continues the training run saved in `checkpoint` on `env` up to `cfg.episodes`
@@ -293,11 +303,7 @@ pub fn resume_shielded(
     cfg: &TrainConfig,
     shield: Option<Shield>,
 ) -> Result<TrainOutcome, SacError> {
-    check_preset(env, preset)?;
-    let mut task = AdnTask::for_preset(env, preset);
-    if let Some(shield) = shield {
-        task = task.with_shield(shield);
-    }
+    let mut task = task_for(env, preset, shield)?;
     super::resume(&mut task, checkpoint, cfg)
 }
 
