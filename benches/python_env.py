@@ -11,7 +11,7 @@ For ieee33 and ieee69 it times, in one run:
   and the slack power -- the step of MAPDN's and RL-ADN's pandapower backends.
 
 Random actions in [-1, 1]; an env that ends its day is reset (inside the timing).
-Targets of issue 14: single env >= 100x the pandapower step, vectorised >= 200,000
+Targets: single env >= 100x the pandapower step, vectorised >= 200,000
 steps/s on ieee33.
 
 Usage (from the repository root, after ``pip install ./python`` and

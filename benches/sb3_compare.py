@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Stable-Baselines3's SAC beside `rl2 train` on the same ieee33 task (issue 14).
+"""Stable-Baselines3's SAC beside `rl2 train` on the same ieee33 task.
 
 Both train the paper's preset (Table II) on the same environment: rl2's engine through
 the Python package (`rl2.AdnEnv`, the paper's observation, the default L2 penalty,

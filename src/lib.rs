@@ -23,6 +23,7 @@ pub mod cli;
 pub mod env;
 pub mod grid;
 pub mod llm;
+pub mod mpc;
 pub mod nn;
 pub mod paper;
 pub mod penalty;

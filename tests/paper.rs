@@ -98,6 +98,10 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         progress: false,
         preset,
         sac_lag: Some(LagrangianConfig::default()),
+        // The MPC and the validation optima take minutes on ieee33's 31 days: they are
+        // tested on a small feeder (tests/mpc.rs) and their report on the committed
+        // campaign (tests/comparators.rs).
+        comparators: Default::default(),
     };
     let outcome = paper::reproduce(&cfg).unwrap();
     assert_eq!(outcome.designs.len(), 4);
@@ -281,6 +285,7 @@ fn a_job_takes_a_finished_training_of_the_same_agent() {
             progress: false,
             preset: preset.clone(),
             sac_lag: None,
+            comparators: Default::default(),
         };
         paper::reproduce(&cfg).unwrap();
         out

@@ -19,6 +19,8 @@ fn the_plan_lists_every_job_with_its_command_result_and_dependencies() {
         "offline",
         "--misocp-time-limit",
         "1",
+        "--mpc",
+        "persistence",
         "--plan-only",
     ]);
     // A key in the environment is a job's to read there, never the plan's to keep.
@@ -50,7 +52,7 @@ fn the_plan_lists_every_job_with_its_command_result_and_dependencies() {
     ];
     let mut expected = vec!["rl2-run".to_string()];
     expected.extend(strings(&trains));
-    expected.extend(strings(&["misocp", "report"]));
+    expected.extend(strings(&["misocp", "optima", "mpc/persistence", "report"]));
     assert_eq!(job_ids(&plan), expected);
     let dir = fs::canonicalize(&dir).unwrap();
     for job in plan["jobs"].as_array().unwrap() {
@@ -58,9 +60,11 @@ fn the_plan_lists_every_job_with_its_command_result_and_dependencies() {
         let (stage, deps, result): (&str, Vec<String>, _) = match id {
             "rl2-run" => ("rl2-run", vec![], dir.join("rl2-run/round-02/round.json")),
             "misocp" => ("train", vec![], dir.join("misocp/summary.json")),
+            "optima" => ("train", vec![], dir.join("optima/summary.json")),
+            "mpc/persistence" => ("train", vec![], dir.join("mpc/persistence/summary.json")),
             "report" => {
                 let mut d = strings(&trains);
-                d.push("misocp".into());
+                d.extend(strings(&["misocp", "optima", "mpc/persistence"]));
                 ("report", d, dir.join("results.json"))
             }
             t => (
@@ -161,7 +165,7 @@ fn the_plan_lists_every_job_with_its_command_result_and_dependencies() {
 fn jobs_run_one_by_one_write_the_local_runs_table() {
     let mini = Mini::new();
     let local = mini.workdir("local");
-    let flags = ["--designer", "offline", "--no-misocp"];
+    let flags = ["--designer", "offline", "--no-misocp", "--mpc", "none"];
     let t = Instant::now();
     rl2_ok(
         &local,

@@ -102,7 +102,7 @@ fn a_slurm_campaign_writes_the_local_table_and_resubmits_a_cancelled_task() {
         return;
     }
     let mini = Mini::new();
-    let flags = ["--designer", "offline", "--no-misocp"];
+    let flags = ["--designer", "offline", "--no-misocp", "--mpc", "none"];
     let local = mini.workdir("local");
     let t = Instant::now();
     rl2_ok(

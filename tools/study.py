@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The policy-quality study (issue 11): train every variant of a stage with `rl2 train`,
+"""The policy-quality study: train every variant of a stage with `rl2 train`,
 one training at a time, and tabulate test-day and validation-day figures.
 
     python3 tools/study.py results/study/screen.json          # run what is missing, then tabulate

@@ -52,6 +52,25 @@ pub struct StepVars {
     pub p_sell: VarId,
     pub u_buy: VarId,
     pub q_grid: VarId,
+    /// Per bus index, the voltage band's slack (pu²) under [`ModelOptions::voltage_slack`];
+    /// empty with the hard band.
+    pub v_slack: Vec<Option<VarId>>,
+    /// Per oriented branch, the capacity's slack (MVA²) under
+    /// [`ModelOptions::capacity_slack`]; empty with the hard capacity.
+    pub s_slack: Vec<VarId>,
+}
+
+/// How the model treats the voltage band.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ModelOptions {
+    /// `None`: the hard band of eq. (16). `Some(c)`: a soft band, `V_min² − s ≤ v ≤
+    /// V_max² + s` with `s ≥ 0` costing `c` k per pu² — what a controller that must act
+    /// from a measured state does when the hard band cannot be met (a load jump against
+    /// the DGs' ramps); the AC power flow still counts every violation.
+    pub voltage_slack: Option<f64>,
+    /// `None`: the hard capacity of eq. (17). `Some(c)`: `P² + Q² ≤ S_max² + τ` with
+    /// `τ ≥ 0` costing `c` k per MVA² (an overloaded feeder must not stop the controller).
+    pub capacity_slack: Option<f64>,
 }
 
 /// The DistFlow MISOCP of one day: the solver-neutral problem plus what it takes to
@@ -75,10 +94,16 @@ pub(super) struct Builder<'a> {
     pub(super) bs_mvar: Vec<f64>,
     /// Bound on |P_0| for the exchange binary.
     pub(super) big_m: f64,
+    pub(super) options: ModelOptions,
 }
 
 /// Builds the model of `data`'s day and checks it against the writers' rules.
 pub fn build_from_data(data: DayData) -> Result<MisocpModel, BaselineError> {
+    build_with(data, ModelOptions::default())
+}
+
+/// As [`build_from_data`], with a soft voltage band if `options` says so.
+pub fn build_with(data: DayData, options: ModelOptions) -> Result<MisocpModel, BaselineError> {
     let d = &data;
     let tree = Tree::orient(d)?;
     let t_max = d.steps;
@@ -106,7 +131,11 @@ pub fn build_from_data(data: DayData) -> Result<MisocpModel, BaselineError> {
     // |P_0| is at most what the slack's branches carry plus the slack bus's own load.
     let slack = &d.buses[d.slack];
     let max_f = d.load_factor.iter().fold(0.0_f64, |m, f| m.max(f.abs()));
-    let big_m = tree.children[d.slack].len() as f64 * d.s_max_mva
+    let rating = match options.capacity_slack {
+        Some(_) => 10.0 * d.s_max_mva,
+        None => d.s_max_mva,
+    };
+    let big_m = tree.children[d.slack].len() as f64 * rating
         + slack.pd_mw.abs() * max_f
         + slack.gs_mw.abs()
         + 1.0;
@@ -122,6 +151,7 @@ pub fn build_from_data(data: DayData) -> Result<MisocpModel, BaselineError> {
         bess_tag: buses(d.batteries.iter().map(|x| x.bus).collect()),
         bs_mvar,
         big_m,
+        options,
     };
     let mut steps: Vec<StepVars> = Vec::with_capacity(t_max);
     for t in 0..t_max {
@@ -176,11 +206,25 @@ impl Builder<'_> {
         };
         let mut sv = StepVars::default();
         for i in 0..d.buses.len() {
+            let soft = i != d.slack && self.options.voltage_slack.is_some();
             let (lo, hi) = if i == d.slack {
                 (d.slack_vm_pu, d.slack_vm_pu)
+            } else if soft {
+                // Wide enough for any feeder the power flow solves; the band is in rows.
+                (0.5, 1.5)
             } else {
                 (d.v_min_pu, d.v_max_pu)
             };
+            sv.v_slack.push(match self.options.voltage_slack {
+                Some(cost) if soft => Some(self.var(
+                    format!("v_slack_{}_{s}", id(i)),
+                    0.0,
+                    f64::INFINITY,
+                    cost,
+                    at_bus("bus_v_slack", "pu^2", i),
+                )?),
+                _ => None,
+            });
             sv.v.push(self.var(
                 format!("v_{}_{s}", id(i)),
                 lo * lo,
@@ -189,9 +233,19 @@ impl Builder<'_> {
                 at_bus("bus_v_sq", "pu^2", i),
             )?);
         }
-        // l·v_i = P² + Q² ≤ S² at the optimum, and v_i ≥ V_min²: l ≤ S²/V_min².
-        let sm = d.s_max_mva;
-        let l_max = sm * sm / d.v_min_pu.min(d.slack_vm_pu).powi(2);
+        // l·v_i = P² + Q² ≤ S² at the optimum, and v_i ≥ V_min²: l ≤ S²/V_min². With a
+        // soft capacity the flows' bounds are ten times the rating (the slack's cost
+        // keeps them near it).
+        let sm = match self.options.capacity_slack {
+            Some(_) => 10.0 * d.s_max_mva,
+            None => d.s_max_mva,
+        };
+        let v_lo_sq = if self.options.voltage_slack.is_some() {
+            0.5
+        } else {
+            d.v_min_pu.min(d.slack_vm_pu).powi(2)
+        };
+        let l_max = sm * sm / v_lo_sq;
         for br in &self.tree.branches {
             let nm = format!("{}_{}", id(br.parent), id(br.child));
             let on = |quantity, unit| VarInfo {
@@ -213,11 +267,25 @@ impl Builder<'_> {
                 0.0,
                 on("branch_q", "MVAr"),
             )?);
+            // |P|, |Q| ≤ S: the capacity cone says so already (or its soft version
+            // keeps them near it).
+            for k in [&sv.p, &sv.q].map(|v| v[v.len() - 1]) {
+                self.pb.mark_bounds_implied(k);
+            }
+            if let Some(cost) = self.options.capacity_slack {
+                sv.s_slack.push(self.var(
+                    format!("s_slack_{nm}_{s}"),
+                    0.0,
+                    f64::INFINITY,
+                    cost,
+                    on("branch_s_slack", "MVA^2"),
+                )?);
+            }
         }
         for (k, g) in d.dgs.iter().enumerate() {
             let tag = &self.dg_tag[k];
             let (cost, pq) = (
-                g.cost_per_kwh * d.dt_h,
+                g.cost_per_kwh * d.step_hours(t),
                 (format!("p_dg_{tag}_{s}"), format!("q_dg_{tag}_{s}")),
             );
             sv.dg_p.push(self.var(
@@ -248,8 +316,8 @@ impl Builder<'_> {
             let tag = self.bess_tag[k].clone();
             let dev = |q, u| device(q, u, "bess", k, bt.bus);
             let (dis_cost, ch_cost) = (
-                bt.cost_discharge_per_kwh * d.dt_h,
-                bt.cost_charge_per_kwh * d.dt_h,
+                bt.cost_discharge_per_kwh * d.step_hours(t),
+                bt.cost_charge_per_kwh * d.step_hours(t),
             );
             sv.bess_dis.push(self.var(
                 format!("p_dis_{tag}_{s}"),
@@ -278,8 +346,8 @@ impl Builder<'_> {
             )?);
         }
         let (buy, sell, m) = (
-            d.buy_price_per_kwh[t] * d.dt_h,
-            d.sell_price_per_kwh[t] * d.dt_h,
+            d.buy_price_per_kwh[t] * d.step_hours(t),
+            d.sell_price_per_kwh[t] * d.step_hours(t),
             self.big_m,
         );
         sv.p_buy = self.var(format!("p_buy_{s}"), 0.0, m, buy, info("grid_p_buy", "MW"))?;

@@ -73,6 +73,7 @@ pub(crate) fn tiny_day() -> DayData {
         load_factor: vec![0.8, 1.0, 1.0, 0.7],
         sell_price_per_kwh: buy.iter().map(|b| b / 2.0).collect(),
         buy_price_per_kwh: buy,
+        step_span: Vec::new(),
     }
 }
 
@@ -277,4 +278,89 @@ fn tiny_day_solves_alike_from_lp_and_mps_with_devices_respected() {
     let side: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(&files.sidecar).unwrap()).unwrap();
     assert_eq!(side["n_variables"], 84);
+}
+
+#[test]
+fn in_process_optimum_equals_the_scip_misocp_on_the_tiny_day() {
+    let m = build_from_data(tiny_day()).unwrap();
+    let solved = crate::baseline::solve_in_process(&m).unwrap();
+    let exact = solved.exactness.as_ref().unwrap();
+    assert!(exact.exact, "{:?}", exact.finding);
+    let relaxed = solved.schedule.as_ref().unwrap().objective_k;
+    if let Err(why) = pyscipopt_available("python3") {
+        eprintln!("note: pyscipopt cannot be imported ({why}); SCIP side skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let files = m.export(dir.path(), "tiny").unwrap();
+    let run = solve(
+        &files.lp,
+        &SolverOptions {
+            time_limit_s: 60.0,
+            choice: SolverChoice::PySciOpt,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(run.status, SolveStatus::Optimal);
+    let scip = run.objective.unwrap();
+    assert!(
+        (relaxed - scip).abs() <= 1e-6 * (1.0 + scip.abs()),
+        "Clarabel {relaxed} vs SCIP {scip}"
+    );
+}
+
+#[test]
+fn a_relaxation_that_burns_energy_is_reported_not_returned_as_optimal() {
+    // Negative prices pay for consuming: the relaxed model burns energy on purpose, in
+    // slack cones (fictitious losses), in charging and discharging at once, or in
+    // buying while it sells.
+    let mut d = tiny_day();
+    d.buy_price_per_kwh = vec![-1.0; d.steps];
+    d.sell_price_per_kwh = vec![-2.0; d.steps];
+    let m = build_from_data(d).unwrap();
+    let solved = crate::baseline::solve_in_process(&m).unwrap();
+    let exact = solved.exactness.expect("a solution to check");
+    assert!(!exact.exact);
+    let finding = exact.finding.unwrap();
+    assert!(
+        (finding.contains("at once") || finding.contains("not tight"))
+            && finding.contains("2016-02-04"),
+        "{finding}"
+    );
+}
+
+#[test]
+fn a_soft_band_lets_an_impossible_step_through_with_its_slack() {
+    // Loads far beyond what the band allows from 1 pu at the slack.
+    let mut d = tiny_day();
+    for b in &mut d.buses[1..] {
+        b.pd_mw *= 12.0;
+        b.qd_mvar *= 12.0;
+    }
+    d.s_max_mva = 50.0;
+    let hard = build_from_data(d.clone()).unwrap();
+    let run = crate::baseline::solve_in_process(&hard).unwrap();
+    assert!(
+        run.schedule.is_none(),
+        "the hard band was met: {}",
+        run.run.status
+    );
+    let soft = build_with(
+        d,
+        ModelOptions {
+            voltage_slack: Some(1000.0),
+            capacity_slack: None,
+        },
+    )
+    .unwrap();
+    let run = crate::baseline::solve_in_process(&soft).unwrap();
+    assert!(run.schedule.is_some(), "{}", run.run.status);
+    let slack: f64 = soft.steps[1]
+        .v_slack
+        .iter()
+        .flatten()
+        .map(|k| run.run.x[k.0])
+        .fold(0.0, f64::max);
+    assert!(slack > 1e-3, "slack {slack}");
 }

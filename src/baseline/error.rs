@@ -60,6 +60,8 @@ pub enum BaselineError {
         amount: f64,
         zeros_omitted: bool,
     },
+    /// A quadratic row is not a second-order cone the in-process solver can take.
+    NotConic { row: String, why: String },
     /// No solver could be started.
     SolverNotInstalled { tried: String },
     /// The solver started but failed (could not read the file, crashed, ...).
@@ -154,6 +156,11 @@ impl fmt::Display for BaselineError {
                  interpreter"
             ),
             SolverFailed { solver, message } => write!(f, "{solver} failed: {message}"),
+            NotConic { row, why } => write!(
+                f,
+                "row `{row}` is not a second-order cone ({why}); solve this model through \
+                 the solver files instead (`rl2 baseline --solver auto`)"
+            ),
             Env(e) => write!(f, "{e}"),
             Evaluation { step, message } => {
                 write!(f, "AC re-evaluation failed at step {step}: {message}")

@@ -106,6 +106,7 @@ impl DayData {
             load_factor: profile.load_factor,
             buy_price_per_kwh: profile.buy_price_per_kwh,
             sell_price_per_kwh: profile.sell_price_per_kwh,
+            step_span: Vec::new(),
         })
     }
 }

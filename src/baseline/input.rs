@@ -84,4 +84,21 @@ pub struct DayData {
     pub load_factor: Vec<f64>,
     pub buy_price_per_kwh: Vec<f64>,
     pub sell_price_per_kwh: Vec<f64>,
+    /// How many steps of `dt_h` each model step spans (empty: one each). A controller
+    /// that looks to the end of the day merges the far steps into hours: a step of span
+    /// n lasts n·dt_h, and a DG may ramp (n_prev + n)/2 times its ramp between the
+    /// averages of two merged steps.
+    pub step_span: Vec<usize>,
+}
+
+impl DayData {
+    /// Steps of `dt_h` that model step `t` spans.
+    pub fn span(&self, t: usize) -> usize {
+        self.step_span.get(t).copied().unwrap_or(1).max(1)
+    }
+
+    /// Hours of model step `t`.
+    pub fn step_hours(&self, t: usize) -> f64 {
+        self.dt_h * self.span(t) as f64
+    }
 }

@@ -1,4 +1,4 @@
-//! The DistFlow MISOCP baseline (issue 7): the day-ahead optimum the paper compares its
+//! The DistFlow MISOCP baseline: the day-ahead optimum the paper compares its
 //! agents with ("a theoretically optimal result"), written to standard solver files,
 //! solved by an external solver, read back and checked against rl2's own AC power flow.
 //!
@@ -20,9 +20,11 @@
 //! checks) → [`evaluate()`] (the env's AC power flow, cost, VVR, BVR, violations).
 
 pub mod cbf;
+pub mod conic;
 pub mod distflow;
 mod error;
 pub mod evaluate;
+pub mod exactness;
 pub mod export;
 mod from_env;
 pub mod input;
@@ -36,17 +38,21 @@ pub mod scip;
 pub mod solution;
 pub mod tree;
 
-pub use distflow::{build_from_data, MisocpModel, StepVars};
+pub use conic::{solve_relaxed, ConicRun};
+pub use distflow::{build_from_data, build_with, MisocpModel, ModelOptions, StepVars};
 pub use error::BaselineError;
 pub use evaluate::{evaluate, Evaluation};
+pub use exactness::Exactness;
 pub use export::{write_atomic, ExportedFiles};
 pub use from_env::build;
 pub use input::{BessData, BranchData, BusData, DayData, DgData, PvData};
 pub use model::{
     check_name, LinearRow, Problem, QuadRow, Sense, VarId, VarInfo, VarType, Variable,
 };
-pub use run::{import_and_evaluate, run_day, Outcome, ProblemFormat, RunOptions};
-pub use schedule::{schedule, ConeGap, Schedule, ROW_TOLERANCE};
+pub use run::{
+    import_and_evaluate, run_day, solve_in_process, InProcess, Outcome, ProblemFormat, RunOptions,
+};
+pub use schedule::{schedule, schedule_of_relaxed, ConeGap, Schedule, ROW_TOLERANCE};
 pub use scip::{
     pyscipopt_available, solve, solve_with_scip, SolveStatus, SolverChoice, SolverOptions,
     SolverRun,

@@ -100,6 +100,9 @@ pub struct Problem {
     rows: Vec<LinearRow>,
     quad_rows: Vec<QuadRow>,
     index: HashMap<String, VarId>,
+    /// Variables whose bounds the model's cones imply (a branch flow inside its
+    /// capacity disc): the files write them, the in-process solve leaves them out.
+    implied_bounds: Vec<bool>,
 }
 
 impl Problem {
@@ -128,6 +131,7 @@ impl Problem {
         }
         let id = VarId(self.vars.len());
         self.index.insert(name.clone(), id);
+        self.implied_bounds.push(false);
         self.vars.push(Variable {
             name,
             lb,
@@ -169,6 +173,16 @@ impl Problem {
         });
     }
 
+    /// Marks the bounds of `id` as implied by a cone of the model (see `implied_bounds`).
+    pub fn mark_bounds_implied(&mut self, id: VarId) {
+        self.implied_bounds[id.0] = true;
+    }
+
+    /// Whether the bounds of `id` are implied by a cone of the model.
+    pub fn bounds_implied(&self, id: VarId) -> bool {
+        self.implied_bounds[id.0]
+    }
+
     pub fn vars(&self) -> &[Variable] {
         &self.vars
     }
@@ -199,6 +213,16 @@ impl Problem {
     /// The largest violation of any bound, row, cone or integrality, with its name; for
     /// checking an imported solution against the model it claims to solve.
     pub fn max_violation(&self, x: &[f64]) -> (f64, String) {
+        self.violation(x, true)
+    }
+
+    /// As [`max_violation`](Self::max_violation), with binaries anywhere in [0, 1] (the
+    /// continuous relaxation).
+    pub fn max_violation_relaxed(&self, x: &[f64]) -> (f64, String) {
+        self.violation(x, false)
+    }
+
+    fn violation(&self, x: &[f64], integrality: bool) -> (f64, String) {
         let mut worst = (0.0, String::new());
         let mut note = |amount: f64, name: &str| {
             if amount > worst.0 {
@@ -208,7 +232,7 @@ impl Problem {
         for (v, &xv) in self.vars.iter().zip(x) {
             note(v.lb - xv, &v.name);
             note(xv - v.ub, &v.name);
-            if v.kind == VarType::Binary {
+            if integrality && v.kind == VarType::Binary {
                 note((xv - xv.round()).abs(), &v.name);
             }
         }

@@ -68,6 +68,24 @@ impl Builder<'_> {
                 d.buses[j].qd_mvar * f,
             );
         }
+        // The soft voltage band, eq. (16) with a penalised slack.
+        for (j, slack) in sv.v_slack.iter().enumerate() {
+            if let Some(sl) = *slack {
+                let (v, nm) = (sv.v[j], id(j));
+                pb.add_row(
+                    format!("vband_lo_{nm}_{s}"),
+                    vec![(v, 1.0), (sl, 1.0)],
+                    Sense::Ge,
+                    d.v_min_pu * d.v_min_pu,
+                );
+                pb.add_row(
+                    format!("vband_hi_{nm}_{s}"),
+                    vec![(v, 1.0), (sl, -1.0)],
+                    Sense::Le,
+                    d.v_max_pu * d.v_max_pu,
+                );
+            }
+        }
         // Branches: voltage drop, cone, capacity (eq. 17).
         let s2 = d.s_max_mva * d.s_max_mva;
         for (k, br) in tree.branches.iter().enumerate() {
@@ -88,14 +106,19 @@ impl Builder<'_> {
                 vec![(p, p, 1.0), (q, q, 1.0), (l, vi, -1.0)],
                 0.0,
             );
+            let slack = sv.s_slack.get(k).map(|&tau| (tau, -1.0));
             pb.add_quad_row(
                 format!("cap_{nm}_{s}"),
-                vec![],
+                slack.into_iter().collect(),
                 vec![(p, p, 1.0), (q, q, 1.0)],
                 s2,
             );
         }
         // DG ramps, eq. (11); the first step ramps from p_initial_mw.
+        let ramp_steps = match prev {
+            Some(_) => 0.5 * (d.span(t - 1) + d.span(t)) as f64,
+            None => 1.0,
+        };
         for (k, g) in d.dgs.iter().enumerate() {
             let tag = &self.dg_tag[k];
             let (terms, p_prev) = match prev {
@@ -106,13 +129,13 @@ impl Builder<'_> {
                 format!("ramp_up_dg_{tag}_{s}"),
                 terms.clone(),
                 Sense::Le,
-                p_prev + g.ramp_mw_per_step,
+                p_prev + g.ramp_mw_per_step * ramp_steps,
             );
             pb.add_row(
                 format!("ramp_dn_dg_{tag}_{s}"),
                 terms,
                 Sense::Ge,
-                p_prev - g.ramp_mw_per_step,
+                p_prev - g.ramp_mw_per_step * ramp_steps,
             );
         }
         // PV inverter circle, eq. (12).
@@ -143,11 +166,11 @@ impl Builder<'_> {
                 Sense::Le,
                 ch_max,
             );
-            let e = bt.energy_mwh;
+            let (e, hours) = (bt.energy_mwh, d.step_hours(t));
             let mut terms = vec![
                 (soc, 1.0),
-                (dis, d.dt_h / (bt.efficiency * e)),
-                (ch, -bt.efficiency * d.dt_h / e),
+                (dis, hours / (bt.efficiency * e)),
+                (ch, -bt.efficiency * hours / e),
             ];
             let soc_before = match prev {
                 Some(pv) => {

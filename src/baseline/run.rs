@@ -10,10 +10,12 @@ use serde_json::{json, Value};
 
 use crate::env::{Day, Scenario};
 
+use super::conic::{solve_relaxed, ConicRun, CLARABEL};
 use super::evaluate::{evaluate, Evaluation};
+use super::exactness::{self, Exactness};
 use super::export::{write_atomic, ExportedFiles};
-use super::schedule::{schedule, Schedule};
-use super::scip::{solve, SolverOptions, SolverRun};
+use super::schedule::{schedule, schedule_of_relaxed, Schedule};
+use super::scip::{solve, SolveStatus, SolverChoice, SolverOptions, SolverRun};
 use super::solution::read_solution;
 use super::{build, BaselineError, MisocpModel};
 
@@ -58,8 +60,54 @@ pub struct Outcome {
     pub n_linear_rows: usize,
     pub n_quadratic_rows: usize,
     pub solver: Option<SolverRun>,
+    /// The exactness check of an in-process (relaxed) solve; `None` for SCIP.
+    pub exactness: Option<Exactness>,
     pub schedule: Option<Schedule>,
     pub evaluation: Option<Evaluation>,
+}
+
+/// The in-process solve of a model: the relaxed optimum, its schedule and whether it is
+/// the MISOCP's.
+#[derive(Clone, Debug)]
+pub struct InProcess {
+    pub run: ConicRun,
+    /// `None` when Clarabel found no solution (infeasible, numerical trouble).
+    pub schedule: Option<Schedule>,
+    pub exactness: Option<Exactness>,
+}
+
+/// Solves the continuous relaxation of `model` with Clarabel and checks it.
+pub fn solve_in_process(model: &MisocpModel) -> Result<InProcess, BaselineError> {
+    let run = solve_relaxed(&model.problem)?;
+    let usable = run.solved || run.status == "AlmostSolved";
+    if !usable {
+        return Ok(InProcess {
+            run,
+            schedule: None,
+            exactness: None,
+        });
+    }
+    let sched = schedule_of_relaxed(model, &run.x, CLARABEL)?;
+    let exact = exactness::check(model, &run.x);
+    Ok(InProcess {
+        run,
+        schedule: Some(sched),
+        exactness: Some(exact),
+    })
+}
+
+/// Writes `x` as a Gurobi-style solution file (every variable, `name value`), which
+/// [`read_solution`] reads back: the in-process optimum can be re-imported like SCIP's.
+fn write_values(path: &Path, model: &MisocpModel, x: &[f64]) -> Result<(), BaselineError> {
+    let mut text = format!(
+        "# Solution of {} by {CLARABEL}\n# Objective value = {:.15e}\n",
+        model.problem.name,
+        model.problem.objective_value(x)
+    );
+    for (v, value) in model.problem.vars().iter().zip(x) {
+        text.push_str(&format!("{} {value:.15e}\n", v.name));
+    }
+    write_atomic(path, |w| w.write_all(text.as_bytes()))
 }
 
 impl Outcome {
@@ -84,6 +132,8 @@ impl Outcome {
             "solver": run.map(|r| r.solver.clone()),
             "status": run.map_or("not solved".to_string(), |r| r.status.to_string()),
             "optimal": self.is_optimal(),
+            "relaxation_exact": self.exactness.as_ref().map(|e| e.exact),
+            "relaxation": self.exactness,
             "objective_k": objective,
             "dual_bound_k": run.and_then(|r| r.dual_bound),
             "gap": run.and_then(|r| r.gap),
@@ -154,10 +204,50 @@ pub fn run_day(
         n_linear_rows: p.rows().len(),
         n_quadratic_rows: p.quad_rows().len(),
         solver: None,
+        exactness: None,
         schedule: None,
         evaluation: None,
     };
-    if opts.solve {
+    if opts.solve && opts.solver.choice == SolverChoice::Clarabel {
+        let solved = solve_in_process(&model)?;
+        let sol_path = out_dir.join(format!("{stem}.sol"));
+        let log_path = out_dir.join(format!("{stem}.log"));
+        let exact = solved.exactness.as_ref().is_some_and(|e| e.exact);
+        let status = match (&solved.schedule, exact) {
+            (Some(_), true) => SolveStatus::Optimal,
+            (Some(_), false) => SolveStatus::Other("relaxation not exact".into()),
+            (None, _) if solved.run.status.contains("Infeasible") => SolveStatus::Infeasible,
+            (None, _) => SolveStatus::Other(solved.run.status.clone()),
+        };
+        let mut log = format!(
+            "{CLARABEL}: status {}, {} iterations, {:.3} s\n",
+            solved.run.status, solved.run.iterations, solved.run.solve_time_s
+        );
+        if let Some(finding) = solved.exactness.as_ref().and_then(|e| e.finding.as_ref()) {
+            log.push_str(&format!(
+                "the relaxation is not exact: {finding}\nthe exact MISOCP: rl2 baseline --solve --solver auto (SCIP)\n"
+            ));
+        }
+        write_atomic(&log_path, |w| w.write_all(log.as_bytes()))?;
+        if let Some(sched) = solved.schedule {
+            write_values(&sol_path, &model, &solved.run.x)?;
+            out.evaluation = Some(evaluate(Arc::clone(&scenario), day, &sched)?);
+            out.schedule = Some(sched);
+        }
+        out.solver = Some(SolverRun {
+            solver: CLARABEL.into(),
+            status,
+            objective: out.schedule.as_ref().map(|s| s.objective_k),
+            // The relaxation's optimum bounds the MISOCP's from below.
+            dual_bound: out.schedule.as_ref().map(|_| solved.run.objective_k),
+            gap: out.schedule.as_ref().map(|_| 0.0),
+            solve_time_s: solved.run.solve_time_s,
+            wall_time_s: solved.run.wall_time_s,
+            solution_path: out.schedule.as_ref().map(|_| sol_path),
+            log_path,
+        });
+        out.exactness = solved.exactness;
+    } else if opts.solve {
         let input = match opts.format {
             ProblemFormat::Lp => &out.files.lp,
             ProblemFormat::Mps => &out.files.mps,

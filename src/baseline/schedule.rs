@@ -61,6 +61,30 @@ pub fn schedule(model: &MisocpModel, sol: &Solution) -> Result<Schedule, Baselin
             zeros_omitted: sol.format.omits_zeros(),
         });
     }
+    Ok(schedule_of_values(model, &x, worst, row))
+}
+
+/// The schedule of the relaxed solution `x` of `model` (binaries in [0, 1]: a binary
+/// is free where its device is idle, so integrality is not checked here; whether the
+/// relaxation is exact is [`super::exactness::check`]'s to say).
+pub fn schedule_of_relaxed(
+    model: &MisocpModel,
+    x: &[f64],
+    source_name: &str,
+) -> Result<Schedule, BaselineError> {
+    let (worst, row) = model.problem.max_violation_relaxed(x);
+    if worst > ROW_TOLERANCE {
+        return Err(BaselineError::ViolatesModel {
+            source_name: source_name.to_string(),
+            row,
+            amount: worst,
+            zeros_omitted: false,
+        });
+    }
+    Ok(schedule_of_values(model, x, worst, row))
+}
+
+fn schedule_of_values(model: &MisocpModel, x: &[f64], worst: f64, row: String) -> Schedule {
     let val = |ids: &[super::VarId]| ids.iter().map(|k| x[k.0]).collect::<Vec<f64>>();
     let bus_id = |i: usize| model.data.buses[i].id;
     let mut out = Schedule {
@@ -68,7 +92,7 @@ pub fn schedule(model: &MisocpModel, sol: &Solution) -> Result<Schedule, Baselin
         soc_frac: Vec::with_capacity(model.steps.len()),
         p0_mw: Vec::with_capacity(model.steps.len()),
         vm_pu: Vec::with_capacity(model.steps.len()),
-        objective_k: model.problem.objective_value(&x),
+        objective_k: model.problem.objective_value(x),
         cone_gap: ConeGap::default(),
         max_row_violation: worst,
         worst_row: row,
@@ -102,5 +126,5 @@ pub fn schedule(model: &MisocpModel, sol: &Solution) -> Result<Schedule, Baselin
             }
         }
     }
-    Ok(out)
+    out
 }

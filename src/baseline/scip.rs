@@ -73,6 +73,9 @@ impl Serialize for SolveStatus {
 /// Which solver to start.
 #[derive(Clone, Debug, PartialEq)]
 pub enum SolverChoice {
+    /// Clarabel in-process on the continuous relaxation, checked for exactness
+    /// ([`super::run::solve_in_process`]); no child process, no files read back.
+    Clarabel,
     /// pyscipopt if it imports, else a `scip` shell on the PATH.
     Auto,
     PySciOpt,
@@ -114,7 +117,7 @@ impl Default for SolverOptions {
     fn default() -> Self {
         SolverOptions {
             time_limit_s: 600.0,
-            choice: SolverChoice::Auto,
+            choice: SolverChoice::Clarabel,
             python: std::env::var("RL2_PYTHON").unwrap_or_else(|_| "python3".into()),
             params: DEFAULT_PARAMS
                 .iter()
@@ -175,6 +178,7 @@ pub fn solve_with_scip(problem: &Path, time_limit_s: f64) -> Result<SolverRun, B
         problem,
         &SolverOptions {
             time_limit_s,
+            choice: SolverChoice::Auto,
             ..SolverOptions::default()
         },
     )
@@ -201,6 +205,10 @@ pub fn solve(problem: &Path, opts: &SolverOptions) -> Result<SolverRun, Baseline
         opts = &owned;
     }
     match &opts.choice {
+        SolverChoice::Clarabel => Err(BaselineError::SolverFailed {
+            solver: super::conic::CLARABEL.into(),
+            message: "Clarabel solves the model in-process, not from a file".into(),
+        }),
         SolverChoice::PySciOpt => run_pyscipopt(problem, opts)?
             .map_err(|tried| BaselineError::SolverNotInstalled { tried }),
         SolverChoice::Shell(exe) => run_shell(problem, exe, opts)?

@@ -1,6 +1,6 @@
 //! `rl2 baseline`: export the DistFlow MISOCP of a day (LP, MPS, sidecar JSON), and with
-//! `--solve` solve it with SCIP, import the solution and re-evaluate it with rl2's AC
-//! power flow. A solver that stops without a proven optimum (infeasible, time limit) is
+//! `--solve` solve it (in-process with Clarabel by default, or with SCIP from the files),
+//! and re-evaluate the schedule with rl2's AC power flow. A solver that stops without a proven optimum (infeasible, time limit) is
 //! reported with its status and ends with a non-zero exit.
 
 use std::path::PathBuf;
@@ -30,8 +30,11 @@ pub struct Args {
     /// Which exported file the solver reads.
     #[arg(long, value_enum, default_value = "lp")]
     pub format: ProblemFormat,
-    /// `auto` (pyscipopt, else a `scip` shell), `pyscipopt`, or a path to a SCIP shell.
-    #[arg(long, default_value = "auto")]
+    /// `clarabel` (in-process, under a second a day: the continuous relaxation, checked
+    /// to be the MISOCP's optimum and reported as not exact where it is not), or the
+    /// exact MISOCP through the solver files: `auto` (pyscipopt, else a `scip` shell),
+    /// `pyscipopt`, or a path to a SCIP shell (minutes a day).
+    #[arg(long, default_value = "clarabel")]
     pub solver: String,
     /// A SCIP parameter, NAME=VALUE (repeatable), set after rl2's defaults (which turn
     /// OBBT and the feasibility pump off: `propagating/obbt/freq=-1`,
@@ -59,6 +62,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         None => scenario.test_day(),
     };
     let choice = match args.solver.as_str() {
+        "clarabel" => SolverChoice::Clarabel,
         "auto" => SolverChoice::Auto,
         "pyscipopt" => SolverChoice::PySciOpt,
         path => SolverChoice::Shell(PathBuf::from(path)),
@@ -123,6 +127,17 @@ fn print_report(o: &Outcome) {
             println!("  objective of the best solution found (NOT a proven optimum): {obj:.4} k")
         }
         None => println!("  no solution"),
+    }
+    if let Some(x) = &o.exactness {
+        match &x.finding {
+            None => println!(
+                "  relaxation exact: charge/discharge overlap ≤ {:.1e} MW, buy/sell ≤ {:.1e} MW, fictitious cone loss ≤ {:.1e} MW",
+                x.max_bess_overlap_mw, x.max_exchange_overlap_mw, x.max_fictitious_loss_mw
+            ),
+            Some(f) => println!(
+                "  relaxation NOT exact: {f}\n  the figure is a lower bound; the exact MISOCP: --solver auto (SCIP)"
+            ),
+        }
     }
     if let (Some(s), Some(e)) = (&o.schedule, &o.evaluation) {
         let m = &e.metrics;

@@ -1,6 +1,6 @@
 //! The dispatch figure of `rl2 test --figure`: a trained policy's day beside the rule
 //! policy's and, when given, the MISOCP schedule's (re-run through the environment, so
-//! all three are measured by the same AC power flow).
+//! all are measured by the same AC power flow) and an MPC's day.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -89,6 +89,7 @@ pub(crate) fn dispatch_figure(
     day: Day,
     agent: (&str, &[TraceRow]),
     misocp: Option<&Path>,
+    mpc: Option<(&str, &[TraceRow])>,
 ) -> Result<String, CliError> {
     let mut env = AdnEnv::new(Arc::clone(scenario), Arc::new(NoPenalty))?;
     let (_, rule_rows) = run_day(&mut env, &mut RulePolicy::new(), day)?;
@@ -102,6 +103,9 @@ pub(crate) fn dispatch_figure(
             scenario,
             &misocp_trace(scenario, day, p)?,
         ));
+    }
+    if let Some((name, rows)) = mpc {
+        days.push(dispatch_day(name, scenario, rows));
     }
     let profile = scenario.day_profile(day);
     let price: Vec<(f64, f64)> = profile

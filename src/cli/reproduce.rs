@@ -61,6 +61,13 @@ pub struct Args {
     /// SCIP's time limit for the MISOCP, in seconds.
     #[arg(long, default_value_t = 900.0)]
     pub misocp_time_limit: f64,
+    /// The MPC rows, one per forecast (comma-separated: persistence, profile, oracle,
+    /// noisy:SIGMA), each on the test day and every validation day; `none` for none.
+    #[arg(long, default_value = "persistence,profile", value_name = "LIST")]
+    pub mpc: String,
+    /// Steps the MPC models one by one, the rest merged into hours (default: every step).
+    #[arg(long, value_name = "N")]
+    pub mpc_fine_steps: Option<usize>,
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
@@ -209,6 +216,29 @@ fn config(args: &Args) -> Result<ReproduceConfig, CliError> {
             lag.cost_limit = args.cost_limit.unwrap_or(lag.cost_limit);
             lag
         }),
+        comparators: comparators(args)?,
+    })
+}
+
+/// The MPC rows of `--mpc` (each forecast checked now) and the validation optima (with
+/// the MISOCP).
+fn comparators(args: &Args) -> Result<paper::ComparatorSettings, CliError> {
+    let mut forecasts = Vec::new();
+    if args.mpc != "none" {
+        for f in args.mpc.split(',').map(str::trim).filter(|f| !f.is_empty()) {
+            crate::mpc::Forecast::parse(f).map_err(|e| CliError::Usage(format!("--mpc: {e}")))?;
+            forecasts.push(f.to_string());
+        }
+    }
+    if args.mpc_fine_steps == Some(0) {
+        return Err(CliError::Usage(
+            "--mpc-fine-steps 0: the MPC models at least its current step".into(),
+        ));
+    }
+    Ok(paper::ComparatorSettings {
+        mpc_forecasts: forecasts,
+        mpc_fine_steps: args.mpc_fine_steps,
+        validation_optima: !args.no_misocp,
     })
 }
 

@@ -9,9 +9,10 @@ use std::sync::Arc;
 
 use super::CliError;
 use crate::env::{
-    policy_by_name, run_day, write_trace_csv, AdnEnv, DayMetrics, NoPenalty, Policy, Scenario,
-    Shield, ShieldConfig, ShieldedPolicy, TraceRow,
+    policy_by_name, run_day, write_trace_csv, AdnEnv, ControllerStep, DayMetrics, NoPenalty,
+    Policy, Scenario, Shield, ShieldConfig, ShieldedPolicy, TraceRow,
 };
+use crate::mpc::{MpcConfig, MpcPolicy, MpcSummary};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -21,9 +22,22 @@ pub struct Args {
     /// Day to run, YYYY-MM-DD (default: the scenario's test day).
     #[arg(long)]
     pub day: Option<String>,
-    /// `idle`, `rule`, or `constant:X` (every action component X in [-1, 1]).
+    /// `idle`, `rule`, `constant:X` (every action component X in [-1, 1]), or
+    /// `mpc:FORECAST`: rolling-horizon MPC on the DistFlow model, re-solved every step
+    /// from the measured state, with FORECAST `persistence` (the step's load and PV held),
+    /// `profile` (the mean of the training days of the same month and kind of day),
+    /// `oracle` (the day's true profiles) or `noisy:SIGMA` (the oracle with relative
+    /// error SIGMA).
     #[arg(long, default_value = "idle")]
     pub policy: String,
+    /// Steps in the MPC's model, the current one included (default: to the end of the
+    /// day).
+    #[arg(long)]
+    pub horizon: Option<usize>,
+    /// Steps the MPC models one by one, the rest of its horizon merged into hours (e.g. 8:
+    /// about a quarter of the solve time). Default: every step on its own.
+    #[arg(long, value_name = "N")]
+    pub fine_steps: Option<usize>,
     /// Write the per-step trace (set-points, P0, cost, VVR, BVR, min/max V, SOC) here.
     #[arg(long)]
     pub csv: Option<PathBuf>,
@@ -42,19 +56,83 @@ pub fn parse_policy(spec: &str) -> Result<Box<dyn Policy>, CliError> {
         .map(|p| p as Box<dyn Policy>)
         .ok_or_else(|| {
             CliError::Usage(format!(
-                "unknown policy `{spec}`: use idle, rule or constant:X with X in [-1, 1]"
+                "unknown policy `{spec}`: use idle, rule, constant:X with X in [-1, 1], or mpc:FORECAST"
             ))
         })
 }
 
+/// The MPC of `--policy mpc:FORECAST`, or `None` for another policy.
+pub(crate) fn parse_mpc(
+    spec: &str,
+    horizon: Option<usize>,
+    fine_steps: Option<usize>,
+    scenario: &Arc<Scenario>,
+) -> Result<Option<MpcPolicy>, CliError> {
+    if !spec.starts_with("mpc:") {
+        if horizon.is_some() {
+            return Err(CliError::Usage(
+                "--horizon is the MPC's: use it with --policy mpc:FORECAST".into(),
+            ));
+        }
+        return Ok(None);
+    }
+    let config = MpcConfig::parse_with(spec, horizon, fine_steps)
+        .map_err(|e| CliError::Usage(e.to_string()))?;
+    Ok(Some(MpcPolicy::new(Arc::clone(scenario), config)))
+}
+
+/// Runs the MPC on `day`: the day's metrics and its trace with the controller's columns.
+pub(crate) fn run_mpc_day(
+    env: &mut AdnEnv,
+    mpc: &mut MpcPolicy,
+    day: crate::env::Day,
+) -> Result<(DayMetrics, Vec<TraceRow>), CliError> {
+    let (m, mut rows) = run_day(env, mpc, day)?;
+    for (row, s) in rows.iter_mut().zip(mpc.log()) {
+        row.controller = Some(ControllerStep {
+            solve_time_s: s.solve_time_s,
+            status: s.status.clone(),
+            band_slack_pu2: s.band_slack_pu2,
+            capacity_slack_mva2: s.capacity_slack_mva2,
+            fallback: s.fallback.clone().unwrap_or_default(),
+        });
+    }
+    Ok((m, rows))
+}
+
 pub fn run(args: &Args) -> Result<(), CliError> {
-    let mut policy = parse_policy(&args.policy)?;
     let scenario = Arc::new(Scenario::load(&args.case)?);
+    let mpc = parse_mpc(&args.policy, args.horizon, args.fine_steps, &scenario)?;
     let day = match &args.day {
         Some(d) => scenario.day(d)?,
         None => scenario.test_day(),
     };
     let mut env = AdnEnv::new(Arc::clone(&scenario), Arc::new(NoPenalty))?;
+    if let Some(mut mpc) = mpc {
+        if args.shield {
+            return Err(CliError::Usage(
+                "--shield corrects a learned policy's actions; the MPC plans inside the band itself"
+                    .into(),
+            ));
+        }
+        let (m, rows) = run_mpc_day(&mut env, &mut mpc, day)?;
+        if let Some(path) = &args.csv {
+            write_trace_file(path, &scenario, &rows)?;
+        }
+        let summary = mpc.summary();
+        if args.json {
+            let mut v = summary_json(&scenario, &args.policy, &m)?;
+            if let Some(obj) = v.as_object_mut() {
+                obj.insert("mpc".into(), serde_json::to_value(&summary)?);
+            }
+            println!("{v}");
+        } else {
+            print_summary(&scenario, &args.policy, &m);
+            print_mpc(&summary);
+        }
+        return Ok(());
+    }
+    let mut policy = parse_policy(&args.policy)?;
     let (m, rows, shield) = if args.shield {
         let shield = Shield::new(Arc::clone(&scenario), ShieldConfig::default())?;
         let mut shielded = ShieldedPolicy::new(policy, shield);
@@ -102,6 +180,20 @@ pub(crate) fn write_trace_file(
         std::io::Error::new(e.kind(), format!("cannot write {}: {e}", path.display()))
     })?;
     Ok(())
+}
+
+/// The controller's lines of the summary.
+pub(crate) fn print_mpc(s: &MpcSummary) {
+    println!(
+        "  MPC ({})        solve {:.3} s per step (worst {:.3} s), {:.1} s for the day",
+        s.forecast, s.solve_time_mean_s, s.solve_time_max_s, s.day_time_s
+    );
+    if s.relaxed_steps > 0 || s.fallback_steps > 0 {
+        println!(
+            "  MPC relaxed        {} step(s) could not meet the hard band or a rating in the model; {} fallback(s)",
+            s.relaxed_steps, s.fallback_steps
+        );
+    }
 }
 
 fn hhmm(scenario: &Scenario, step: usize) -> String {

@@ -16,7 +16,7 @@ use super::summary::{print_shield, print_yardsticks};
 use super::train::{default_design, DESIGN_FILE, RECORD_FILE};
 use super::CliError;
 use super::{fail, flat};
-use crate::env::{Scenario, Shield, ShieldConfig, Yardsticks};
+use crate::env::{split_by_price_window, NoPenalty, Scenario, Shield, ShieldConfig, Yardsticks};
 use crate::penalty::PenaltyDesign;
 use crate::sac::{self, SacAgent, CHECKPOINT_FILE};
 
@@ -53,6 +53,11 @@ pub struct Args {
     /// the figure.
     #[arg(long, value_name = "RESULT_JSON", requires = "figure")]
     pub misocp: Option<PathBuf>,
+    /// Run the MPC with this forecast (persistence, profile, oracle, noisy:SIGMA) on the
+    /// same day: its schedule goes into --figure, and the day's cost is split by price
+    /// window and device beside the agent's (what the agent pays more, and where).
+    #[arg(long, value_name = "FORECAST")]
+    pub mpc: Option<String>,
     /// Run the policy behind the AC power-flow safety shield (every action checked with
     /// the step's power flow and corrected when a limit would break); the summary adds
     /// the shield's interventions, its unsafe steps and the cost it added.
@@ -120,12 +125,25 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     if let Some(path) = &args.csv {
         write_trace_file(path, &scenario, &t.trace)?;
     }
+    let profile = scenario.day_profile(day);
+    let mpc_rows = match &args.mpc {
+        Some(f) => {
+            let spec = format!("mpc:{}", f.trim_start_matches("mpc:"));
+            let mut mpc = super::simulate::parse_mpc(&spec, None, None, &scenario)?
+                .ok_or_else(|| fail(format!("--mpc {f}: not an MPC forecast")))?;
+            let mut plain = crate::env::AdnEnv::new(Arc::clone(&scenario), Arc::new(NoPenalty))?;
+            let (_, rows) = super::simulate::run_mpc_day(&mut plain, &mut mpc, day)?;
+            Some((spec, rows))
+        }
+        None => None,
+    };
     if let Some(path) = &args.figure {
         let svg = super::dispatch::dispatch_figure(
             &scenario,
             day,
             ("SAC policy", &t.trace),
             args.misocp.as_deref(),
+            mpc_rows.as_ref().map(|(n, r)| (n.as_str(), r.as_slice())),
         )?;
         crate::atomic::write_file(path, svg.as_bytes())
             .map_err(|e| fail(format!("cannot write {}: {e}", path.display())))?;
@@ -156,6 +174,25 @@ pub fn run(args: &Args) -> Result<(), CliError> {
                     serde_json::to_value(&validation_shield)?,
                 );
             }
+            if let Some((name, rows)) = &mpc_rows {
+                let split = |r: &[crate::env::TraceRow]| {
+                    split_by_price_window(
+                        &scenario,
+                        r,
+                        &profile.buy_price_per_kwh,
+                        &profile.sell_price_per_kwh,
+                    )
+                };
+                obj.insert(
+                    "versus".into(),
+                    serde_json::json!({
+                        "policy": name,
+                        "cost_k": rows.iter().map(|r| r.cost_k).sum::<f64>(),
+                        "agent_by_window": split(&t.trace),
+                        "mpc_by_window": split(rows),
+                    }),
+                );
+            }
         }
         println!("{v}");
     } else {
@@ -169,6 +206,45 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             print_shield("test day", ts);
             print_shield("validation days", vs);
         }
+        if let Some((name, rows)) = &mpc_rows {
+            print_versus(&scenario, &profile, &t.trace, name, rows);
+        }
     }
     Ok(())
+}
+
+/// The agent's day against the MPC's, by price window and device: what the agent pays
+/// more (+) or less (−), in k.
+fn print_versus(
+    scenario: &Scenario,
+    profile: &crate::env::DayProfile,
+    agent: &[crate::env::TraceRow],
+    name: &str,
+    mpc: &[crate::env::TraceRow],
+) {
+    let (buy, sell) = (&profile.buy_price_per_kwh, &profile.sell_price_per_kwh);
+    let a = split_by_price_window(scenario, agent, buy, sell);
+    let m = split_by_price_window(scenario, mpc, buy, sell);
+    let total = |s: &[crate::env::WindowSplit]| s.iter().map(|w| w.total_k).sum::<f64>();
+    println!(
+        "  against {name}: {:.4} k against {:.4} k ({:+.4} k); by price window, agent − MPC:",
+        total(&a),
+        total(&m),
+        total(&a) - total(&m)
+    );
+    println!("    window        price   DG MWh   DG k  battery MWh  battery k  grid MWh  grid k   total k");
+    for (x, y) in a.iter().zip(&m) {
+        println!(
+            "    {:<12}  {:>5.2}  {:>+7.3}  {:>+6.3}  {:>+11.3}  {:>+9.3}  {:>+8.3}  {:>+6.3}  {:>+8.4}",
+            x.window,
+            x.buy_price_per_kwh,
+            x.dg_mwh - y.dg_mwh,
+            x.dg_k - y.dg_k,
+            x.bess_mwh - y.bess_mwh,
+            x.bess_k - y.bess_k,
+            x.grid_mwh - y.grid_mwh,
+            x.grid_k - y.grid_k,
+            x.total_k - y.total_k
+        );
+    }
 }

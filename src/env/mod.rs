@@ -57,4 +57,4 @@ pub use safety::{FnPenalty, NoPenalty, SafetyPenalty};
 pub use scenario::{DayProfile, LoadNoise, Scenario};
 pub use scenario_file::Scaling;
 pub use shield::{Shield, ShieldConfig, ShieldDecision, ShieldSummary, ShieldedPolicy, StepState};
-pub use trace::{write_trace_csv, TraceRow};
+pub use trace::{split_by_price_window, write_trace_csv, ControllerStep, TraceRow, WindowSplit};

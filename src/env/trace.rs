@@ -34,7 +34,33 @@ pub struct TraceRow {
     /// What the safety shield did with the step's proposal, on a shielded run.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shield: Option<ShieldDecision>,
+    /// What an optimising controller (MPC) reported for the step.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller: Option<ControllerStep>,
 }
+
+/// An optimising controller's own account of a step, for the trace: how long it solved,
+/// what its solver said, and whether it had to relax the voltage band to act at all.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ControllerStep {
+    pub solve_time_s: f64,
+    pub status: String,
+    /// The band's slack the controller's model needed at this step, pu² (0: band met).
+    pub band_slack_pu2: f64,
+    /// The capacity's slack it needed, MVA² (0: every branch inside its rating).
+    pub capacity_slack_mva2: f64,
+    /// Why the controller held its last set-points, when it did.
+    pub fallback: String,
+}
+
+/// The columns a controller's trace adds, after the shield's.
+const CONTROLLER_COLUMNS: [&str; 5] = [
+    "controller_solve_time_s",
+    "controller_status",
+    "controller_band_slack_pu2",
+    "controller_capacity_slack_mva2",
+    "controller_fallback",
+];
 
 impl TraceRow {
     pub fn from_step(r: &StepResult, scenario: &Scenario) -> TraceRow {
@@ -58,6 +84,7 @@ impl TraceRow {
             soc_frac: r.soc_frac.clone(),
             pf_failed: r.pf_failed,
             shield: None,
+            controller: None,
         }
     }
 }
@@ -166,9 +193,16 @@ fn shield_fields(d: &ShieldDecision) -> String {
 /// decision) adds the [`SHIELD_COLUMNS`].
 pub fn write_trace_csv(w: &mut dyn Write, s: &Scenario, rows: &[TraceRow]) -> io::Result<()> {
     let shielded = rows.iter().any(|r| r.shield.is_some());
+    let controlled = rows.iter().any(|r| r.controller.is_some());
     let mut header = trace_csv_header(s);
     if shielded {
         for c in SHIELD_COLUMNS {
+            header.push(',');
+            header += c;
+        }
+    }
+    if controlled {
+        for c in CONTROLLER_COLUMNS {
             header.push(',');
             header += c;
         }
@@ -209,7 +243,100 @@ pub fn write_trace_csv(w: &mut dyn Write, s: &Scenario, rows: &[TraceRow]) -> io
                 None => line += &",".repeat(SHIELD_COLUMNS.len()),
             }
         }
+        if controlled {
+            match &r.controller {
+                // Status and reason are plain words; commas would split the column.
+                Some(c) => {
+                    line += &format!(
+                        ",{},{},{},{},{}",
+                        c.solve_time_s,
+                        c.status.replace(',', ";"),
+                        c.band_slack_pu2,
+                        c.capacity_slack_mva2,
+                        c.fallback.replace(',', ";")
+                    )
+                }
+                None => line += &",".repeat(CONTROLLER_COLUMNS.len()),
+            }
+        }
         writeln!(w, "{line}")?;
     }
     Ok(())
+}
+
+/// A day's cost in one price window (a run of steps with the same buy price), by part:
+/// where in the day and on which device two dispatches part ways.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct WindowSplit {
+    /// `HH:MM–HH:MM`.
+    pub window: String,
+    pub buy_price_per_kwh: f64,
+    /// DG energy (MWh) and its cost (k).
+    pub dg_mwh: f64,
+    pub dg_k: f64,
+    /// Net battery discharge (MWh, + = discharge) and its wear cost (k).
+    pub bess_mwh: f64,
+    pub bess_k: f64,
+    /// Net import at the substation (MWh) and its cost (k, export earns).
+    pub grid_mwh: f64,
+    pub grid_k: f64,
+    /// The window's operating cost (k), as the environment booked it.
+    pub total_k: f64,
+}
+
+/// Splits `rows` (a day's trace) by the price windows of `buy_price_per_kwh`.
+pub fn split_by_price_window(
+    scenario: &Scenario,
+    rows: &[TraceRow],
+    buy_price_per_kwh: &[f64],
+    sell_price_per_kwh: &[f64],
+) -> Vec<WindowSplit> {
+    use super::cost::{bess_cost_k, dg_cost_k, grid_cost_k};
+    let dt = scenario.dt_h;
+    let dev = &scenario.devices;
+    let hhmm = |t: usize| {
+        let m = (t as f64 * dt * 60.0).round() as usize;
+        format!("{:02}:{:02}", m / 60, m % 60)
+    };
+    let mut out: Vec<WindowSplit> = Vec::new();
+    let mut start = 0;
+    for (i, r) in rows.iter().enumerate() {
+        let t = r.step;
+        let buy = buy_price_per_kwh.get(t).copied().unwrap_or(0.0);
+        let sell = sell_price_per_kwh.get(t).copied().unwrap_or(0.0);
+        if out.last().is_none_or(|w| w.buy_price_per_kwh != buy) {
+            if let Some(w) = out.last_mut() {
+                w.window = format!("{}–{}", hhmm(start), hhmm(t));
+            }
+            start = t;
+            out.push(WindowSplit {
+                window: String::new(),
+                buy_price_per_kwh: buy,
+                dg_mwh: 0.0,
+                dg_k: 0.0,
+                bess_mwh: 0.0,
+                bess_k: 0.0,
+                grid_mwh: 0.0,
+                grid_k: 0.0,
+                total_k: 0.0,
+            });
+        }
+        let w = out.last_mut().expect("pushed above");
+        let sp = &r.setpoints;
+        for (d, &p) in dev.dgs.iter().zip(&sp.dg_p_mw) {
+            w.dg_mwh += p * dt;
+            w.dg_k += dg_cost_k(d, p, dt);
+        }
+        for (b, &p) in dev.batteries.iter().zip(&sp.bess_p_mw) {
+            w.bess_mwh += p * dt;
+            w.bess_k += bess_cost_k(b, p, dt);
+        }
+        w.grid_mwh += r.p0_mw * dt;
+        w.grid_k += grid_cost_k(r.p0_mw, buy, sell, dt);
+        w.total_k += r.cost_k;
+        if i + 1 == rows.len() {
+            w.window = format!("{}–{}", hhmm(start), hhmm(t + 1));
+        }
+    }
+    out
 }

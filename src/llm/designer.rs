@@ -17,7 +17,7 @@ use super::error::LlmError;
 use super::format::FormatChange;
 use super::{Message, RoundFeedback};
 
-/// Attempts per round when the caller does not choose (issue 6).
+/// Attempts per round when the caller does not choose.
 pub const DEFAULT_MAX_ATTEMPTS: usize = 3;
 
 /// What a designer is asked: the dialogue so far (ending with the message to answer),

@@ -50,6 +50,27 @@ impl Campaign {
             _ if job.is_done() => Ok(JobRun::AlreadyDone),
             Task::Rl2Run => self.rl2_run(progress),
             Task::Misocp => self.misocp(job),
+            Task::Optima => {
+                let summary = super::comparators::optima(&self.scenario, &job.out_dir)?;
+                write_json(&job.result, &summary)?;
+                let inexact = summary.days.iter().filter(|d| !d.exact).count();
+                Ok(JobRun::Ran(format!(
+                    "optima: {} validation days ({inexact} not exact)",
+                    summary.days.len()
+                )))
+            }
+            Task::Mpc { forecast } => {
+                let fine = self.plan.settings.comparators.mpc_fine_steps;
+                let run = super::comparators::mpc(&self.scenario, forecast, fine, &job.out_dir)?;
+                write_json(&job.result, &run)?;
+                Ok(JobRun::Ran(format!(
+                    "{}: test day {:.3} k, validation mean {:.3} k",
+                    run.policy,
+                    run.test.metrics.cost_k,
+                    run.validation.iter().map(|d| d.metrics.cost_k).sum::<f64>()
+                        / run.validation.len().max(1) as f64
+                )))
+            }
             Task::Report => {
                 let outcome = super::collect::report(self)?;
                 Ok(JobRun::Ran(format!(
@@ -270,7 +291,14 @@ impl Campaign {
         let day = self.scenario.test_day();
         let mut opts = baseline::RunOptions::default();
         opts.solver.time_limit_s = m.time_limit_s;
-        let summary = match baseline::run_day(self.scenario.clone(), day, &job.out_dir, &opts) {
+        // In-process first (about a second); SCIP's exact MISOCP only where the relaxation
+        // is not exact.
+        let mut outcome = baseline::run_day(self.scenario.clone(), day, &job.out_dir, &opts);
+        if matches!(&outcome, Ok(o) if !o.is_optimal()) {
+            opts.solver.choice = baseline::SolverChoice::Auto;
+            outcome = baseline::run_day(self.scenario.clone(), day, &job.out_dir, &opts);
+        }
+        let summary = match outcome {
             Ok(outcome) if outcome.is_optimal() => outcome.summary_json(),
             Ok(outcome) => {
                 let mut v = outcome.summary_json();

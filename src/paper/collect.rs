@@ -14,8 +14,10 @@ use crate::refine::{RefineError, RoundRecord};
 use crate::report::{self, TableRow};
 
 use super::campaign::Campaign;
+use super::comparators::{MpcRun, OptimaSummary};
 use super::jobs::{DesignRuns, SeedRun};
 use super::plan::{CampaignSettings, Task, SAC_LAG_ROW};
+use super::versus;
 use super::{feeder_label, read_rounds, ReproduceOutcome};
 
 /// Writes the tables, figures and results.json of a campaign whose jobs are done.
@@ -73,6 +75,23 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
         },
         None => None,
     };
+    let optima: Option<OptimaSummary> = match plan.jobs.iter().find(|j| j.task == Task::Optima) {
+        Some(job) => read_json(&job.result)
+            .map_err(|_| missing.push(job.result.clone()))
+            .ok(),
+        None => None,
+    };
+    let mut mpc: Vec<MpcRun> = Vec::new();
+    for job in plan
+        .jobs
+        .iter()
+        .filter(|j| matches!(j.task, Task::Mpc { .. }))
+    {
+        match read_json(&job.result) {
+            Ok(run) => mpc.push(run),
+            Err(_) => missing.push(job.result.clone()),
+        }
+    }
     missing_results(&missing, cfg)?;
 
     let day = scenario.test_day();
@@ -85,15 +104,44 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
     if let Some(m) = &misocp {
         rows.push(misocp_table_row(&sys, m));
     }
+    for run in &mpc {
+        let mut row = fixed_row(&sys, &versus::mpc_label(run), &run.test.metrics);
+        row.note = "rolling horizon to the end of the day, re-solved every step".into();
+        rows.push(row);
+    }
     rows.push(fixed_row(&sys, "idle policy", &idle));
     rows.push(fixed_row(&sys, "rule policy", &rule));
     let title = format!(
         "Table III — test results on {} ({}), typical day {}, training preset `{}`",
         sys, scenario.name, day, cfg.preset.name
     );
+    let mut table = report::markdown(&title, &rows, &plan.command);
+    let misocp_ac = misocp
+        .as_ref()
+        .and_then(|m| misocp_cost_k(m).map(|c| (c, m["vvr_mean"].as_f64().unwrap_or(f64::NAN))));
+    let reference = versus::Optima {
+        test_k: misocp_ac.map(|c| c.0),
+        validation: optima.as_ref(),
+    };
+    let rule_days = validation_metrics(scenario, &mut RulePolicy::default())?;
+    let mut against = versus::design_rows(&designs, &reference);
+    against.extend(mpc.iter().map(|run| versus::mpc_row(run, &reference)));
+    against.push(versus::day_row(
+        "rule policy",
+        &rule,
+        &rule_days,
+        &reference,
+        "no learning".into(),
+    ));
+    against.extend(versus::optimum_row(misocp_ac, &reference));
+    table.push_str(&versus::markdown(
+        &against,
+        scenario.validation_days().len(),
+    ));
+    write_atomic(&cfg.out_dir.join("table3.md"), table.as_bytes())?;
     write_atomic(
-        &cfg.out_dir.join("table3.md"),
-        report::markdown(&title, &rows, &plan.command).as_bytes(),
+        &cfg.out_dir.join("table3_optimum.csv"),
+        versus::csv(&against).as_bytes(),
     )?;
     write_atomic(
         &cfg.out_dir.join("table3.csv"),
@@ -103,7 +151,22 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
     if let Some(c) = misocp.as_ref().and_then(misocp_cost_k) {
         references.insert(0, (format!("MISOCP {c:.2} k"), c));
     }
-    write_figures(cfg, &sys, &designs, &rounds, &limits, &references)?;
+    let mut per_day: Vec<(String, Vec<f64>)> = Vec::new();
+    if let Some(o) = &optima {
+        per_day.push((
+            "optimum".into(),
+            o.days.iter().map(|d| d.ac_cost_k).collect(),
+        ));
+    }
+    for run in &mpc {
+        let costs = run.validation.iter().map(|d| d.metrics.cost_k).collect();
+        per_day.push((versus::mpc_label(run), costs));
+    }
+    per_day.push((
+        "rule policy".into(),
+        rule_days.iter().map(|d| d.cost_k).collect(),
+    ));
+    write_figures(cfg, &sys, &designs, &rounds, &limits, &references, &per_day)?;
 
     let outcome = ReproduceOutcome {
         rl2_version: crate::VERSION.to_string(),
@@ -117,6 +180,8 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
         misocp,
         idle,
         rule,
+        optima,
+        mpc,
     };
     let results = plan
         .jobs
@@ -153,6 +218,18 @@ fn run_day_metrics(
     let mut env = crate::env::AdnEnv::new(scenario.clone(), zero)?;
     let (m, _) = run_day(&mut env, policy, day)?;
     Ok(m)
+}
+
+/// A policy on every validation day, in the scenario's order.
+fn validation_metrics(
+    scenario: &Arc<Scenario>,
+    policy: &mut dyn Policy,
+) -> Result<Vec<DayMetrics>, RefineError> {
+    let mut out = Vec::new();
+    for &d in scenario.validation_days() {
+        out.push(run_day_metrics(scenario, policy, d)?);
+    }
+    Ok(out)
 }
 
 fn fixed_row(sys: &str, name: &str, m: &DayMetrics) -> TableRow {
@@ -212,6 +289,7 @@ fn write_figures(
     rounds: &[RoundRecord],
     limits: &crate::penalty::Limits,
     references: &[(String, f64)],
+    per_day: &[(String, Vec<f64>)],
 ) -> Result<(), RefineError> {
     let smooth = (cfg.episodes / 25).max(1);
     let series = |f: fn(&SeedRun) -> &Vec<f64>| -> Vec<(String, Vec<Vec<f64>>)> {
@@ -260,11 +338,17 @@ fn write_figures(
         report::render(&[test_cost, cost, vvr]).as_bytes(),
     )?;
 
+    let mut vseries = series(|s| &s.validation_cost_k);
+    vseries.extend(
+        per_day
+            .iter()
+            .map(|(name, c)| (name.clone(), vec![c.clone()])),
+    );
     let vcost = report::training_chart(
         &format!("Validation days on {sys}: operating cost"),
         "validation day (1 = 2016-01-10, then every 12th day)",
         "operating cost per day (k)",
-        &series(|s| &s.validation_cost_k),
+        &vseries,
         1,
     );
     let vvvr = report::training_chart(

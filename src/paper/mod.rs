@@ -15,11 +15,13 @@
 
 mod campaign;
 mod collect;
+pub mod comparators;
 mod jobs;
 mod local;
 pub mod plan;
 pub mod slurm;
 pub mod status;
+mod versus;
 
 use std::path::{Path, PathBuf};
 
@@ -31,7 +33,9 @@ use crate::refine::{RefineError, RoundRecord};
 
 pub use campaign::{Campaign, JobRun};
 pub use jobs::{DesignRuns, Row, SeedRun, ShieldedRun, SHIELDED_DESIGN};
-pub use plan::{CampaignSettings, MisocpSettings, Plan, PlannedJob, Rl2RunSettings};
+pub use plan::{
+    CampaignSettings, ComparatorSettings, MisocpSettings, Plan, PlannedJob, Rl2RunSettings,
+};
 
 /// What `rl2 reproduce` needs.
 #[derive(Clone, Debug)]
@@ -56,6 +60,8 @@ pub struct ReproduceConfig {
     pub preset: crate::sac::Preset,
     /// The SAC-Lag row's constraint (`None`: no such row).
     pub sac_lag: Option<crate::sac::LagrangianConfig>,
+    /// The MPC rows and the validation days' optima.
+    pub comparators: ComparatorSettings,
 }
 
 /// Everything `reproduce` measured, as written to `results.json`.
@@ -73,6 +79,11 @@ pub struct ReproduceOutcome {
     pub misocp: Option<serde_json::Value>,
     pub idle: DayMetrics,
     pub rule: DayMetrics,
+    /// The validation days' optima (absent without the comparators).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optima: Option<comparators::OptimaSummary>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mpc: Vec<comparators::MpcRun>,
 }
 
 /// The rounds used as Init., Mid. and Fin.: the first, the middle and the last round
@@ -133,6 +144,7 @@ impl ReproduceConfig {
                 time_limit_s: self.misocp_time_limit_s,
             }),
             rl2_run: self.rl2_run.clone(),
+            comparators: self.comparators.clone(),
         };
         Ok(Plan::new(self.command.clone(), settings, rounds, binary))
     }

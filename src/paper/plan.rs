@@ -7,7 +7,8 @@
 //! ```text
 //! stage rl2-run   rl2-run                                   (absent with --from)
 //! stage train     train/<row>-seed<N> ← rl2-run; misocp     (misocp absent with --no-misocp)
-//! stage report    report ← every train job and misocp
+//!                 optima; mpc/<forecast>                     (the comparators, --mpc)
+//! stage report    report ← every train job, misocp and the comparators
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -68,6 +69,23 @@ pub struct CampaignSettings {
     pub misocp: Option<MisocpSettings>,
     /// `None`: the run exists already (`--from`).
     pub rl2_run: Option<Rl2RunSettings>,
+    /// What an operator would run instead, and the optimum of every validation day
+    /// (absent from plans written before these rows existed: none of them).
+    #[serde(default)]
+    pub comparators: ComparatorSettings,
+}
+
+/// The comparator rows of the campaign.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ComparatorSettings {
+    /// One MPC job per forecast (`persistence`, `profile`, …).
+    pub mpc_forecasts: Vec<String>,
+    /// The MPC's steps modelled one by one (see `mpc::MpcConfig::fine_steps`; `None`:
+    /// every step on its own).
+    pub mpc_fine_steps: Option<usize>,
+    /// The in-process optimum of every validation day.
+    pub validation_optima: bool,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -121,6 +139,12 @@ pub enum Task {
         seed: u64,
     },
     Misocp,
+    /// The in-process optimum of every validation day.
+    Optima,
+    /// The MPC with one forecast on the test day and every validation day.
+    Mpc {
+        forecast: String,
+    },
     Report,
 }
 
@@ -217,6 +241,30 @@ impl Plan {
                 Task::Misocp,
             ));
             report_deps.push("misocp".into());
+        }
+        let cmp = &settings.comparators;
+        if cmp.validation_optima {
+            let dir = out.join("optima");
+            let result = dir.join(MISOCP_SUMMARY);
+            jobs.push(job(
+                "optima".into(),
+                STAGE_TRAIN,
+                dir,
+                result,
+                Vec::new(),
+                Task::Optima,
+            ));
+            report_deps.push("optima".into());
+        }
+        for forecast in &cmp.mpc_forecasts {
+            let id = format!("mpc/{forecast}");
+            let dir = out.join("mpc").join(forecast.replace(':', "-"));
+            let result = dir.join(MISOCP_SUMMARY);
+            let task = Task::Mpc {
+                forecast: forecast.clone(),
+            };
+            jobs.push(job(id.clone(), STAGE_TRAIN, dir, result, Vec::new(), task));
+            report_deps.push(id);
         }
         jobs.push(job(
             "report".into(),

@@ -133,7 +133,7 @@ fn started(job: &PlannedJob) -> bool {
     match job.task {
         Task::Train { .. } => job.out_dir.join(super::jobs::JOB_FILE).is_file(),
         Task::Rl2Run => job.out_dir.join("run.json").is_file(),
-        Task::Misocp => job.out_dir.is_dir(),
+        Task::Misocp | Task::Optima | Task::Mpc { .. } => job.out_dir.is_dir(),
         Task::Report => false,
     }
 }

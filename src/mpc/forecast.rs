@@ -1,0 +1,166 @@
+//! Forecasts of the steps ahead, each built only from what a controller may know at the
+//! step it acts on: the step's measured loads and PV, the tariff (published), and for
+//! `profile` the training days of the scenario (never the test or validation days).
+//!
+//! - `oracle`: the day's true profiles (a check: MPC on it lands on the day's optimum);
+//! - `persistence`: the current step's measured load factor and PV held constant;
+//! - `profile`: the mean of the training days of the same month and the same kind of day
+//!   (working day Monday–Friday, or weekend), step by step; where the training data has
+//!   no such day, the same kind of day over all months, then every training day;
+//! - `noisy:SIGMA`: the oracle with every value ahead multiplied by `1 + σ·ε`, `ε ~ N(0, 1)`
+//!   (clipped at zero), drawn once per day from a generator seeded by the date.
+
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+use crate::env::{Day, DayProfile, Scenario};
+
+use super::MpcError;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Forecast {
+    Oracle,
+    Persistence,
+    Profile,
+    Noisy { sigma: f64 },
+}
+
+impl Forecast {
+    /// From its name in `mpc:FORECAST`.
+    pub fn parse(text: &str) -> Result<Forecast, MpcError> {
+        match text {
+            "oracle" => Ok(Forecast::Oracle),
+            "persistence" => Ok(Forecast::Persistence),
+            "profile" => Ok(Forecast::Profile),
+            _ => match text.strip_prefix("noisy:").map(str::parse::<f64>) {
+                Some(Ok(sigma)) if (0.0..=1.0).contains(&sigma) => Ok(Forecast::Noisy { sigma }),
+                _ => Err(MpcError::UnknownForecast(text.to_string())),
+            },
+        }
+    }
+
+    pub fn name(&self) -> String {
+        match self {
+            Forecast::Oracle => "oracle".into(),
+            Forecast::Persistence => "persistence".into(),
+            Forecast::Profile => "profile".into(),
+            Forecast::Noisy { sigma } => format!("noisy:{sigma}"),
+        }
+    }
+}
+
+/// 0 = Monday … 6 = Sunday.
+fn weekday(day: Day) -> i64 {
+    let monday = Day::from_ymd(2016, 1, 4).unwrap_or(Day::EPOCH);
+    day.days_since(monday).rem_euclid(7)
+}
+
+fn is_weekend(day: Day) -> bool {
+    weekday(day) >= 5
+}
+
+/// The day-ahead series a forecast predicts for `day`, before the measurements of the
+/// day come in: load factor and PV availability (per site, per unit of its rating).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DayAhead {
+    pub load_factor: Vec<f64>,
+    pub pv_frac: Vec<Vec<f64>>,
+    /// The training days it averages (`profile` only).
+    pub days_used: usize,
+}
+
+/// The mean profile of the training days of `day`'s month and kind (see the module doc).
+pub fn profile_forecast(scenario: &Scenario, day: Day) -> DayAhead {
+    let (_, month, _) = day.ymd();
+    let train = scenario.training_days();
+    let same_month_kind: Vec<Day> = train
+        .iter()
+        .copied()
+        .filter(|d| d.ymd().1 == month && is_weekend(*d) == is_weekend(day))
+        .collect();
+    let chosen = if !same_month_kind.is_empty() {
+        same_month_kind
+    } else {
+        let kind: Vec<Day> = train
+            .iter()
+            .copied()
+            .filter(|d| is_weekend(*d) == is_weekend(day))
+            .collect();
+        if kind.is_empty() {
+            train.to_vec()
+        } else {
+            kind
+        }
+    };
+    let steps = scenario.steps;
+    let n_pv = scenario.pvs().len();
+    let mut out = DayAhead {
+        load_factor: vec![0.0; steps],
+        pv_frac: vec![vec![0.0; steps]; n_pv],
+        days_used: chosen.len(),
+    };
+    let mut p = DayProfile::default();
+    for d in &chosen {
+        scenario.fill_day_profile(*d, &mut p);
+        for (acc, x) in out.load_factor.iter_mut().zip(&p.load_factor) {
+            *acc += x;
+        }
+        for (acc, src) in out.pv_frac.iter_mut().zip(&p.pv_available_frac) {
+            for (a, x) in acc.iter_mut().zip(src) {
+                *a += x;
+            }
+        }
+    }
+    let n = chosen.len().max(1) as f64;
+    out.load_factor.iter_mut().for_each(|x| *x /= n);
+    out.pv_frac
+        .iter_mut()
+        .for_each(|s| s.iter_mut().for_each(|x| *x /= n));
+    out
+}
+
+/// The oracle with multiplicative noise `1 + σ·ε` on every value, seeded by the date.
+pub fn noisy_forecast(truth: &DayProfile, day: Day, sigma: f64) -> DayAhead {
+    let (y, m, d) = day.ymd();
+    let mut rng = StdRng::seed_from_u64((y as u64) * 10_000 + (m as u64) * 100 + d as u64);
+    let normal = Normal::new(0.0, sigma.max(0.0)).ok();
+    let mut noisy = |x: f64| match &normal {
+        Some(n) => (x * (1.0 + n.sample(&mut rng))).max(0.0),
+        None => x,
+    };
+    let load_factor = truth.load_factor.iter().map(|&x| noisy(x)).collect();
+    let pv_frac = truth
+        .pv_available_frac
+        .iter()
+        .map(|s| s.iter().map(|&x| noisy(x).min(1.0)).collect())
+        .collect();
+    DayAhead {
+        load_factor,
+        pv_frac,
+        days_used: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_bad_names_are_refused() {
+        for f in ["oracle", "persistence", "profile", "noisy:0.05"] {
+            assert_eq!(Forecast::parse(f).unwrap().name(), f);
+        }
+        for bad in ["", "perfect", "noisy:", "noisy:-1", "noisy:x", "noisy:2"] {
+            assert!(Forecast::parse(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn weekdays_of_known_dates() {
+        // 2016-02-04 was a Thursday, 2016-01-10 a Sunday (calendar).
+        assert_eq!(weekday(Day::from_ymd(2016, 2, 4).unwrap()), 3);
+        assert!(is_weekend(Day::from_ymd(2016, 1, 10).unwrap()));
+        assert!(!is_weekend(Day::from_ymd(2016, 1, 11).unwrap()));
+    }
+}

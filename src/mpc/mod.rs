@@ -1,0 +1,412 @@
+//! Rolling-horizon model predictive control: what a distribution operator runs instead
+//! of a learned policy, as a [`Policy`] the environment judges exactly as it judges an
+//! agent (its AC power flow, its cost, its violation counts).
+//!
+//! At every step the controller builds the DistFlow model ([`crate::baseline`]) over the
+//! steps from now to the end of the day (or `horizon` steps), from the environment's true
+//! state: the batteries' SOC, the DGs' last set-points (for the ramps), the step's
+//! measured loads and PV; the steps ahead come from a [`Forecast`]. It solves the
+//! relaxation in-process (Clarabel) and applies the first step's set-points.
+//!
+//! The voltage band is soft in the controller's model (a slack of `slack_cost` k per pu²
+//! of squared voltage), and so is each branch's capacity: a step whose hard band cannot be met from the measured state (a
+//! load the forecast missed, against the DGs' ramp limits) must not stop the day. The
+//! step is recorded with its slack, and the environment counts the violations as it
+//! counts an agent's. A solve that fails (numerical trouble) holds the last set-points
+//! and is recorded as a fallback.
+//!
+//! `mpc` sits above `env` and `baseline`: the MDP knows no optimiser.
+
+pub mod forecast;
+
+use std::fmt;
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::baseline::{build_with, solve_in_process, BaselineError, DayData, ModelOptions};
+use crate::env::{AdnEnv, Day, EnvError, Policy, Scenario, Setpoints};
+
+pub use forecast::{profile_forecast, DayAhead, Forecast};
+
+/// k per pu² of squared voltage outside the band: a 0.001 pu violation (about 0.002 pu²)
+/// costs 2 k, more than any one step's operating cost, so the slack is used only where
+/// the band cannot be met.
+pub const DEFAULT_SLACK_COST: f64 = 1000.0;
+
+/// k per MVA² of apparent power squared above a branch's rating: 0.1 MVA over a 5 MVA
+/// rating (about 1 MVA²) costs 100 k.
+pub const DEFAULT_CAPACITY_SLACK_COST: f64 = 100.0;
+
+/// Above this slack (pu² or MVA²), a step is recorded as relaxed (below it is solver
+/// tolerance).
+const SLACK_REPORTED: f64 = 1e-6;
+
+#[derive(Debug)]
+pub enum MpcError {
+    UnknownForecast(String),
+    BadHorizon(String),
+    Baseline(BaselineError),
+    Env(EnvError),
+}
+
+impl fmt::Display for MpcError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            MpcError::UnknownForecast(s) => write!(
+                f,
+                "unknown MPC forecast `{s}`: use oracle, persistence, profile or noisy:SIGMA \
+                 (SIGMA in [0, 1])"
+            ),
+            MpcError::BadHorizon(m) => write!(f, "MPC horizon: {m}"),
+            MpcError::Baseline(e) => write!(f, "MPC: {e}"),
+            MpcError::Env(e) => write!(f, "MPC: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for MpcError {}
+
+impl From<BaselineError> for MpcError {
+    fn from(e: BaselineError) -> Self {
+        MpcError::Baseline(e)
+    }
+}
+
+impl From<EnvError> for MpcError {
+    fn from(e: EnvError) -> Self {
+        MpcError::Env(e)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct MpcConfig {
+    pub forecast: Forecast,
+    /// Steps in the model, the current one included; `None`: to the end of the day.
+    pub horizon: Option<usize>,
+    pub slack_cost: f64,
+    /// Steps modelled one by one from the current step on; the steps after them are
+    /// merged into hours (aligned to the clock). `None`: every step on its own. Merging
+    /// keeps the horizon to the end of the day at a quarter of the model's size.
+    pub fine_steps: Option<usize>,
+}
+
+/// A choice of steps modelled one by one before the rest of the day is merged into hours:
+/// two hours of 15-minute steps, about a quarter of the solve time of the full model (on
+/// ieee33's test day 0.10 s instead of 0.45 s per step), at a cost within half a per cent.
+pub const SUGGESTED_FINE_STEPS: usize = 8;
+
+impl MpcConfig {
+    /// From `mpc:FORECAST` (or the bare forecast name) and an optional horizon.
+    pub fn parse(spec: &str, horizon: Option<usize>) -> Result<MpcConfig, MpcError> {
+        MpcConfig::parse_with(spec, horizon, None)
+    }
+
+    /// As [`parse`](Self::parse), with only the first `fine_steps` steps modelled one by
+    /// one (`None`: every step).
+    pub fn parse_with(
+        spec: &str,
+        horizon: Option<usize>,
+        fine_steps: Option<usize>,
+    ) -> Result<MpcConfig, MpcError> {
+        let name = spec.strip_prefix("mpc:").unwrap_or(spec);
+        if horizon == Some(0) {
+            return Err(MpcError::BadHorizon(
+                "0 steps: the model needs at least the current step".into(),
+            ));
+        }
+        Ok(MpcConfig {
+            forecast: Forecast::parse(name)?,
+            horizon,
+            slack_cost: DEFAULT_SLACK_COST,
+            fine_steps,
+        })
+    }
+}
+
+/// What the controller did at one step.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct MpcStep {
+    pub step: usize,
+    /// Steps of the day the model covers (the current one included).
+    pub horizon: usize,
+    /// Clarabel's status.
+    pub status: String,
+    /// Clarabel's own time, and the whole step's (model building included), s.
+    pub solve_time_s: f64,
+    pub wall_time_s: f64,
+    /// The largest slack of the voltage band at the current step, pu² (0: band met).
+    pub band_slack_pu2: f64,
+    /// The largest slack of a branch's capacity at the current step, MVA² (0: met).
+    pub capacity_slack_mva2: f64,
+    /// Why the last set-points were held instead, when the solve gave nothing.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fallback: Option<String>,
+}
+
+/// A day of the controller in figures.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct MpcSummary {
+    pub forecast: String,
+    pub steps: usize,
+    pub solve_time_mean_s: f64,
+    pub solve_time_max_s: f64,
+    /// Σ of the steps' wall time (model building and solving), s.
+    pub day_time_s: f64,
+    /// Steps whose hard band or capacity could not be met in the model (a slack was
+    /// used).
+    pub relaxed_steps: usize,
+    pub fallback_steps: usize,
+}
+
+/// The controller as a policy (see the module doc).
+pub struct MpcPolicy {
+    scenario: Arc<Scenario>,
+    config: MpcConfig,
+    name: String,
+    day: Option<Day>,
+    /// The day's noise-free data (the oracle's truth, the prices, the devices).
+    base: Option<DayData>,
+    ahead: DayAhead,
+    log: Vec<MpcStep>,
+}
+
+impl MpcPolicy {
+    pub fn new(scenario: Arc<Scenario>, config: MpcConfig) -> MpcPolicy {
+        let mut name = format!("mpc:{}", config.forecast.name());
+        if let Some(h) = config.horizon {
+            name.push_str(&format!("@{h}"));
+        }
+        MpcPolicy {
+            scenario,
+            config,
+            name,
+            day: None,
+            base: None,
+            ahead: DayAhead::default(),
+            log: Vec::new(),
+        }
+    }
+
+    /// The steps of the current (or last) day.
+    pub fn log(&self) -> &[MpcStep] {
+        &self.log
+    }
+
+    pub fn summary(&self) -> MpcSummary {
+        let n = self.log.len();
+        let times = self.log.iter().map(|s| s.solve_time_s);
+        MpcSummary {
+            forecast: self.config.forecast.name(),
+            steps: n,
+            solve_time_mean_s: times.clone().sum::<f64>() / n.max(1) as f64,
+            solve_time_max_s: times.fold(0.0, f64::max),
+            day_time_s: self.log.iter().map(|s| s.wall_time_s).sum(),
+            relaxed_steps: self
+                .log
+                .iter()
+                .filter(|s| {
+                    s.band_slack_pu2 > SLACK_REPORTED || s.capacity_slack_mva2 > SLACK_REPORTED
+                })
+                .count(),
+            fallback_steps: self.log.iter().filter(|s| s.fallback.is_some()).count(),
+        }
+    }
+
+    fn start_day(&mut self, day: Day) -> Result<(), MpcError> {
+        self.scenario.check_day(day)?;
+        let base = DayData::from_scenario(&self.scenario, day)?;
+        self.ahead = match self.config.forecast {
+            Forecast::Profile => profile_forecast(&self.scenario, day),
+            Forecast::Noisy { sigma } => {
+                forecast::noisy_forecast(&self.scenario.day_profile(day), day, sigma)
+            }
+            Forecast::Oracle | Forecast::Persistence => DayAhead::default(),
+        };
+        self.base = Some(base);
+        self.day = Some(day);
+        self.log.clear();
+        Ok(())
+    }
+
+    /// The model of the steps from `t` on, from the env's state and the forecast.
+    fn horizon_data(&self, env: &AdnEnv, base: &DayData, t: usize) -> DayData {
+        let h = self
+            .config
+            .horizon
+            .unwrap_or(base.steps)
+            .min(base.steps - t);
+        let (pd, _) = env.loads_mw();
+        let base_load: f64 = base.buses.iter().map(|b| b.pd_mw).sum();
+        // The measured load of the step, as the shared factor of the base loads.
+        let f_now = if base_load > 0.0 {
+            pd.iter().sum::<f64>() / base_load
+        } else {
+            base.load_factor[t]
+        };
+        let pv_now = env.pv_available_mw();
+        let ahead_f = |s: usize| match self.config.forecast {
+            Forecast::Oracle => base.load_factor[s],
+            Forecast::Persistence => f_now,
+            Forecast::Profile | Forecast::Noisy { .. } => self.ahead.load_factor[s],
+        };
+        let mut d = base.clone();
+        d.day = format!("{}_t{t:03}", base.day);
+        d.steps = h;
+        d.load_factor = (0..h)
+            .map(|i| if i == 0 { f_now } else { ahead_f(t + i) })
+            .collect();
+        for (k, pv) in d.pvs.iter_mut().enumerate() {
+            let truth = &base.pvs[k].p_available_mw;
+            let ahead_pv = |s: usize| match self.config.forecast {
+                Forecast::Oracle => truth[s],
+                Forecast::Persistence => pv_now[k],
+                Forecast::Profile | Forecast::Noisy { .. } => {
+                    self.ahead.pv_frac[k][s] * pv.s_max_mva
+                }
+            };
+            pv.p_available_mw = (0..h)
+                .map(|i| if i == 0 { pv_now[k] } else { ahead_pv(t + i) })
+                .collect();
+        }
+        d.buy_price_per_kwh = base.buy_price_per_kwh[t..t + h].to_vec();
+        d.sell_price_per_kwh = base.sell_price_per_kwh[t..t + h].to_vec();
+        for (g, p) in d.dgs.iter_mut().zip(&env.last_setpoints().dg_p_mw) {
+            g.p_initial_mw = *p;
+        }
+        for (b, soc) in d.batteries.iter_mut().zip(env.soc_frac()) {
+            b.soc_initial_frac = *soc;
+        }
+        if let Some(fine) = self.config.fine_steps {
+            let per_hour = ((1.0 / d.dt_h).round() as usize).max(1);
+            merge_far_steps(&mut d, t, fine, per_hour);
+        }
+        d
+    }
+
+    /// Solves the step's model: its first set-points and the step's record.
+    fn plan(&self, env: &AdnEnv, t: usize) -> Result<(Option<Setpoints>, MpcStep), MpcError> {
+        let start = Instant::now();
+        let base = self.base.as_ref().ok_or_else(|| {
+            MpcError::BadHorizon("the controller was not started on a day".into())
+        })?;
+        let data = self.horizon_data(env, base, t);
+        let horizon = (0..data.steps).map(|i| data.span(i)).sum();
+        let model = build_with(
+            data,
+            ModelOptions {
+                voltage_slack: Some(self.config.slack_cost),
+                capacity_slack: Some(DEFAULT_CAPACITY_SLACK_COST),
+            },
+        )?;
+        let solved = solve_in_process(&model)?;
+        let value = |k: &crate::baseline::VarId| solved.run.x.get(k.0).copied().unwrap_or(0.0);
+        let band_slack_pu2 = model.steps[0]
+            .v_slack
+            .iter()
+            .flatten()
+            .map(value)
+            .fold(0.0, f64::max);
+        let capacity_slack_mva2 = model.steps[0].s_slack.iter().map(value).fold(0.0, f64::max);
+        let mut record = MpcStep {
+            step: t,
+            horizon,
+            status: solved.run.status.clone(),
+            solve_time_s: solved.run.solve_time_s,
+            wall_time_s: 0.0,
+            band_slack_pu2,
+            capacity_slack_mva2,
+            fallback: None,
+        };
+        let first = solved.schedule.and_then(|s| s.setpoints.into_iter().next());
+        if first.is_none() {
+            record.fallback = Some(format!("Clarabel: {}", solved.run.status));
+            record.band_slack_pu2 = 0.0;
+            record.capacity_slack_mva2 = 0.0;
+        }
+        record.wall_time_s = start.elapsed().as_secs_f64();
+        Ok((first, record))
+    }
+}
+
+impl Policy for MpcPolicy {
+    fn act(&mut self, env: &AdnEnv, action: &mut [f64]) {
+        let t = env.step_index();
+        let dev = &env.scenario().devices;
+        let hold = |action: &mut [f64]| dev.setpoints_to_action(env.last_setpoints(), action);
+        if t == 0 || self.day != Some(env.day()) {
+            if let Err(e) = self.start_day(env.day()) {
+                self.base = None;
+                self.log.push(fallback_step(t, e.to_string()));
+                return hold(action);
+            }
+        }
+        match self.plan(env, t) {
+            Ok((Some(sp), record)) => {
+                dev.setpoints_to_action(&sp, action);
+                self.log.push(record);
+            }
+            Ok((None, record)) => {
+                hold(action);
+                self.log.push(record);
+            }
+            Err(e) => {
+                hold(action);
+                self.log.push(fallback_step(t, e.to_string()));
+            }
+        }
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// Merges the steps of `d` (whose first step is step `t` of the day) after the first
+/// `fine` into blocks of `per_hour` steps that end on the hour, each block the mean of
+/// its steps (loads, PV, prices) spanning their time (see [`DayData::step_span`]).
+fn merge_far_steps(d: &mut DayData, t: usize, fine: usize, per_hour: usize) {
+    let h = d.steps;
+    let mut groups: Vec<(usize, usize)> = Vec::new();
+    let mut i = 0;
+    while i < h {
+        let len = if i < fine.max(1) {
+            1
+        } else {
+            (per_hour - (t + i) % per_hour).min(h - i)
+        };
+        groups.push((i, len));
+        i += len;
+    }
+    if groups.len() == h {
+        return;
+    }
+    let mean = |v: &[f64]| -> Vec<f64> {
+        groups
+            .iter()
+            .map(|&(a, n)| v[a..a + n].iter().sum::<f64>() / n as f64)
+            .collect()
+    };
+    d.load_factor = mean(&d.load_factor);
+    d.buy_price_per_kwh = mean(&d.buy_price_per_kwh);
+    d.sell_price_per_kwh = mean(&d.sell_price_per_kwh);
+    for pv in &mut d.pvs {
+        pv.p_available_mw = mean(&pv.p_available_mw);
+    }
+    d.step_span = groups.iter().map(|g| g.1).collect();
+    d.steps = groups.len();
+}
+
+fn fallback_step(t: usize, why: String) -> MpcStep {
+    MpcStep {
+        step: t,
+        horizon: 0,
+        status: "not solved".into(),
+        solve_time_s: 0.0,
+        wall_time_s: 0.0,
+        band_slack_pu2: 0.0,
+        capacity_slack_mva2: 0.0,
+        fallback: Some(why),
+    }
+}

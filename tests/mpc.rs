@@ -1,0 +1,264 @@
+//! The MPC controller and the in-process optimum, as a user runs them: on a three-bus
+//! feeder (fast enough to re-solve every step of a whole day in a test), through the
+//! library and through `rl2 simulate --policy mpc:...`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Arc;
+
+use rl2::baseline::{build, solve_in_process};
+use rl2::env::{run_day, AdnEnv, NoPenalty, Policy, Scenario};
+use rl2::mpc::{MpcConfig, MpcPolicy};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Slack 1 – 2 – 3 on 12.66 kV; bus 3's load pulls its voltage near the lower limit at
+/// the evening peak, so the model's band binds.
+const CASE: &str = "function mpc = three
+mpc.version = '2';
+mpc.baseMVA = 10;
+mpc.bus = [
+	1	3	0	0	0	0	1	1	0	12.66	1	1.1	0.9;
+	2	1	1.0	0.4	0	0	1	1	0	12.66	1	1.1	0.9;
+	3	1	2.5	1.0	0	0	1	1	0	12.66	1	1.1	0.9;
+];
+mpc.gen = [
+	1	0	0	10	-10	1	100	1	10	0	0	0	0	0	0	0	0	0	0	0	0;
+];
+mpc.branch = [
+	1	2	0.03	0.03	0	0	0	0	0	0	1	-360	360;
+	2	3	0.05	0.04	0	0	0	0	0	0	1	-360	360;
+];
+";
+
+fn scenario_json(profile: &Path, load_scale: f64) -> String {
+    format!(
+        r#"{{
+  "name": "three", "case_file": "three.m",
+  "v_min_pu": 0.95, "v_max_pu": 1.05, "s_max_mva": 5.0, "dt_h": 0.25, "steps": 96,
+  "profiles": {{"file": "{}", "load_column": "mv_urban_pload", "scaling": "annual_max", "clock": "eu_summer_time"}},
+  "tariff": {{"buy": [
+      {{"from": "00:00", "to": "08:00", "price_per_kwh": 0.3}},
+      {{"from": "08:00", "to": "18:00", "price_per_kwh": 1.0}},
+      {{"from": "18:00", "to": "24:00", "price_per_kwh": 0.6}}],
+    "sell_fraction_of_buy": 0.5}},
+  "test_day": "2016-02-04",
+  "validation_days": {{"list": ["2016-03-01"]}},
+  "training_noise": {{"sigma": 0.03, "clip_min": 0.91, "clip_max": 1.09}},
+  "dgs": [{{"bus": 3, "p_min_mw": 0.0, "p_max_mw": {dg}, "q_min_mvar": -0.4, "q_max_mvar": 0.6, "ramp_mw_per_step": 0.2, "p_initial_mw": 0.0, "cost_per_kwh": 0.55}}],
+  "pvs": [{{"bus": 2, "s_max_mva": 1.0, "profile_column": "PV3"}}],
+  "batteries": [{{"bus": 3, "p_min_mw": -0.5, "p_max_mw": 0.5, "energy_mwh": 2.0, "soc_min_frac": 0.1, "soc_max_frac": 0.9, "soc_initial_frac": 0.5, "efficiency": 0.95, "cost_charge_per_kwh": 0.02, "cost_discharge_per_kwh": 0.02}}]
+}}"#,
+        profile.display(),
+        dg = 0.8 * load_scale.max(1.0),
+    )
+}
+
+/// A scenario directory with the three-bus case; `load_scale` multiplies the loads.
+fn write_scenario(dir: &Path, profile: &Path, load_scale: f64) -> Arc<Scenario> {
+    let case = CASE
+        .replace(
+            "1.0\t0.4",
+            &format!("{}\t{}", 1.0 * load_scale, 0.4 * load_scale),
+        )
+        .replace(
+            "2.5\t1.0",
+            &format!("{}\t{}", 2.5 * load_scale, 1.0 * load_scale),
+        );
+    std::fs::write(dir.join("three.m"), case).unwrap();
+    std::fs::write(
+        dir.join("scenario.json"),
+        scenario_json(profile, load_scale),
+    )
+    .unwrap();
+    Arc::new(Scenario::load(dir).unwrap())
+}
+
+fn profile_path() -> PathBuf {
+    root().join("cases/profiles/simbench-mv-profiles-2016.csv")
+}
+
+fn mpc(scenario: &Arc<Scenario>, spec: &str) -> MpcPolicy {
+    MpcPolicy::new(Arc::clone(scenario), MpcConfig::parse(spec, None).unwrap())
+}
+
+#[test]
+fn oracle_mpc_lands_on_the_optimum_of_the_day() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = write_scenario(dir.path(), &profile_path(), 1.0);
+    let day = s.test_day();
+    let optimum = solve_in_process(&build(&s, day).unwrap()).unwrap();
+    let exact = optimum.exactness.as_ref().unwrap();
+    assert!(exact.exact, "{:?}", exact.finding);
+    let opt_k = optimum.schedule.as_ref().unwrap().objective_k;
+
+    let mut env = AdnEnv::new(Arc::clone(&s), Arc::new(NoPenalty)).unwrap();
+    let mut oracle = mpc(&s, "mpc:oracle");
+    let (m, _) = run_day(&mut env, &mut oracle, day).unwrap();
+    let gap = (m.cost_k - opt_k) / opt_k;
+    assert!(
+        gap.abs() < 5e-3,
+        "oracle MPC {} k vs optimum {opt_k} k",
+        m.cost_k
+    );
+    assert_eq!(oracle.log().len(), 96);
+    let sum = oracle.summary();
+    assert_eq!((sum.steps, sum.fallback_steps), (96, 0));
+    assert!(sum.solve_time_max_s >= sum.solve_time_mean_s && sum.solve_time_mean_s > 0.0);
+
+    // Persistence is worse than the oracle (it cannot see the evening), but not by much,
+    // and twice the same.
+    let mut persistence = mpc(&s, "mpc:persistence");
+    let (a, _) = run_day(&mut env, &mut persistence, day).unwrap();
+    let (b, _) = run_day(&mut env, &mut persistence, day).unwrap();
+    assert_eq!(a.cost_k, b.cost_k);
+    assert!(a.cost_k >= m.cost_k - 1e-6, "{} < {}", a.cost_k, m.cost_k);
+}
+
+/// The profile file with every value of `day` after its first step multiplied by
+/// `factor` (loads and PV): the same present, another future.
+fn profile_with_other_future(dir: &Path, day: &str, factor: f64) -> PathBuf {
+    let text = std::fs::read_to_string(profile_path()).unwrap();
+    let mut out = String::with_capacity(text.len());
+    for line in text.lines() {
+        let mut fields: Vec<String> = line.split(',').map(str::to_string).collect();
+        let is_future = fields[0].starts_with(day) && !fields[0].ends_with("T00:00");
+        if is_future {
+            for f in fields.iter_mut().skip(1) {
+                if let Ok(x) = f.parse::<f64>() {
+                    *f = (x * factor).to_string();
+                }
+            }
+        }
+        out.push_str(&fields.join(","));
+        out.push('\n');
+    }
+    let path = dir.join("profiles.csv");
+    std::fs::write(&path, out).unwrap();
+    path
+}
+
+/// The first action of `spec` on the test day.
+fn first_action(s: &Arc<Scenario>, spec: &str) -> Vec<f64> {
+    let mut env = AdnEnv::new(Arc::clone(s), Arc::new(NoPenalty)).unwrap();
+    env.reset(
+        rl2::env::DayChoice::Named(s.test_day()),
+        &mut rand::SeedableRng::seed_from_u64(0),
+    );
+    let mut policy = mpc(s, spec);
+    let mut action = vec![0.0; env.action_dim()];
+    policy.act(&env, &mut action);
+    action
+}
+
+#[test]
+fn persistence_never_reads_a_future_load() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    // In February the file's labels are the env's clock (CET): the day's first step is
+    // the row 2016-02-04T00:00. Scaled down, not up: the loads are scaled by the annual
+    // maximum, which a larger future would move, and with it the present.
+    let other = profile_with_other_future(b.path(), "2016-02-04", 0.7);
+    let same = write_scenario(a.path(), &profile_path(), 1.0);
+    let changed = write_scenario(b.path(), &other, 1.0);
+    let p1 = first_action(&same, "mpc:persistence");
+    let p2 = first_action(&changed, "mpc:persistence");
+    assert_eq!(
+        p1, p2,
+        "persistence's first decision moved with the future profile"
+    );
+    // The oracle does read it: the check above can fail.
+    assert_ne!(
+        first_action(&same, "mpc:oracle"),
+        first_action(&changed, "mpc:oracle")
+    );
+}
+
+fn rl2(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_rl2"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn bad_mpc_input_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    write_scenario(dir.path(), &profile_path(), 1.0);
+    let case = dir.path().to_str().unwrap();
+    let cases: [(&[&str], &str); 4] = [
+        (
+            &["--policy", "mpc:perfect"],
+            "unknown MPC forecast `perfect`",
+        ),
+        (
+            &["--policy", "mpc:persistence", "--horizon", "0"],
+            "horizon",
+        ),
+        (
+            &["--policy", "rule", "--horizon", "4"],
+            "--horizon is the MPC's",
+        ),
+        (
+            &["--policy", "mpc:oracle", "--day", "2017-05-01"],
+            "2017-05-01",
+        ),
+    ];
+    for (extra, needle) in cases {
+        let mut args = vec!["simulate", "--case", case];
+        args.extend_from_slice(extra);
+        let out = rl2(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{extra:?} succeeded");
+        assert!(err.contains(needle), "{extra:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
+
+#[test]
+fn a_step_the_hard_limits_cannot_meet_uses_the_slack_and_the_trace_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    // Loads 2.5× the base: at the evening peak no set-point keeps bus 3 above 0.95 pu
+    // and the first branch inside its 5 MVA (the DG ramps 0.2 MW a step).
+    write_scenario(dir.path(), &profile_path(), 2.5);
+    let csv = dir.path().join("trace.csv");
+    let out = rl2(&[
+        "simulate",
+        "--case",
+        dir.path().to_str().unwrap(),
+        "--policy",
+        "mpc:persistence",
+        "--horizon",
+        "8",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["mpc"]["relaxed_steps"].as_u64().unwrap() > 0, "{v}");
+    assert!(v["voltage_violations"].as_u64().unwrap() > 0, "{v}");
+    assert_eq!(v["steps"], 96, "the day ran to its end: {v}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|c| *c == name).unwrap();
+    let (band, rating) = (
+        col("controller_band_slack_pu2"),
+        col("controller_capacity_slack_mva2"),
+    );
+    let relaxed = text
+        .lines()
+        .skip(1)
+        .filter(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let num = |k: usize| f[k].parse::<f64>().unwrap();
+            num(band) > 1e-6 || num(rating) > 1e-6
+        })
+        .count();
+    assert_eq!(relaxed as u64, v["mpc"]["relaxed_steps"].as_u64().unwrap());
+}
