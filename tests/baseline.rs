@@ -55,12 +55,12 @@ fn exported_files_follow_the_solver_file_rules() {
         3 * 96,
         "2 batteries and the exchange, 96 steps"
     );
-    let lp = fs::read_to_string(summary["files"]["lp"].as_str().unwrap()).unwrap();
-    let mps = fs::read_to_string(summary["files"]["mps"].as_str().unwrap()).unwrap();
-    let side: serde_json::Value = serde_json::from_str(
-        &fs::read_to_string(summary["files"]["sidecar"].as_str().unwrap()).unwrap(),
-    )
-    .unwrap();
+    // The result names its files beside it, by name.
+    let file = |k: &str| dir.path().join(summary["files"][k].as_str().unwrap());
+    let lp = fs::read_to_string(file("lp")).unwrap();
+    let mps = fs::read_to_string(file("mps")).unwrap();
+    let side: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(file("sidecar")).unwrap()).unwrap();
     let names = fs::read_dir(dir.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().into_string().unwrap());
@@ -225,6 +225,8 @@ fn ieee33_test_day_solves_to_optimality_from_lp_and_mps() {
         ])
         .args([
             "--solve",
+            "--solver",
+            "auto",
             "--format",
             "lp",
             "--time-limit",
@@ -266,7 +268,8 @@ fn ieee33_test_day_solves_to_optimality_from_lp_and_mps() {
         "LP {obj_lp} vs MPS {obj_mps}"
     );
     // The CLI's model is the library's: same files byte for byte.
-    let cli_lp = fs::read(summary["files"]["lp"].as_str().unwrap()).unwrap();
+    let file = |k: &str| dir.path().join(summary["files"][k].as_str().unwrap());
+    let cli_lp = fs::read(file("lp")).unwrap();
     assert!(
         cli_lp == fs::read(&files.lp).unwrap(),
         "the CLI exported another model"
@@ -274,7 +277,7 @@ fn ieee33_test_day_solves_to_optimality_from_lp_and_mps() {
 
     // 3. The imported schedule meets every device constraint, checked against the
     //    scenario's own specs (not the model's rows).
-    let sol_path = PathBuf::from(summary["files"]["solution"].as_str().unwrap());
+    let sol_path = file("solution");
     let text = fs::read_to_string(&sol_path).unwrap();
     let sol = read_solution(&text, "lp.sol").unwrap();
     let sched = schedule(&model, &sol).unwrap();

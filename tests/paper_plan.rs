@@ -54,30 +54,35 @@ fn the_plan_lists_every_job_with_its_command_result_and_dependencies() {
     expected.extend(strings(&trains));
     expected.extend(strings(&["misocp", "optima", "mpc/persistence", "report"]));
     assert_eq!(job_ids(&plan), expected);
-    let dir = fs::canonicalize(&dir).unwrap();
+    // Every file of the campaign is named relative to its directory: the plan reads
+    // the same from a clone, a copy or a moved directory.
+    let rel = std::path::PathBuf::new();
     for job in plan["jobs"].as_array().unwrap() {
         let id = job["id"].as_str().unwrap();
         let (stage, deps, result): (&str, Vec<String>, _) = match id {
-            "rl2-run" => ("rl2-run", vec![], dir.join("rl2-run/round-02/round.json")),
-            "misocp" => ("train", vec![], dir.join("misocp/summary.json")),
-            "optima" => ("train", vec![], dir.join("optima/summary.json")),
-            "mpc/persistence" => ("train", vec![], dir.join("mpc/persistence/summary.json")),
+            "rl2-run" => ("rl2-run", vec![], rel.join("rl2-run/round-02/round.json")),
+            "misocp" => ("train", vec![], rel.join("misocp/summary.json")),
+            "optima" => ("train", vec![], rel.join("optima/summary.json")),
+            "mpc/persistence" => ("train", vec![], rel.join("mpc/persistence/summary.json")),
             "report" => {
                 let mut d = strings(&trains);
                 d.extend(strings(&["misocp", "optima", "mpc/persistence"]));
-                ("report", d, dir.join("results.json"))
+                ("report", d, rel.join("results.json"))
             }
             t => (
                 "train",
                 strings(&["rl2-run"]),
-                dir.join(t).join("seed_run.json"),
+                rel.join(t).join("seed_run.json"),
             ),
         };
         assert_eq!(job["stage"], stage, "{id}");
         assert_eq!(job["depends_on"], serde_json::json!(deps), "{id}");
         assert_eq!(job["result"], result.display().to_string(), "{id}");
-        let plan_file = dir.join("plan.json").display().to_string();
-        let command = serde_json::json!([BIN, "reproduce", "--plan", plan_file, "--job", id]);
+        let plan_file = "plan.json";
+        let campaign_dir = std::path::absolute(w.join("campaign")).unwrap();
+        let bin = rl2::paper::plan::relative_to(&campaign_dir, std::path::Path::new(BIN));
+        let bin = bin.display().to_string();
+        let command = serde_json::json!([bin, "reproduce", "--plan", plan_file, "--job", id]);
         assert_eq!(job["command"], command, "{id}");
     }
     let fin1 = &plan["jobs"][3];
@@ -86,13 +91,18 @@ fn the_plan_lists_every_job_with_its_command_result_and_dependencies() {
         serde_json::json!({"kind": "train", "row": "Fin.", "round": 2, "seed": 1})
     );
     let s = &plan["settings"];
+    let case_dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33");
+    let campaign_dir = std::path::absolute(w.join("campaign")).unwrap();
     assert_eq!(
         s["case_dir"],
-        fs::canonicalize(env!("CARGO_MANIFEST_DIR"))
-            .unwrap()
-            .join("cases/ieee33")
+        rl2::paper::plan::relative_to(&campaign_dir, &case_dir)
             .display()
             .to_string()
+    );
+    assert_eq!(s["out_dir"], ".");
+    assert!(
+        !text.contains(&campaign_dir.display().to_string()),
+        "{text}"
     );
     assert_eq!(
         s["preset"]["sac"]["warmup_steps"], 96,
@@ -105,7 +115,7 @@ fn the_plan_lists_every_job_with_its_command_result_and_dependencies() {
 
     let status = rl2_ok(&w, &strings(&["reproduce", "--status", "campaign"]));
     assert!(
-        status.ends_with("9 jobs: 0 done, 9 not started\n"),
+        status.ends_with("11 jobs: 0 done, 11 not started\n"),
         "{status}"
     );
 
@@ -128,12 +138,14 @@ fn the_plan_lists_every_job_with_its_command_result_and_dependencies() {
     );
     let e = err(&job("train/fin-seed3"));
     assert!(
-        e.contains("no job `train/fin-seed3`") && e.contains("train/sac-lag-seed2, misocp, report"),
+        e.contains("no job `train/fin-seed3`")
+            && e.contains("train/sac-lag-seed2, misocp, optima, mpc/persistence, report"),
         "{e}"
     );
 
-    // The MISOCP job alone (a 1-second limit: no optimum, which is an outcome the report
-    // prints, not a failure), then again: nothing changes.
+    // The MISOCP job alone (in-process first; with SCIP's 1-second limit where the
+    // relaxation is not exact, no optimum, which is an outcome the report prints, not a
+    // failure), then again: nothing changes.
     rl2_ok(&w, &job("misocp"));
     let summary = dir.join("misocp/summary.json");
     assert!(read_json(&summary)["status"].is_string());

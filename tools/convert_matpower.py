@@ -114,7 +114,7 @@ def convert(src, dst, name):
     how = [
         "%",
         f"%   rl2: converted to plain data from MATPOWER's {name}.m",
-        "%   (source: /work/shared/data/matpower/, from the MATPOWER distribution; license in",
+        "%   (source: the MATPOWER distribution's data/ folder; license in",
         "%   LICENSE-MATPOWER in rl2's cases/ directory) by tools/convert_matpower.py,",
         "%   which applied the MATLAB conversion statements at the end of the original",
         "%   file once and dropped them:",

@@ -10,7 +10,7 @@ function mpc = case33bw
 %       URL: https://doi.org/10.1109/61.25627
 %
 %   rl2: converted to plain data from MATPOWER's case33bw.m
-%   (source: /work/shared/data/matpower/, from the MATPOWER distribution; license in
+%   (source: the MATPOWER distribution's data/ folder; license in
 %   LICENSE-MATPOWER in rl2's cases/ directory) by tools/convert_matpower.py,
 %   which applied the MATLAB conversion statements at the end of the original
 %   file once and dropped them:

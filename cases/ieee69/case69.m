@@ -30,7 +30,7 @@ function mpc = case69
 %         - Add gen cost.
 %
 %   rl2: converted to plain data from MATPOWER's case69.m
-%   (source: /work/shared/data/matpower/, from the MATPOWER distribution; license in
+%   (source: the MATPOWER distribution's data/ folder; license in
 %   LICENSE-MATPOWER in rl2's cases/ directory) by tools/convert_matpower.py,
 %   which applied the MATLAB conversion statements at the end of the original
 %   file once and dropped them:

@@ -44,6 +44,7 @@ __all__ = [
     "AdnVecEnv",
     "IdlePolicy",
     "RulePolicy",
+    "MpcPolicy",
     "ReferencePolicy",
     "PenaltyVerificationError",
     "check_penalty",
@@ -220,7 +221,8 @@ class AdnEnv(gym.Env):
 
 
 class ReferencePolicy:
-    """A reference policy of the engine (``idle``, ``rule`` or ``constant:X``): it acts on
+    """A reference policy of the engine (``idle``, ``rule``, ``constant:X`` or
+    ``mpc:FORECAST``): it acts on
     an :class:`AdnEnv`'s current state, not on the observation vector."""
 
     def __init__(self, name: str):
@@ -245,6 +247,16 @@ class RulePolicy(ReferencePolicy):
 
     def __init__(self):
         super().__init__("rule")
+
+
+class MpcPolicy(ReferencePolicy):
+    """Rolling-horizon MPC (``rl2 simulate --policy mpc:FORECAST``): every step it solves
+    the DistFlow model to the end of the day from the measured state, with ``forecast``
+    ``persistence``, ``profile``, ``oracle`` or ``noisy:SIGMA`` for the steps ahead, and
+    applies the first step's set-points. A fraction of a second per step on ieee33."""
+
+    def __init__(self, forecast: str = "persistence"):
+        super().__init__(f"mpc:{forecast}")
 
 
 def simulate(

@@ -92,8 +92,8 @@ impl Engine {
         ))
     }
 
-    /// The action the reference policy `name` (`idle`, `rule`, `constant:X`) takes in the
-    /// current state.
+    /// The action the reference policy `name` (`idle`, `rule`, `constant:X`,
+    /// `mpc:FORECAST`) takes in the current state.
     fn policy_action<'py>(
         &mut self,
         py: Python<'py>,
@@ -102,11 +102,7 @@ impl Engine {
         let k = match self.policies.iter().position(|(n, _)| n == name) {
             Some(k) => k,
             None => {
-                let p = policy_by_name(name).ok_or_else(|| {
-                    value_error(format!(
-                        "unknown policy `{name}`: use idle, rule or constant:X with X in [-1, 1]"
-                    ))
-                })?;
+                let p = reference_policy(name, &self.slot.env.scenario_arc())?;
                 self.policies.push((name.to_string(), Mutex::new(p)));
                 self.policies.len() - 1
             }

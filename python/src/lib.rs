@@ -38,6 +38,7 @@ use rl2::env::{
     SafetyPenalty, Scenario, Shield, ShieldConfig, ShieldDecision, ShieldedPolicy, StepResult,
     StepState,
 };
+use rl2::mpc::{MpcConfig, MpcPolicy};
 use rl2::penalty::{
     compile_verified, default_design, extract_design, read_design_file, PenaltyDesign,
     RejectedDesign,
@@ -252,19 +253,46 @@ fn slots(
         .collect()
 }
 
+/// A reference policy by name: `idle`, `rule`, `constant:X`, or `mpc:FORECAST` (the
+/// rolling-horizon MPC of `rl2 simulate --policy mpc:FORECAST`).
+pub(crate) fn reference_policy(
+    name: &str,
+    scenario: &Arc<Scenario>,
+) -> PyResult<Box<dyn Policy + Send>> {
+    if name.starts_with("mpc:") {
+        let config = MpcConfig::parse(name, None).map_err(value_error)?;
+        return Ok(Box::new(MpcPolicy::new(Arc::clone(scenario), config)));
+    }
+    policy_by_name(name).ok_or_else(|| {
+        value_error(format!(
+            "unknown policy `{name}`: use idle, rule, constant:X with X in [-1, 1], or mpc:FORECAST"
+        ))
+    })
+}
+
 /// One whole day under a reference policy, as `rl2 simulate --json` runs it (no penalty:
-/// the figures are physical): the summary as JSON text.
+/// the figures are physical): the summary as JSON text; for `mpc:FORECAST` with the
+/// controller's solve times under `mpc`.
 #[pyfunction]
 #[pyo3(signature = (case, day=None, policy="idle", shield=false))]
 fn simulate(case: PathBuf, day: Option<&str>, policy: &str, shield: bool) -> PyResult<String> {
     let scenario = load_scenario(&case)?;
     let day = parse_day(&scenario, day)?.unwrap_or_else(|| scenario.test_day());
-    let inner = policy_by_name(policy).ok_or_else(|| {
-        value_error(format!(
-            "unknown policy `{policy}`: use idle, rule or constant:X with X in [-1, 1]"
-        ))
-    })?;
     let mut env = AdnEnv::new(Arc::clone(&scenario), Arc::new(NoPenalty)).map_err(value_error)?;
+    if policy.starts_with("mpc:") && !shield {
+        let config = MpcConfig::parse(policy, None).map_err(value_error)?;
+        let mut mpc = MpcPolicy::new(Arc::clone(&scenario), config);
+        let (m, _) = run_day(&mut env, &mut mpc, day).map_err(value_error)?;
+        let mut v = m
+            .summary_json(&scenario.name, policy)
+            .map_err(value_error)?;
+        if let Some(obj) = v.as_object_mut() {
+            let summary = serde_json::to_value(mpc.summary()).map_err(value_error)?;
+            obj.insert("mpc".into(), summary);
+        }
+        return Ok(v.to_string());
+    }
+    let inner = reference_policy(policy, &scenario)?;
     let (metrics, summary) = if shield {
         let sh =
             Shield::new(Arc::clone(&scenario), ShieldConfig::default()).map_err(value_error)?;

@@ -282,3 +282,66 @@ def test_shielded_env_steps():
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.ones(8))
     assert "shield_intervened" in info and "shield_safe" in info
+
+
+THREE_BUS = """function mpc = three
+mpc.version = '2';
+mpc.baseMVA = 10;
+mpc.bus = [
+	1	3	0	0	0	0	1	1	0	12.66	1	1.1	0.9;
+	2	1	1.0	0.4	0	0	1	1	0	12.66	1	1.1	0.9;
+	3	1	2.5	1.0	0	0	1	1	0	12.66	1	1.1	0.9;
+];
+mpc.gen = [
+	1	0	0	10	-10	1	100	1	10	0	0	0	0	0	0	0	0	0	0	0	0;
+];
+mpc.branch = [
+	1	2	0.03	0.03	0	0	0	0	0	0	1	-360	360;
+	2	3	0.05	0.04	0	0	0	0	0	0	1	-360	360;
+];
+"""
+
+
+def three_bus(tmp_path):
+    """A three-bus feeder with a DG, a PV and a battery: the MPC re-solves it in ms."""
+    (tmp_path / "three.m").write_text(THREE_BUS)
+    profile = REPO / "cases/profiles/simbench-mv-profiles-2016.csv"
+    scenario = {
+        "name": "three", "case_file": "three.m",
+        "v_min_pu": 0.95, "v_max_pu": 1.05, "s_max_mva": 5.0, "dt_h": 0.25, "steps": 96,
+        "profiles": {"file": str(profile), "load_column": "mv_urban_pload",
+                     "scaling": "annual_max", "clock": "eu_summer_time"},
+        "tariff": {"buy": [{"from": "00:00", "to": "08:00", "price_per_kwh": 0.3},
+                           {"from": "08:00", "to": "18:00", "price_per_kwh": 1.0},
+                           {"from": "18:00", "to": "24:00", "price_per_kwh": 0.6}],
+                   "sell_fraction_of_buy": 0.5},
+        "test_day": "2016-02-04",
+        "validation_days": {"list": ["2016-03-01"]},
+        "training_noise": {"sigma": 0.03, "clip_min": 0.91, "clip_max": 1.09},
+        "dgs": [{"bus": 3, "p_min_mw": 0.0, "p_max_mw": 0.8, "q_min_mvar": -0.4, "q_max_mvar": 0.6,
+                 "ramp_mw_per_step": 0.2, "p_initial_mw": 0.0, "cost_per_kwh": 0.55}],
+        "pvs": [{"bus": 2, "s_max_mva": 1.0, "profile_column": "PV3"}],
+        "batteries": [{"bus": 3, "p_min_mw": -0.5, "p_max_mw": 0.5, "energy_mwh": 2.0,
+                       "soc_min_frac": 0.1, "soc_max_frac": 0.9, "soc_initial_frac": 0.5,
+                       "efficiency": 0.95, "cost_charge_per_kwh": 0.02, "cost_discharge_per_kwh": 0.02}],
+    }
+    (tmp_path / "scenario.json").write_text(json.dumps(scenario))
+    return str(tmp_path)
+
+
+def test_mpc_from_python_matches_the_cli(tmp_path):
+    # The oracle MPC lands on the day's optimum (to half a per cent), and Python's day
+    # equals the command line's; the engine's policy_action reaches the same controller.
+    case = three_bus(tmp_path)
+    sim = rl2.simulate(case=case, policy="mpc:oracle")
+    cli = json.loads(rl2_cli("simulate", "--case", case, "--policy", "mpc:oracle", "--json"))
+    assert abs(sim["cost_k"] - cli["cost_k"]) <= 1e-9
+    assert sim["mpc"]["steps"] == 96 and sim["mpc"]["fallback_steps"] == 0
+    out = str(tmp_path / "optimum")
+    opt = json.loads(rl2_cli("baseline", "--case", case, "--out", out, "--solve", "--json"))
+    assert opt["relaxation_exact"] is True
+    assert abs(sim["cost_k"] / opt["ac_cost_k"] - 1) < 5e-3
+    cost, _, steps, _ = run_policy(rl2.AdnEnv(case=case), rl2.MpcPolicy("oracle"))
+    assert steps == 96 and abs(cost - sim["cost_k"]) <= 1e-9, (cost, sim["cost_k"])
+    with pytest.raises(ValueError, match="unknown MPC forecast"):
+        rl2.simulate(case=case, policy="mpc:crystal-ball")

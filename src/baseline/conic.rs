@@ -135,16 +135,11 @@ pub fn solve_relaxed(problem: &Problem) -> Result<ConicRun, BaselineError> {
     let a = CscMatrix::new_from_triplets(b.len(), n, rows, cols, vals);
     let p = CscMatrix::zeros((n, n));
     let q: Vec<f64> = problem.vars().iter().map(|v| v.obj).collect();
-    let tol: f64 = std::env::var("RL2_TOL")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1e-8);
+    // Clarabel's default tolerances (1e-8) and its own LDLᵀ: looser tolerances saved two
+    // of 26 iterations on ieee33's day, faer's supernodal LDLᵀ (feature faer-sparse, a
+    // second faer in the tree) was no faster on these banded systems.
     let settings = DefaultSettingsBuilder::default()
-        .verbose(std::env::var("RL2_VERBOSE").is_ok())
-        .tol_gap_abs(tol)
-        .tol_gap_rel(tol)
-        .tol_feas(tol)
-        .direct_solve_method(std::env::var("RL2_LDL").unwrap_or("qdldl".into()))
+        .verbose(false)
         .build()
         .map_err(|e| BaselineError::SolverFailed {
             solver: CLARABEL.into(),

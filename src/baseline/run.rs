@@ -76,6 +76,13 @@ pub struct InProcess {
     pub exactness: Option<Exactness>,
 }
 
+fn file_name(p: &Path) -> String {
+    p.file_name().map_or_else(
+        || p.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
 /// Solves the continuous relaxation of `model` with Clarabel and checks it.
 pub fn solve_in_process(model: &MisocpModel) -> Result<InProcess, BaselineError> {
     let run = solve_relaxed(&model.problem)?;
@@ -160,14 +167,15 @@ impl Outcome {
             "n_binaries": self.n_binaries,
             "n_linear_rows": self.n_linear_rows,
             "n_quadratic_rows": self.n_quadratic_rows,
+            // File names only: they sit beside the result, wherever it is moved.
             "files": {
-                "lp": self.files.lp,
-                "mps": self.files.mps,
-                "sidecar": self.files.sidecar,
-                "cbf": self.cbf,
-                "solution": run.and_then(|r| r.solution_path.clone()),
-                "log": run.map(|r| r.log_path.clone()),
-                "result": self.result_path,
+                "lp": file_name(&self.files.lp),
+                "mps": file_name(&self.files.mps),
+                "sidecar": file_name(&self.files.sidecar),
+                "cbf": self.cbf.as_deref().map(file_name),
+                "solution": run.and_then(|r| r.solution_path.as_deref().map(file_name)),
+                "log": run.map(|r| file_name(&r.log_path)),
+                "result": file_name(&self.result_path),
             },
         })
     }

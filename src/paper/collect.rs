@@ -173,7 +173,10 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
         scenario: scenario.name.clone(),
         command: plan.command.clone(),
         preset: cfg.preset.clone(),
-        run_dir: cfg.run_dir.display().to_string(),
+        // Relative to the campaign: results.json reads the same in a clone.
+        run_dir: super::plan::relative_to(&cfg.out_dir, &cfg.run_dir)
+            .display()
+            .to_string(),
         seeds: (1..=cfg.seeds).collect(),
         episodes: cfg.episodes,
         designs,

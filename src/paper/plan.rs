@@ -287,18 +287,70 @@ impl Plan {
     }
 
     /// Writes `out_dir/plan.json` atomically; the same plan found there is left as it
-    /// is, so running a finished campaign again changes no file.
+    /// is, so running a finished campaign again changes no file. Paths are written
+    /// relative to the campaign directory (the case and a `--from` run as `../…`), so a
+    /// campaign copied, cloned or moved reads where it is.
     pub fn write(&self) -> Result<PathBuf, RefineError> {
         let path = self.path();
+        let portable = self.portable();
         let same = std::fs::read_to_string(&path)
             .ok()
             .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
-            .zip(serde_json::to_value(self).ok())
+            .zip(serde_json::to_value(&portable).ok())
             .is_some_and(|(old, new)| old == new);
         if !same {
-            write_json(&path, self)?;
+            write_json(&path, &portable)?;
         }
         Ok(path)
+    }
+
+    /// The plan with its paths relative to `out_dir`, the binary of the commands
+    /// included (read back, they are absolute again: see [`Plan::read`]).
+    fn portable(&self) -> Plan {
+        let base = self.settings.out_dir.clone();
+        let rel = |p: &Path| relative_to(&base, p);
+        let mut plan = self.clone();
+        let st = &mut plan.settings;
+        st.case_dir = rel(&st.case_dir);
+        st.run_dir = rel(&st.run_dir);
+        st.out_dir = PathBuf::from(".");
+        for job in &mut plan.jobs {
+            job.out_dir = rel(&job.out_dir);
+            job.result = rel(&job.result);
+            for (k, arg) in job.command.iter_mut().enumerate() {
+                let p = Path::new(arg.as_str());
+                if p.is_absolute() && (k == 0 || p.starts_with(&base)) {
+                    *arg = rel(p).display().to_string();
+                }
+            }
+        }
+        plan
+    }
+
+    /// The plan read from `here` with its relative paths made absolute again.
+    fn resolve(&mut self, here: &Path) {
+        let abs = |p: &Path| {
+            if p.is_absolute() {
+                p.to_path_buf()
+            } else {
+                normalize(&here.join(p))
+            }
+        };
+        let st = &mut self.settings;
+        st.case_dir = abs(&st.case_dir);
+        st.run_dir = abs(&st.run_dir);
+        st.out_dir = abs(&st.out_dir);
+        for job in &mut self.jobs {
+            job.out_dir = abs(&job.out_dir);
+            job.result = abs(&job.result);
+            let mut is_path = true; // the binary, then the argument of --plan
+            for arg in job.command.iter_mut() {
+                if is_path && arg.contains('/') {
+                    *arg = abs(Path::new(arg.as_str())).display().to_string();
+                }
+                is_path = arg == "--plan";
+            }
+        }
     }
 
     /// Reads a plan, refusing one of another rl2 version. `path` is the plan file or the
@@ -317,6 +369,11 @@ impl Plan {
             )));
         }
         let mut plan: Plan = read_json(&file)?;
+        if plan.settings.out_dir.is_relative() {
+            let here = file.parent().unwrap_or(Path::new("."));
+            let here = std::path::absolute(here).unwrap_or_else(|_| here.to_path_buf());
+            plan.resolve(&here);
+        }
         if plan.rl2_version != crate::VERSION {
             return Err(RefineError::Campaign(format!(
                 "{}: field `rl2_version`: the plan was written by rl2 {}, this is rl2 {}; run \
@@ -388,6 +445,47 @@ impl Plan {
     }
 }
 
+/// `path` relative to the directory `base` (both absolute): `base/a/b` → `a/b`, a
+/// sibling of `base` → `../x`; a path on another root stays absolute.
+pub fn relative_to(base: &Path, path: &Path) -> PathBuf {
+    let (base, path) = (normalize(base), normalize(path));
+    if path == base {
+        return PathBuf::from(".");
+    }
+    let b: Vec<_> = base.components().collect();
+    let p: Vec<_> = path.components().collect();
+    let common = b.iter().zip(&p).take_while(|(x, y)| x == y).count();
+    if common == 0 {
+        return path;
+    }
+    let mut out = PathBuf::new();
+    for _ in common..b.len() {
+        out.push("..");
+    }
+    for c in &p[common..] {
+        out.push(c.as_os_str());
+    }
+    out
+}
+
+/// `a/./b/../c` → `a/c`, without touching the file system.
+fn normalize(path: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut out = PathBuf::new();
+    for c in path.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                if !out.pop() {
+                    out.push("..");
+                }
+            }
+            other => out.push(other.as_os_str()),
+        }
+    }
+    out
+}
+
 /// The command as it goes into the plan and the tables: `argv` without the flags that
 /// only choose how the campaign runs, so that every executor prints the same command.
 pub fn campaign_command(argv: &[String]) -> String {
@@ -425,6 +523,24 @@ pub fn campaign_command(argv: &[String]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn paths_relative_to_the_campaign_and_back() {
+        let base = Path::new("/w/results/paper/ieee33");
+        assert_eq!(relative_to(base, base), PathBuf::from("."));
+        assert_eq!(
+            relative_to(base, Path::new("/w/results/paper/ieee33/train/fin-seed1")),
+            PathBuf::from("train/fin-seed1")
+        );
+        assert_eq!(
+            relative_to(base, Path::new("/w/cases/ieee33")),
+            PathBuf::from("../../../cases/ieee33")
+        );
+        assert_eq!(
+            normalize(&base.join("../../../cases/ieee33")),
+            PathBuf::from("/w/cases/ieee33")
+        );
+    }
 
     #[test]
     fn rows_follow_the_number_of_rounds() {

@@ -82,19 +82,17 @@ pub fn design_rows(designs: &[DesignRuns], optima: &Optima<'_>) -> Vec<VersusRow
         }
         let test = mean(shielded.iter().map(|s| s.test.cost_k)).unwrap_or(f64::NAN);
         let val = mean(shielded.iter().map(|s| s.validation.mean_cost_k));
-        let mean_opt = optima
-            .validation
-            .and_then(|o| mean(o.days.iter().map(|d| d.ac_cost_k)));
         rows.push(VersusRow {
             name: format!("{} + shield", d.name),
             test_cost_k: test,
             test_ratio: optima.test_ratio(test),
             test_vvr: mean(shielded.iter().map(|s| s.test.vvr_mean)).unwrap_or(f64::NAN),
             validation_cost_k: val,
-            validation_ratio: val.zip(mean_opt).map(|(v, o)| v / o),
+            // The shielded runs keep the validation days' mean, not each day's cost.
+            validation_ratio: None,
             validation_vvr: mean(shielded.iter().map(|s| s.validation.mean_vvr)),
             note: format!(
-                "{} seeds; validation ratio of the means (per-day costs not kept)",
+                "{} seeds; per-day validation costs not kept",
                 shielded.len()
             ),
         });

@@ -1,0 +1,106 @@
+//! The report of a finished campaign with its comparator rows, as a user gets it from a
+//! fresh clone: the committed 33-bus campaign (results/paper/ieee33, whose MPC and
+//! validation-optimum jobs ran there) is copied elsewhere and its report job run again.
+//! Table III gains the MPC rows, and every row is read against the optimum of the test
+//! day and of each validation day; nothing written names the directory it was made in.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn copy_dir(from: &Path, to: &Path) {
+    fs::create_dir_all(to).unwrap();
+    for e in fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            fs::copy(e.path(), &target).unwrap();
+        }
+    }
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn the_committed_campaign_reports_mpc_and_every_days_optimum_from_a_copy() {
+    let committed = root().join("results/paper/ieee33");
+    if !committed.join("optima/summary.json").is_file() {
+        panic!(
+            "results/paper/ieee33 lacks its optima job: run `rl2 reproduce --case cases/ieee33`"
+        );
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    // The copy sits as deep as the original, so that its relative case path resolves to
+    // a scenario: the clone's own cases/, copied beside it.
+    let clone = tmp.path().join("clone");
+    copy_dir(&root().join("cases"), &clone.join("cases"));
+    let campaign = clone.join("results/paper/ieee33");
+    copy_dir(&committed, &campaign);
+    fs::remove_file(campaign.join("results.json")).unwrap();
+    fs::remove_file(campaign.join("table3.md")).unwrap();
+
+    let out = Command::new(env!("CARGO_BIN_EXE_rl2"))
+        .current_dir(&clone)
+        .args([
+            "reproduce",
+            "--plan",
+            "results/paper/ieee33/plan.json",
+            "--job",
+            "report",
+            "--quiet",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = fs::read_to_string(campaign.join("table3.md")).unwrap();
+    for row in ["| MPC (persistence) |", "| MPC (profile) |", "| optimum |"] {
+        assert!(table.contains(row), "no {row}:\n{table}");
+    }
+    // The rows against the optimum: MPC's test-day ratio, read back from the CSV and
+    // recomputed from the job files, and every validation ratio at least 1.
+    let csv = fs::read_to_string(campaign.join("table3_optimum.csv")).unwrap();
+    let row = |name: &str| -> Vec<f64> {
+        let line = csv
+            .lines()
+            .find(|l| l.starts_with(&format!("{name},")))
+            .unwrap_or_else(|| panic!("no {name} in {csv}"));
+        line.split(',')
+            .skip(1)
+            .map(|x| x.parse().unwrap_or(f64::NAN))
+            .collect()
+    };
+    let read = |p: &str| -> serde_json::Value {
+        serde_json::from_str(&fs::read_to_string(campaign.join(p)).unwrap()).unwrap()
+    };
+    let mpc = read("mpc/persistence/summary.json");
+    let optimum = read("misocp/summary.json");
+    let ratio =
+        mpc["test"]["metrics"]["cost_k"].as_f64().unwrap() / optimum["ac_cost_k"].as_f64().unwrap();
+    let p = row("MPC (persistence)");
+    assert!((p[1] - ratio).abs() < 1e-12, "{} vs {ratio}", p[1]);
+    for name in ["Fin.", "MPC (persistence)", "MPC (profile)", "rule policy"] {
+        let r = row(name);
+        assert!(
+            r[4] >= 1.0 - 1e-9,
+            "{name}: validation ratio {} below the optimum",
+            r[4]
+        );
+    }
+    let optima = read("optima/summary.json");
+    assert_eq!(optima["days"].as_array().unwrap().len(), 30);
+    // Written here, nothing names where: no absolute path of the copy.
+    let here = fs::canonicalize(&clone).unwrap().display().to_string();
+    for f in ["results.json", "table3.md", "table3_optimum.csv"] {
+        let text = fs::read_to_string(campaign.join(f)).unwrap();
+        assert!(!text.contains(&here), "{f} names {here}");
+        assert!(!text.contains(&clone.display().to_string()), "{f}");
+    }
+}
