@@ -77,10 +77,6 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     refine::run(&run_cfg, &mut OfflineDesigner::new()).unwrap();
 
     let out = dir.path().join("paper");
-    let solve = rl2::baseline::scip::pyscipopt_available("python3").is_ok();
-    if !solve {
-        eprintln!("note: pyscipopt is not installed; the MISOCP row is skipped in this run");
-    }
     let cfg = ReproduceConfig {
         case_dir: case_dir(),
         run_dir,
@@ -89,10 +85,9 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         seeds: 2,
         episodes: 2,
         threads: 2,
-        solve_misocp: solve,
-        // Far too short for the day's optimum (about a minute): this exercises the
-        // path where the solver stops without one, which must not be read as an optimum.
-        // The optimum itself is tested in tests/baseline.rs.
+        // The test day's optimum comes in-process (a second, no solver to install); SCIP,
+        // with this limit, only where the relaxation is not exact (on ieee33 it is).
+        solve_misocp: true,
         misocp_time_limit_s: 2.0,
         command: "rl2 reproduce --seeds 2 --episodes 2".into(),
         progress: false,
@@ -118,16 +113,14 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     ] {
         assert!(table.contains(row), "table lacks {row}:\n{table}");
     }
-    if solve {
-        let row = table
-            .lines()
-            .find(|l| l.contains("| MISOCP |"))
-            .expect("MISOCP row");
-        assert!(
-            row.contains("not solved") || row.contains("AC re-check"),
-            "{row}"
-        );
-    }
+    let row = table
+        .lines()
+        .find(|l| l.contains("| MISOCP |"))
+        .expect("MISOCP row");
+    assert!(
+        row.contains("| 17.42 |") && row.contains("AC re-check"),
+        "{row}"
+    );
     assert!(table.contains("rl2 reproduce --seeds 2 --episodes 2"));
     // The final design behind the safety shield, with what the shield did and cost.
     let shield_row = table
@@ -145,11 +138,12 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     assert_well_formed_xml(&training);
     let names = series_names(&training);
     // Three panels: the deterministic policy's test-day cost at the evaluation episodes
-    // (here only the last, episode 2) with the rule policy's line (and the MISOCP's when
-    // the solver found the optimum, which 2 s do not), then cost and VVR per episode;
-    // one series per design (Init., Mid., Fin., SAC-Lag) in each.
-    assert_eq!(names.len(), 13, "{names:?}");
-    assert!(names[4].starts_with("rule policy 19.18 k"), "{names:?}");
+    // (here only the last, episode 2) with the MISOCP's line when it ran (in-process, it
+    // finds the optimum in a second) and the rule policy's, then cost and VVR per
+    // episode; one series per design (Init., Mid., Fin., SAC-Lag) in each.
+    assert_eq!(names.len(), 14, "{names:?}");
+    assert!(names[4].starts_with("MISOCP 17.42 k"), "{names:?}");
+    assert!(names[5].starts_with("rule policy 19.18 k"), "{names:?}");
     assert!(training.contains("test-day cost of the deterministic policy (rl2)"));
     let results: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
@@ -172,7 +166,8 @@ fn tiny_reproduce_writes_every_table_and_figure() {
 
     let validation = fs::read_to_string(out.join("validation.svg")).unwrap();
     assert_well_formed_xml(&validation);
-    assert_eq!(series_names(&validation).len(), 8);
+    // Cost and VVR per validation day, one series per design, and the rule's cost per day.
+    assert_eq!(series_names(&validation).len(), 9);
 
     // SAC-Lag: λ per episode, then its VVR beside the Fin. row's.
     let lagrangian = fs::read_to_string(out.join("lagrangian.svg")).unwrap();
