@@ -262,3 +262,69 @@ fn a_step_the_hard_limits_cannot_meet_uses_the_slack_and_the_trace_says_so() {
         .count();
     assert_eq!(relaxed as u64, v["mpc"]["relaxed_steps"].as_u64().unwrap());
 }
+
+#[test]
+fn rl2_test_puts_an_agent_beside_the_mpc_by_price_window() {
+    let dir = tempfile::tempdir().unwrap();
+    write_scenario(dir.path(), &profile_path(), 1.0);
+    let case = dir.path().to_str().unwrap();
+    let agent = dir.path().join("agent");
+    let out = rl2(&[
+        "train",
+        "--case",
+        case,
+        "--episodes",
+        "2",
+        "--seed",
+        "1",
+        "--out",
+        agent.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let figure = dir.path().join("dispatch.svg");
+    let out = rl2(&[
+        "test",
+        "--case",
+        case,
+        "--policy",
+        agent.to_str().unwrap(),
+        "--mpc",
+        "persistence",
+        "--figure",
+        figure.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let versus = &v["versus"];
+    assert_eq!(versus["policy"], "mpc:persistence");
+    // Three price windows in this tariff; each side's windows add up to its day.
+    for (side, total) in [
+        ("agent_by_window", v["cost_k"].as_f64().unwrap()),
+        ("mpc_by_window", versus["cost_k"].as_f64().unwrap()),
+    ] {
+        let windows = versus[side].as_array().unwrap();
+        assert_eq!(windows.len(), 3, "{side}: {windows:?}");
+        assert_eq!(windows[0]["window"], "00:00–08:00");
+        let sum: f64 = windows.iter().map(|w| w["total_k"].as_f64().unwrap()).sum();
+        assert!((sum - total).abs() < 1e-9, "{side}: {sum} vs {total}");
+        for w in windows {
+            let parts = ["dg_k", "bess_k", "grid_k"].map(|k| w[k].as_f64().unwrap());
+            let total_k = w["total_k"].as_f64().unwrap();
+            assert!((parts.iter().sum::<f64>() - total_k).abs() < 1e-9, "{w}");
+        }
+    }
+    let svg = std::fs::read_to_string(&figure).unwrap();
+    assert!(
+        svg.contains("mpc:persistence"),
+        "the MPC's day is not in the figure"
+    );
+}

@@ -8,7 +8,7 @@ mod campaign;
 use std::fs;
 use std::time::Instant;
 
-use campaign::{job_ids, read_json, rl2, rl2_ok, snapshot, strings, Mini, BIN};
+use campaign::{copy_dir, job_ids, read_json, rl2, rl2_ok, snapshot, strings, Mini, BIN};
 
 #[test]
 fn the_plan_lists_every_job_with_its_command_result_and_dependencies() {
@@ -262,17 +262,4 @@ fn jobs_run_one_by_one_write_the_local_runs_table() {
     );
     assert!(moved.join("train/fin-seed2/seed_run.json").is_file());
     assert_eq!(snapshot(&local.join("campaign")), before);
-}
-
-fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
-    fs::create_dir_all(to).unwrap();
-    for entry in fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            fs::copy(entry.path(), target).unwrap();
-        }
-    }
 }
