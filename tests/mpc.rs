@@ -182,6 +182,17 @@ fn rl2(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
+/// Runs rl2, which must succeed; its standard output.
+fn rl2_ok(args: &[&str]) -> Vec<u8> {
+    let out = rl2(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
+}
+
 #[test]
 fn bad_mpc_input_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
@@ -223,7 +234,7 @@ fn a_step_the_hard_limits_cannot_meet_uses_the_slack_and_the_trace_says_so() {
     // and the first branch inside its 5 MVA (the DG ramps 0.2 MW a step).
     write_scenario(dir.path(), &profile_path(), 2.5);
     let csv = dir.path().join("trace.csv");
-    let out = rl2(&[
+    let stdout = rl2_ok(&[
         "simulate",
         "--case",
         dir.path().to_str().unwrap(),
@@ -235,12 +246,7 @@ fn a_step_the_hard_limits_cannot_meet_uses_the_slack_and_the_trace_says_so() {
         csv.to_str().unwrap(),
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&stdout).unwrap();
     assert!(v["mpc"]["relaxed_steps"].as_u64().unwrap() > 0, "{v}");
     assert!(v["voltage_violations"].as_u64().unwrap() > 0, "{v}");
     assert_eq!(v["steps"], 96, "the day ran to its end: {v}");
@@ -269,7 +275,7 @@ fn rl2_test_puts_an_agent_beside_the_mpc_by_price_window() {
     write_scenario(dir.path(), &profile_path(), 1.0);
     let case = dir.path().to_str().unwrap();
     let agent = dir.path().join("agent");
-    let out = rl2(&[
+    rl2_ok(&[
         "train",
         "--case",
         case,
@@ -280,13 +286,8 @@ fn rl2_test_puts_an_agent_beside_the_mpc_by_price_window() {
         "--out",
         agent.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let figure = dir.path().join("dispatch.svg");
-    let out = rl2(&[
+    let stdout = rl2_ok(&[
         "test",
         "--case",
         case,
@@ -298,12 +299,7 @@ fn rl2_test_puts_an_agent_beside_the_mpc_by_price_window() {
         figure.to_str().unwrap(),
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&stdout).unwrap();
     let versus = &v["versus"];
     assert_eq!(versus["policy"], "mpc:persistence");
     // Three price windows in this tariff; each side's windows add up to its day.

@@ -92,11 +92,6 @@ pub struct MpcConfig {
     pub fine_steps: Option<usize>,
 }
 
-/// A choice of steps modelled one by one before the rest of the day is merged into hours:
-/// two hours of 15-minute steps, about a quarter of the solve time of the full model (on
-/// ieee33's test day 0.10 s instead of 0.45 s per step), at a cost within half a per cent.
-pub const SUGGESTED_FINE_STEPS: usize = 8;
-
 impl MpcConfig {
     /// From `mpc:FORECAST` (or the bare forecast name) and an optional horizon.
     pub fn parse(spec: &str, horizon: Option<usize>) -> Result<MpcConfig, MpcError> {
@@ -286,11 +281,13 @@ impl MpcPolicy {
     }
 
     /// Solves the step's model: its first set-points and the step's record.
-    fn plan(&self, env: &AdnEnv, t: usize) -> Result<(Option<Setpoints>, MpcStep), MpcError> {
+    fn plan(
+        &self,
+        env: &AdnEnv,
+        base: &DayData,
+        t: usize,
+    ) -> Result<(Option<Setpoints>, MpcStep), MpcError> {
         let start = Instant::now();
-        let base = self.base.as_ref().ok_or_else(|| {
-            MpcError::BadHorizon("the controller was not started on a day".into())
-        })?;
         let data = self.horizon_data(env, base, t);
         let horizon = (0..data.steps).map(|i| data.span(i)).sum();
         let model = build_with(
@@ -342,7 +339,11 @@ impl Policy for MpcPolicy {
                 return hold(action);
             }
         }
-        match self.plan(env, t) {
+        // start_day succeeded for this day (it retries every step until it does).
+        let Some(base) = self.base.as_ref() else {
+            return hold(action);
+        };
+        match self.plan(env, base, t) {
             Ok((Some(sp), record)) => {
                 dev.setpoints_to_action(&sp, action);
                 self.log.push(record);
