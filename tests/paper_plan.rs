@@ -248,6 +248,19 @@ fn jobs_run_one_by_one_write_the_local_runs_table() {
     let plan = moved.join("plan.json").display().to_string();
     let status = rl2_ok(&local, &strings(&["reproduce", "--status", &plan]));
     assert!(status.ends_with("8 jobs: 7 done, 1 started\n"), "{status}");
+    // A resubmission reads the plan from its file: the task's command names the plan
+    // by its absolute path (a Slurm task starts in no particular directory).
+    let moved_dir = moved.display().to_string();
+    rl2_ok(
+        &local,
+        &strings(&["reproduce", "--resubmit", &moved_dir, "--dry-run"]),
+    );
+    let script = fs::read_to_string(moved.join("slurm/train.sbatch")).unwrap();
+    let abs_plan = std::path::absolute(&plan).unwrap().display().to_string();
+    assert!(
+        script.contains(&format!("'--plan' '{abs_plan}' '--job'")),
+        "{script}"
+    );
     let before = snapshot(&local.join("campaign"));
     rl2_ok(
         &local,

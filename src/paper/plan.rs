@@ -343,12 +343,14 @@ impl Plan {
         for job in &mut self.jobs {
             job.out_dir = abs(&job.out_dir);
             job.result = abs(&job.result);
-            let mut is_path = true; // the binary, then the argument of --plan
-            for arg in job.command.iter_mut() {
-                if is_path && arg.contains('/') {
+            // The binary when written as a path (a bare name is looked up on PATH),
+            // and the argument of --plan always: `plan.json` alone is relative too.
+            let mut after_plan = false;
+            for (k, arg) in job.command.iter_mut().enumerate() {
+                if after_plan || (k == 0 && arg.contains('/')) {
                     *arg = abs(Path::new(arg.as_str())).display().to_string();
                 }
-                is_path = arg == "--plan";
+                after_plan = arg == "--plan";
             }
         }
     }
