@@ -69,6 +69,18 @@ impl ChatDesigner {
             .http_status_as_error(false)
             .timeout_global(Some(config.timeout))
             .user_agent(format!("rl2/{}", crate::VERSION));
+        // rustls with ring (see Cargo.toml): classical key exchange (X25519, P-256),
+        // the TLS 1.3 that API endpoints speak; rustls deprecates the ring provider
+        // only for its lack of the post-quantum hybrid, which aws-lc-rs would bring at
+        // the cost of its C build.
+        #[allow(deprecated)]
+        let ring = rustls::crypto::ring::default_provider();
+        builder = builder.tls_config(
+            ureq::tls::TlsConfig::builder()
+                .provider(ureq::tls::TlsProvider::Rustls)
+                .unversioned_rustls_crypto_provider(std::sync::Arc::new(ring))
+                .build(),
+        );
         if is_loopback(&config.base_url) {
             // A local server (Ollama, vLLM, llama.cpp) is never behind the HTTP(S)_PROXY
             // of the environment, which ureq would otherwise use.
@@ -347,6 +359,37 @@ mod tests {
         );
         assert_eq!(d(1, Some(Duration::from_secs(7))), 7.0);
         assert_eq!(d(1, Some(Duration::from_secs(70))), 10.0);
+    }
+
+    /// HTTPS goes through rustls with the ring provider configured here (ureq's own
+    /// provider feature is off): a handshake with a server that answers in plain HTTP
+    /// must fail as a TLS error, not panic for want of a provider.
+    #[test]
+    fn https_has_a_crypto_provider() {
+        use std::io::{Read, Write};
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = listener.local_addr().unwrap().port();
+        let server = std::thread::spawn(move || {
+            if let Ok((mut conn, _)) = listener.accept() {
+                let mut hello = [0u8; 512];
+                let n = conn.read(&mut hello).unwrap_or(0);
+                let _ = conn.write_all(b"HTTP/1.1 400 Bad Request\r\ncontent-length: 0\r\n\r\n");
+                (n > 0).then_some(hello[0])
+            } else {
+                None
+            }
+        });
+        let mut c = ChatConfig::new(format!("https://127.0.0.1:{port}/v1"), "m");
+        c.timeout = Duration::from_secs(10);
+        let designer = ChatDesigner::new(c);
+        let result = designer
+            .agent
+            .get(format!("https://127.0.0.1:{port}/v1/models"))
+            .call();
+        let first = server.join().unwrap();
+        // 0x16: a TLS handshake record, the ClientHello rustls sent.
+        assert_eq!(first, Some(0x16), "no ClientHello reached the server");
+        assert!(result.is_err(), "a plain-HTTP answer passed as TLS");
     }
 
     #[test]
