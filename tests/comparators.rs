@@ -1,5 +1,5 @@
 //! The report of a finished campaign with its comparator rows, as a user gets it from a
-//! fresh clone: the committed 33-bus campaign (results/paper/ieee33, whose MPC and
+//! fresh clone: each committed campaign (results/paper/ieee33 and ieee69, whose MPC and
 //! validation-optimum jobs ran there) is copied elsewhere and its report job run again.
 //! Table III gains the MPC rows, and every row is read against the optimum of the test
 //! day and of each validation day; nothing written names the directory it was made in.
@@ -17,11 +17,20 @@ fn root() -> PathBuf {
 }
 
 #[test]
-fn the_committed_campaign_reports_mpc_and_every_days_optimum_from_a_copy() {
-    let committed = root().join("results/paper/ieee33");
+fn the_33_bus_campaign_reports_mpc_and_every_days_optimum_from_a_copy() {
+    reports_from_a_copy("ieee33");
+}
+
+#[test]
+fn the_69_bus_campaign_reports_mpc_and_every_days_optimum_from_a_copy() {
+    reports_from_a_copy("ieee69");
+}
+
+fn reports_from_a_copy(feeder: &str) {
+    let committed = root().join("results/paper").join(feeder);
     if !committed.join("optima/summary.json").is_file() {
         panic!(
-            "results/paper/ieee33 lacks its optima job: run `rl2 reproduce --case cases/ieee33`"
+            "results/paper/{feeder} lacks its optima job: run `rl2 reproduce --case cases/{feeder}`"
         );
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -29,17 +38,18 @@ fn the_committed_campaign_reports_mpc_and_every_days_optimum_from_a_copy() {
     // a scenario: the clone's own cases/, copied beside it.
     let clone = tmp.path().join("clone");
     copy_dir(&root().join("cases"), &clone.join("cases"));
-    let campaign = clone.join("results/paper/ieee33");
+    let campaign = clone.join("results/paper").join(feeder);
     copy_dir(&committed, &campaign);
     fs::remove_file(campaign.join("results.json")).unwrap();
     fs::remove_file(campaign.join("table3.md")).unwrap();
 
+    let plan = format!("results/paper/{feeder}/plan.json");
     let out = Command::new(env!("CARGO_BIN_EXE_rl2"))
         .current_dir(&clone)
         .args([
             "reproduce",
             "--plan",
-            "results/paper/ieee33/plan.json",
+            plan.as_str(),
             "--job",
             "report",
             "--quiet",
