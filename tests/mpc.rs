@@ -324,3 +324,60 @@ fn rl2_test_puts_an_agent_beside_the_mpc_by_price_window() {
         "the MPC's day is not in the figure"
     );
 }
+
+/// A preset with demonstrations: `rl2 train` makes the optimum of every training day
+/// itself, caches it per day, and a second training reads the cache; a cache file that
+/// is not one (truncated, another scenario's) is solved again.
+#[test]
+fn rl2_train_makes_and_caches_the_demonstrations_of_every_training_day() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = write_scenario(dir.path(), &profile_path(), 1.0);
+    let case = dir.path().to_str().unwrap();
+    let preset = dir.path().join("demo.json");
+    std::fs::write(
+        &preset,
+        r#"{"base": "rl2", "name": "demo-test", "sac": {"hidden_layers": 1, "hidden_units": 16,
+            "batch_size": 32, "replay_capacity": 500, "warmup_steps": 96,
+            "demo_fraction": 0.25, "bc_weight": 1.0}}"#,
+    )
+    .unwrap();
+    let cache = dir.path().join("cache");
+    let train = |out: &str| -> serde_json::Value {
+        let out = dir.path().join(out);
+        rl2_ok(&[
+            "train",
+            "--case",
+            case,
+            "--episodes",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+            "--preset",
+            preset.to_str().unwrap(),
+            "--demo-cache",
+            cache.to_str().unwrap(),
+            "--quiet",
+        ]);
+        let text = std::fs::read_to_string(out.join("train.json")).unwrap();
+        serde_json::from_str(&text).unwrap()
+    };
+    let n = s.training_days().len() as u64;
+    let first = train("a");
+    let d = &first["demonstrations"];
+    assert_eq!(
+        d["days"].as_u64().unwrap() + d["left_out"].as_u64().unwrap(),
+        n
+    );
+    assert!(d["days"].as_u64().unwrap() > n / 2, "{d}");
+    assert_eq!(d["solved_now"], n);
+    assert_eq!(first["preset"]["sac"]["demo_fraction"], 0.25);
+    assert_eq!(std::fs::read_dir(&cache).unwrap().count() as u64, n);
+
+    let day = s.training_days()[0].to_string();
+    std::fs::write(cache.join(format!("{day}.json")), "{\"day\": ").unwrap();
+    let second = train("b");
+    assert_eq!(second["demonstrations"]["solved_now"], 1);
+    assert_eq!(second["demonstrations"]["days"], d["days"]);
+    // The same demonstrations and seed: the same training.
+    assert_eq!(second["test"], first["test"]);
+}

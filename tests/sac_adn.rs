@@ -109,6 +109,31 @@ fn short_training_comes_within_ten_percent_of_the_rule_policy() {
 }
 
 /// Every field but the wall time.
+/// `s` with networks small enough that a few episodes run in seconds.
+fn small(s: SacConfig) -> SacConfig {
+    SacConfig {
+        hidden_layers: 2,
+        hidden_units: 32,
+        batch_size: 32,
+        replay_capacity: 1000,
+        warmup_steps: 150,
+        ..s
+    }
+}
+
+/// A training of `episodes` into `dir`, checkpointed only at its end (or after
+/// `stop_after` episodes).
+fn run_in(dir: &Path, episodes: usize, seed: u64, stop_after: Option<usize>) -> TrainConfig {
+    TrainConfig {
+        episodes,
+        seed,
+        checkpoint_every: 0,
+        out_dir: Some(dir.to_path_buf()),
+        stop_after,
+        ..TrainConfig::default()
+    }
+}
+
 fn without_wall(log: &[EpisodeLog]) -> Vec<EpisodeLog> {
     log.iter()
         .map(|e| EpisodeLog {
@@ -122,25 +147,11 @@ fn without_wall(log: &[EpisodeLog]) -> Vec<EpisodeLog> {
 fn resume_on_the_adn_env_continues_like_an_uninterrupted_run() {
     // Small networks: the property does not depend on their size, and it runs in seconds.
     // The rl2 preset: its reward shaping (not in the checkpoint) must be carried over too.
-    let sac = rl2_with(|s| SacConfig {
-        hidden_layers: 2,
-        hidden_units: 32,
-        batch_size: 32,
-        replay_capacity: 1000,
-        warmup_steps: 150,
-        ..s
-    });
+    let sac = rl2_with(small);
     let tmp = tempfile::tempdir().unwrap();
     let whole_dir = tmp.path().join("whole");
     let cut_dir = tmp.path().join("cut");
-    let cfg = |dir: &Path, stop_after| TrainConfig {
-        episodes: 4,
-        seed: 7,
-        checkpoint_every: 0,
-        out_dir: Some(dir.to_path_buf()),
-        stop_after,
-        ..TrainConfig::default()
-    };
+    let cfg = |dir: &Path, stop_after| run_in(dir, 4, 7, stop_after);
 
     let mut env = l2_env();
     let whole = sac::adn::train(&mut env, &sac, &cfg(&whole_dir, None)).unwrap();
@@ -182,4 +193,115 @@ fn resume_on_the_adn_env_continues_like_an_uninterrupted_run() {
             .collect()
     };
     assert_eq!(read(&whole_dir), read(&cut_dir));
+}
+
+/// The rule policy's set-points (as the environment applied them) on `days`: a
+/// demonstrator that needs no solver.
+fn rule_demonstrations(env: &mut AdnEnv, days: &[rl2::env::Day]) -> Vec<sac::adn::Demonstration> {
+    use rand::SeedableRng;
+    use rl2::env::{DayChoice, Policy};
+    let mut out = Vec::new();
+    for &day in days {
+        env.reset(
+            DayChoice::Named(day),
+            &mut rand::rngs::StdRng::seed_from_u64(0),
+        );
+        let mut rule = RulePolicy::new();
+        let mut action = vec![0.0; env.action_dim()];
+        let mut setpoints = Vec::new();
+        while !env.is_done() {
+            rule.act(env, &mut action);
+            env.step(&action);
+            setpoints.push(env.last_setpoints().clone());
+        }
+        out.push(sac::adn::Demonstration { day, setpoints });
+    }
+    out
+}
+
+#[test]
+fn demonstrations_pull_the_policy_toward_the_demonstrator_and_resume_exactly() {
+    let sac = rl2_with(|s| SacConfig {
+        demo_fraction: 0.5,
+        bc_weight: 10.0,
+        ..small(s)
+    });
+    let plain = rl2_with(|_| SacConfig {
+        demo_fraction: 0.0,
+        bc_weight: 0.0,
+        ..sac.sac.clone()
+    });
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = |dir: &Path, stop_after| run_in(dir, 6, 3, stop_after);
+    let mut env = l2_env();
+    let days: Vec<_> = env.scenario().training_days()[..3].to_vec();
+    let demos: Arc<[sac::adn::Demonstration]> = Arc::from(rule_demonstrations(&mut env, &days));
+    let with_demos = || sac::adn::TaskOptions {
+        shield: None,
+        demonstrations: Some(Arc::clone(&demos)),
+    };
+
+    // A preset that asks for demonstrations, given none, says so.
+    let Err(err) = sac::adn::train(&mut env, &sac, &cfg(&tmp.path().join("none"), None)) else {
+        panic!("a training without its demonstrations ran");
+    };
+    let err = err.to_string();
+    assert!(err.contains("demo_fraction"), "{err}");
+
+    let whole_dir = tmp.path().join("whole");
+    let whole = sac::adn::train_with(&mut env, &sac, &cfg(&whole_dir, None), with_demos()).unwrap();
+    let mut env2 = l2_env();
+    let base = sac::adn::train(&mut env2, &plain, &cfg(&tmp.path().join("plain"), None)).unwrap();
+
+    // How far each deterministic policy is from the demonstrator on its own days.
+    let distance = |agent: &sac::SacAgent, env: &mut AdnEnv| -> f64 {
+        use rand::SeedableRng;
+        let (mut sum, mut n) = (0.0, 0usize);
+        let mut want = vec![0.0; env.action_dim()];
+        let mut got = vec![0f32; env.action_dim()];
+        for demo in demos.iter() {
+            env.reset(
+                rl2::env::DayChoice::Named(demo.day),
+                &mut rand::rngs::StdRng::seed_from_u64(0),
+            );
+            for sp in &demo.setpoints {
+                let obs: Vec<f32> = env.observation().iter().map(|&x| x as f32).collect();
+                agent.act_deterministic(&obs, &mut got);
+                env.scenario().devices.setpoints_to_action(sp, &mut want);
+                sum += want
+                    .iter()
+                    .zip(&got)
+                    .map(|(w, g)| (w - f64::from(*g)).powi(2))
+                    .sum::<f64>();
+                n += 1;
+                env.step_setpoints(sp);
+            }
+        }
+        (sum / n as f64).sqrt()
+    };
+    let (d_demo, d_plain) = (
+        distance(&whole.agent, &mut env),
+        distance(&base.agent, &mut env2),
+    );
+    assert!(
+        d_demo < 0.8 * d_plain,
+        "behaviour cloning: RMS action distance to the demonstrator {d_demo:.3} with \
+         demonstrations, {d_plain:.3} without"
+    );
+
+    // Cut after 3 episodes and resumed: the demonstrations are played again, not kept
+    // in the checkpoint, and the run continues exactly.
+    let cut_dir = tmp.path().join("cut");
+    let mut env3 = l2_env();
+    sac::adn::train_with(&mut env3, &sac, &cfg(&cut_dir, Some(3)), with_demos()).unwrap();
+    let mut env4 = l2_env();
+    let resumed = sac::adn::resume_with(
+        &mut env4,
+        &sac,
+        &cut_dir.join(CHECKPOINT_FILE),
+        &cfg(&cut_dir, None),
+        with_demos(),
+    )
+    .unwrap();
+    assert_eq!(without_wall(&resumed.log), without_wall(&whole.log));
 }

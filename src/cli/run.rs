@@ -115,6 +115,9 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     cfg.progress = !args.quiet;
     cfg.stop_after_round = args.stop_after_round;
     let mut designer = make_designer(designer_choice.as_deref(), &args.llm)?;
+    let scenario = Arc::new(Scenario::load(&cfg.case_dir)?);
+    cfg.demonstrations =
+        crate::paper::demonstrations::for_preset(&cfg.preset, &scenario, cfg.progress)?;
     if cfg.progress {
         eprintln!(
             "rl2 run: {} rounds × {} episodes on {} with {} → {}",
@@ -127,7 +130,6 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     }
     let outcome = refine::run(&cfg, designer.as_mut())?;
     println!("{}", refine::summary_table(&outcome.rounds).trim_end());
-    let scenario = Arc::new(Scenario::load(&cfg.case_dir)?);
     let day = scenario.test_day();
     let y = Yardsticks::compute(Arc::clone(&scenario), day)?;
     println!(
@@ -177,6 +179,7 @@ fn config_from_args(args: &Args) -> Result<(RunConfig, Option<String>), CliError
             stop_after_round: None,
             stop_training_after: None,
             validate: !(args.no_validation || args.quick),
+            demonstrations: None,
         },
         designer,
     ))
@@ -225,6 +228,7 @@ fn config_from_run(args: &Args, dir: &Path) -> Result<(RunConfig, Option<String>
             stop_after_round: None,
             stop_training_after: None,
             validate: !(args.no_validation || args.quick),
+            demonstrations: None,
         },
         designer,
     ))

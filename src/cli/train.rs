@@ -31,8 +31,10 @@ use super::{fail, flat, CliError};
 use crate::env::{
     AdnEnv, DayMetrics, DaysSummary, Scenario, Shield, ShieldConfig, ShieldSummary, Yardsticks,
 };
+use crate::paper::demonstrations;
 pub use crate::penalty::default_design;
 use crate::penalty::PenaltyDesign;
+use crate::sac::adn::TaskOptions;
 use crate::sac::{self, Preset, SacConfig, TrainConfig, CHECKPOINT_FILE, LOG_FILE};
 
 /// The design file written at the start of a training, beside the checkpoint.
@@ -97,6 +99,12 @@ pub struct Args {
     /// SAC-Lag's budget d on the mean per-step VVR + BVR [default: 1e-3].
     #[arg(long, value_name = "D", conflicts_with = "resume")]
     pub cost_limit: Option<f64>,
+    /// Where a preset with demonstrations (`demo_fraction` above 0) keeps the optimum of
+    /// each training day, one file per day, reused by later trainings of the same
+    /// scenario [default: $RL2_CACHE_DIR, $XDG_CACHE_HOME/rl2 or ~/.cache/rl2, then
+    /// demonstrations/<scenario>].
+    #[arg(long, value_name = "DIR")]
+    pub demo_cache: Option<PathBuf>,
 }
 
 /// The learner of `rl2 train`.
@@ -135,6 +143,9 @@ pub struct TrainRecord {
     pub validation: DaysSummary,
     /// The idle and rule policies on the same days.
     pub yardsticks: Yardsticks,
+    /// The demonstrations of a preset with `demo_fraction` above 0 (None: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demonstrations: Option<DemonstrationsRecord>,
     /// The safety shield of `--shield` (None: trained and tested unshielded).
     #[serde(default)]
     pub shield: Option<ShieldConfig>,
@@ -143,6 +154,68 @@ pub struct TrainRecord {
     pub test_shield: Option<ShieldSummary>,
     #[serde(default)]
     pub validation_shield: Option<ShieldSummary>,
+}
+
+/// Where a training's demonstrations came from.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct DemonstrationsRecord {
+    /// What demonstrated: the in-process optimum (perfect foresight) of each day.
+    pub source: String,
+    pub days: usize,
+    /// Training days without an exact optimum, left out.
+    pub left_out: usize,
+    /// Days solved by this command (the others came from the cache), and its seconds.
+    pub solved_now: usize,
+    pub wall_s: f64,
+}
+
+/// The optimum of every training day, for a preset that learns from demonstrations.
+pub(super) fn make_demonstrations(
+    scenario: &Arc<Scenario>,
+    cache: Option<&Path>,
+    fallback: &Path,
+    quiet: bool,
+) -> Result<(Arc<[sac::adn::Demonstration]>, DemonstrationsRecord), CliError> {
+    let dir = cache
+        .map(Path::to_path_buf)
+        .or_else(|| demonstrations::default_cache_dir(scenario))
+        .unwrap_or_else(|| fallback.join("demonstrations"));
+    if !quiet {
+        eprintln!(
+            "demonstrations: the optimum of each of the {} training days (cache {})",
+            scenario.training_days().len(),
+            dir.display()
+        );
+    }
+    let set = demonstrations::training_day_optima(scenario, &dir, !quiet).map_err(flat)?;
+    if set.demonstrations.is_empty() {
+        return Err(fail(format!(
+            "no training day of {} has an exact optimum to learn from ({})",
+            scenario.name,
+            set.first_left_out.unwrap_or_default()
+        )));
+    }
+    if !quiet {
+        eprintln!(
+            "demonstrations: {} days ({} solved now, {} left out{}) in {:.1} s",
+            set.demonstrations.len(),
+            set.solved,
+            set.left_out,
+            set.first_left_out
+                .as_deref()
+                .map(|w| format!(", first {w}"))
+                .unwrap_or_default(),
+            set.wall_s
+        );
+    }
+    let record = DemonstrationsRecord {
+        source: "in-process optimum of each training day (perfect foresight)".into(),
+        days: set.demonstrations.len(),
+        left_out: set.left_out,
+        solved_now: set.solved,
+        wall_s: set.wall_s,
+    };
+    Ok((set.demonstrations, record))
 }
 
 fn same_formulas(a: &PenaltyDesign, b: &PenaltyDesign) -> bool {
@@ -336,12 +409,25 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         progress: !args.quiet,
         ..TrainConfig::default()
     };
+    let (demos, demo_record) = if preset.sac.demo_fraction > 0.0 {
+        let (d, r) =
+            make_demonstrations(&scenario, args.demo_cache.as_deref(), &args.out, args.quiet)?;
+        (Some(d), Some(r))
+    } else {
+        (None, None)
+    };
     let mut env =
         AdnEnv::with_observation(Arc::clone(&scenario), Arc::new(penalty), preset.observation)?;
+    let options = || -> Result<TaskOptions, CliError> {
+        Ok(TaskOptions {
+            shield: new_shield()?,
+            demonstrations: demos.clone(),
+        })
+    };
     let outcome = if args.resume {
-        sac::adn::resume_shielded(&mut env, &preset, &checkpoint, &cfg, new_shield()?)
+        sac::adn::resume_with(&mut env, &preset, &checkpoint, &cfg, options()?)
     } else {
-        sac::adn::train_shielded(&mut env, &preset, &cfg, new_shield()?)
+        sac::adn::train_with(&mut env, &preset, &cfg, options()?)
     }
     .map_err(flat)?;
     let mut shield = new_shield()?;
@@ -375,6 +461,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         test_final_reward: test.final_reward,
         validation,
         yardsticks,
+        demonstrations: demo_record,
         shield: shield_config,
         test_shield: test.shield.clone(),
         validation_shield,

@@ -13,6 +13,7 @@ use crate::refine::persist::{read_json, write_json, RunDir};
 use crate::refine::{self, RefineError, RoundRecord, RunConfig, RunRecord};
 use crate::sac::{self, Preset};
 
+use super::demonstrations;
 use super::jobs::{self, Freshness, Row, TrainingSource};
 use super::plan::{Plan, PlannedJob, Task, SAC_LAG_ROW};
 
@@ -113,6 +114,12 @@ impl Campaign {
             stop_after_round: None,
             stop_training_after: None,
             validate: false,
+            demonstrations: None,
+        };
+        let scenario = Arc::new(Scenario::load(&cfg.case_dir)?);
+        let cfg = RunConfig {
+            demonstrations: demonstrations::for_preset(&cfg.preset, &scenario, progress)?,
+            ..cfg
         };
         let outcome = refine::run(&cfg, designer.as_mut())?;
         Ok(JobRun::Ran(format!(

@@ -272,10 +272,16 @@ pub fn run_one(
         _ if mark.is_file() && checkpoint.is_file() => read_json(&mark)?,
         _ => None,
     };
+    let options = || -> Result<sac::adn::TaskOptions, RefineError> {
+        Ok(sac::adn::TaskOptions {
+            shield: None,
+            demonstrations: super::demonstrations::for_preset(preset, scenario, false)?,
+        })
+    };
     let outcome = if checkpoint.is_file() {
-        sac::adn::resume(&mut env, preset, &checkpoint, &train_cfg)?
+        sac::adn::resume_with(&mut env, preset, &checkpoint, &train_cfg, options()?)?
     } else {
-        sac::adn::train(&mut env, preset, &train_cfg)?
+        sac::adn::train_with(&mut env, preset, &train_cfg, options()?)?
     };
     // The training's own clock, summed over the sessions of a resumed job.
     let train_seconds = outcome

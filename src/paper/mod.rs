@@ -16,6 +16,7 @@
 mod campaign;
 mod collect;
 pub mod comparators;
+pub mod demonstrations;
 mod jobs;
 mod local;
 pub mod plan;

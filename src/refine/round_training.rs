@@ -68,6 +68,10 @@ pub(super) fn train_round(
         ..TrainConfig::default()
     };
     let mut env = AdnEnv::with_observation(scenario.clone(), penalty, cfg.preset.observation)?;
+    let options = || sac::adn::TaskOptions {
+        shield: None,
+        demonstrations: cfg.demonstrations.clone(),
+    };
     let outcome = if resume_training {
         say(
             cfg,
@@ -76,9 +80,9 @@ pub(super) fn train_round(
                 checkpoint.display()
             ),
         );
-        sac::adn::resume(&mut env, &cfg.preset, &checkpoint, &train_cfg)?
+        sac::adn::resume_with(&mut env, &cfg.preset, &checkpoint, &train_cfg, options())?
     } else {
-        sac::adn::train(&mut env, &cfg.preset, &train_cfg)?
+        sac::adn::train_with(&mut env, &cfg.preset, &train_cfg, options())?
     };
     if let Some(episodes) = train_cfg.stop_after.filter(|&e| e < cfg.episodes) {
         return Err(RefineError::Stopped {

@@ -48,6 +48,9 @@ pub struct RunConfig {
     pub stop_training_after: Option<(usize, usize)>,
     /// Also test each round's policy on the scenario's validation days.
     pub validate: bool,
+    /// What a preset with demonstrations (`demo_fraction` above 0) learns from; made by
+    /// the command that owns the optimiser (`paper::demonstrations`).
+    pub demonstrations: Option<Arc<[crate::sac::adn::Demonstration]>>,
 }
 
 /// What a run produced.

@@ -137,10 +137,18 @@ fn actor_loss_gradient_matches_finite_differences_and_freezes_the_critics() {
     };
     // α = 0: the loss is −min Q(s, ã) alone, so only ∂Q/∂a through the frozen critics
     // carries gradient to θ; α = 0.5: both terms of eq. (28); then SAC-Lag's + λ max Q_c.
-    let cases = [(0.0, None), (0.5, None), (0.5, Some((&h.critics, 0.8f32)))];
-    for (alpha, cost) in cases {
-        let mut shard = whole_batch_shard(&batch, &noise);
-        let loss = actor_loss(&mut shard, &agent.store, a, c, cost, alpha, 5);
+    // Last, the behaviour-cloning term on two demonstration rows of five.
+    let mut demo_batch = batch.clone();
+    demo_batch.demo = Matrix::from_vec(5, 1, vec![1.0, 0.0, 0.0, 1.0, 0.0]);
+    let cases = [
+        (0.0, None, 0.0, &batch),
+        (0.5, None, 0.0, &batch),
+        (0.5, Some((&h.critics, 0.8f32)), 0.0, &batch),
+        (0.5, None, 0.7, &demo_batch),
+    ];
+    for (alpha, cost, bc, batch) in cases {
+        let mut shard = whole_batch_shard(batch, &noise);
+        let loss = actor_loss(&mut shard, &agent.store, a, c, cost, alpha, bc, 5);
         for tape in shard.critic_tapes.iter().chain(&shard.cost_tapes) {
             for critic in c.iter().chain(&h.critics) {
                 for &p in critic.params() {
@@ -152,17 +160,21 @@ fn actor_loss_gradient_matches_finite_differences_and_freezes_the_critics() {
                 }
             }
         }
-        let mut fd_shard = whole_batch_shard(&batch, &noise);
-        let mut fd = |s: &ParamStore| actor_loss(&mut fd_shard, s, a, c, cost, alpha, 5);
-        // The split loss equals the direct formula mean(α log π − min Q [+ λ max Q_c]).
+        let mut fd_shard = whole_batch_shard(batch, &noise);
+        let mut fd = |s: &ParamStore| actor_loss(&mut fd_shard, s, a, c, cost, alpha, bc, 5);
+        // The split loss equals the direct formula mean(α log π − min Q [+ λ max Q_c])
+        // [+ bc Σ_demo ‖ã − a‖² / B].
         assert_eq!(loss, fd(&agent.store));
-        let direct = direct_actor_loss(&agent.store, a, c, cost, &batch.obs, &noise, alpha);
+        let direct = direct_actor_loss(&agent.store, a, c, cost, batch, &noise, alpha, bc);
         assert!(
             (loss - direct).abs() < 1e-5,
             "split loss {loss} vs single-tape loss {direct}"
         );
         check(
-            &format!("actor loss, α = {alpha}, cost term {}", cost.is_some()),
+            &format!(
+                "actor loss, α = {alpha}, cost term {}, bc {bc}",
+                cost.is_some()
+            ),
             &agent.store,
             a.params(),
             &shard.actor_tape,
@@ -186,7 +198,8 @@ fn batch_rows(batch: &Batch, rows: std::ops::Range<usize>) -> Batch {
         reward: rows_of(&batch.reward, rows.clone()),
         cost: rows_of(&batch.cost, rows.clone()),
         next_obs: rows_of(&batch.next_obs, rows.clone()),
-        done: rows_of(&batch.done, rows),
+        done: rows_of(&batch.done, rows.clone()),
+        demo: rows_of(&batch.demo, rows),
     }
 }
 
@@ -229,9 +242,9 @@ fn two_shards_gradients_add_up_to_the_whole_batch_gradient() {
     let mut all = whole_batch_shard(&batch, &noise);
     let mut s0 = whole_batch_shard(&b0, &rows_of(&noise, 0..3));
     let mut s1 = whole_batch_shard(&b1, &rows_of(&noise, 3..5));
-    let l = actor_loss(&mut all, &agent.store, a, c, None, 0.5, 5);
-    let l0 = actor_loss(&mut s0, &agent.store, a, c, None, 0.5, 5);
-    let l1 = actor_loss(&mut s1, &agent.store, a, c, None, 0.5, 5);
+    let l = actor_loss(&mut all, &agent.store, a, c, None, 0.5, 0.0, 5);
+    let l0 = actor_loss(&mut s0, &agent.store, a, c, None, 0.5, 0.0, 5);
+    let l1 = actor_loss(&mut s1, &agent.store, a, c, None, 0.5, 0.0, 5);
     assert!(
         (l - (l0 + l1)).abs() < 1e-5,
         "actor loss {l} vs {l0} + {l1}"
@@ -244,20 +257,22 @@ fn two_shards_gradients_add_up_to_the_whole_batch_gradient() {
     );
 }
 
-/// Eq. (28) (with SAC-Lag's `+ λ max_i Q_ψi`) on one tape, as the reference for the
-/// split computation.
+/// Eq. (28) (with SAC-Lag's `+ λ max_i Q_ψi` and the behaviour-cloning term) on one
+/// tape, as the reference for the split computation.
+#[allow(clippy::too_many_arguments)]
 fn direct_actor_loss(
     store: &ParamStore,
     actor: &Actor,
     critics: &[Critic; 2],
     cost: Option<(&[Critic; 2], f32)>,
-    obs: &Matrix,
+    batch: &Batch,
     noise: &Matrix,
     alpha: f32,
+    bc: f32,
 ) -> f32 {
     let mut tape = Tape::new();
     let mut g = tape.record(store);
-    let s = g.input(obs);
+    let s = g.input(&batch.obs);
     let (a, lp) = actor.sample(&mut g, s, noise, true);
     let q1 = critics[0].q(&mut g, s, a, false);
     let q2 = critics[1].q(&mut g, s, a, false);
@@ -274,7 +289,25 @@ fn direct_actor_loss(
         let qc = g.scale(m, -lambda);
         d = g.add(d, qc);
     }
-    let loss = g.mean(d);
+    let mut loss = g.mean(d);
+    if bc > 0.0 {
+        let (rows, cols) = batch.action.shape();
+        let mask = Matrix::from_vec(
+            rows,
+            cols,
+            (0..rows * cols)
+                .map(|k| batch.demo.as_slice()[k / cols])
+                .collect(),
+        );
+        let shown = g.input(&batch.action);
+        let diff = g.sub(a, shown);
+        let sq = g.square(diff);
+        let mask = g.input(&mask);
+        let masked = g.mul(sq, mask);
+        let total = g.sum(masked);
+        let term = g.scale(total, bc / rows as f32);
+        loss = g.add(loss, term);
+    }
     g.scalar(loss)
 }
 

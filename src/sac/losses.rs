@@ -135,6 +135,12 @@ fn pull_toward(
 /// gradient counts, giving the constant `G = ∂L/∂ã|_Q = (−[picked] ∂Q_φi/∂ã + λ [picked]
 /// ∂Q_ψi/∂ã) / B`. The actor tape then back-propagates `Σ α log π / B + Σ ã ⊙ G`, whose
 /// gradient in θ is exactly this shard's share of `∂L/∂θ`.
+///
+/// With `bc_weight > 0` the loss gains the behaviour-cloning term `bc_weight Σ_demo
+/// ‖ã − a‖² / B` over the batch's demonstration rows (`a` the demonstrator's action), as
+/// TD3+BC adds it to the actor's loss; its gradient in `ã`, `2 bc_weight (ã − a) / B`,
+/// joins `G` on those rows.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn actor_loss(
     shard: &mut Shard,
     store: &ParamStore,
@@ -142,6 +148,7 @@ pub(crate) fn actor_loss(
     critics: &[Critic; 2],
     cost: Option<(&[Critic; 2], f32)>,
     alpha: f32,
+    bc_weight: f32,
     batch_size: usize,
 ) -> f32 {
     let Shard {
@@ -186,6 +193,21 @@ pub(crate) fn actor_loss(
         }
         None => 0.0,
     };
+    let mut bc_sum = 0.0f64;
+    if bc_weight > 0.0 && batch.demo.rows() == rows {
+        let coef = 2.0 * bc_weight / b;
+        for r in 0..rows {
+            if batch.demo.as_slice()[r] <= 0.0 {
+                continue;
+            }
+            let (sampled, shown) = (ac.row(r), batch.action.row(r));
+            for ((p, &x), &y) in w.pull.row_mut(r).iter_mut().zip(sampled).zip(shown) {
+                let d = x - y;
+                *p += coef * d;
+                bc_sum += f64::from(d * d);
+            }
+        }
+    }
     let gq = g.input(&w.pull);
     let pulled = g.mul(a, gq);
     let pulled = g.sum(pulled);
@@ -195,7 +217,8 @@ pub(crate) fn actor_loss(
     let surrogate = g.add(entropy, pulled);
     g.backward(surrogate);
     log_prob.copy_from(g.value(lp));
-    (g.scalar(entropy) as f64 + (cost_sum - min_q_sum) / batch_size as f64) as f32
+    let bc = f64::from(bc_weight) * bc_sum;
+    (g.scalar(entropy) as f64 + (cost_sum - min_q_sum + bc) / batch_size as f64) as f32
 }
 
 /// `L(α) = −mean α (log π + H̄)` with `α = exp(log α)` and `log π` a constant.

@@ -125,6 +125,12 @@ pub trait Environment {
     ) -> Vec<(&'static str, f64)> {
         Vec::new()
     }
+    /// Transitions of a demonstrator (for the ADN, the optimum of training days) that
+    /// `SacConfig::demo_fraction` mixes into every batch; read once when a training
+    /// starts or resumes, so they must come out the same each time. Default: none.
+    fn demonstrations(&mut self) -> Option<ReplayBuffer> {
+        None
+    }
 }
 
 /// SAC hyperparameters. `Default` = the paper's Table II, plus the choices it leaves
@@ -178,6 +184,19 @@ pub struct SacConfig {
     /// multiplier ([`lagrangian`]); `None` (the paper) is plain SAC.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lagrangian: Option<LagrangianConfig>,
+    /// The share of every batch drawn from the environment's demonstrations
+    /// ([`Environment::demonstrations`]), kept apart from the replay ring so they are
+    /// never overwritten, as in DDPGfD; 0 (the paper) = none.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub demo_fraction: f64,
+    /// The weight of the actor's behaviour-cloning term `‖ã − a_demo‖²` on the batch's
+    /// demonstration rows (TD3+BC's term, here beside SAC's loss); 0 = none.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub bc_weight: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Default for SacConfig {
@@ -203,6 +222,8 @@ impl Default for SacConfig {
             adam: AdamConfig::default(),
             parallel: true,
             lagrangian: None,
+            demo_fraction: 0.0,
+            bc_weight: 0.0,
         }
     }
 }
@@ -238,6 +259,12 @@ impl SacConfig {
         }
         if !(self.warmup_max_fraction > 0.0 && self.warmup_max_fraction <= 1.0) {
             return bad("warmup_max_fraction", "must be in (0, 1]");
+        }
+        if !(0.0..1.0).contains(&self.demo_fraction) {
+            return bad("demo_fraction", "must be in [0, 1)");
+        }
+        if !(self.bc_weight >= 0.0 && self.bc_weight.is_finite()) {
+            return bad("bc_weight", "must be 0 or positive");
         }
         if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less) {
             return bad("log_std_min", "must be below log_std_max");

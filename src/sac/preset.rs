@@ -79,6 +79,13 @@ impl Preset {
     /// (19.35 k, but validation VVR 1.1e-3), a learning rate of 3e-4 (19.68 k, with
     /// violations), 3 × 128 units with 3 updates per step (19.86 k, 30–40 violation
     /// bus-steps), and combining the warm-up with γ 0.8 (19.75 k).
+    ///
+    /// Not in it either (results/study/README.md, "Against MPC"; seed 1, 150 episodes):
+    /// demonstrations from the optimum of every training day (`demo_fraction`, which
+    /// uses the optimiser during training, perfect foresight included), 18.34 k without
+    /// and 18.39–18.55 k with a behaviour-cloning term (`bc_weight` 1 or 10, test-day
+    /// VVR 1.3e-3–3.2e-3); γ = 1, 18.63 k at VVR 4.7e-3. None reaches MPC with a
+    /// persistence forecast (17.78 k).
     pub fn rl2() -> Preset {
         Preset {
             name: "rl2".into(),

@@ -37,6 +37,9 @@ pub struct Batch {
     pub next_obs: Matrix,
     /// `B × 1`: 1 = terminated.
     pub done: Matrix,
+    /// `B × 1`: 1 = a demonstration, whose action is the demonstrator's (the actor's
+    /// behaviour-cloning term reads these rows; see `SacConfig::bc_weight`).
+    pub demo: Matrix,
 }
 
 impl ReplayBuffer {
@@ -104,6 +107,54 @@ impl ReplayBuffer {
     /// If the buffer is empty.
     pub fn sample(&self, rng: &mut StdRng, size: usize, batch: &mut Batch) {
         assert!(self.len > 0, "ReplayBuffer::sample on an empty buffer");
+        self.shape(size, batch);
+        for i in 0..size {
+            let k = rng.random_range(0..self.len);
+            self.copy_row(k, i, batch, 0.0);
+        }
+    }
+
+    /// [`ReplayBuffer::sample`] with its last `demo_rows` rows drawn from `demos`
+    /// instead (marked in `batch.demo`), as DDPGfD mixes demonstrations into every
+    /// batch; the draws from this buffer come first, so a batch without demonstration
+    /// rows draws exactly what `sample` draws.
+    ///
+    /// # Panics
+    /// If either buffer is empty where it is drawn from, or their shapes differ.
+    pub fn sample_with_demos(
+        &self,
+        demos: &ReplayBuffer,
+        rng: &mut StdRng,
+        size: usize,
+        demo_rows: usize,
+        batch: &mut Batch,
+    ) {
+        assert_eq!(
+            (self.obs_dim, self.action_dim),
+            (demos.obs_dim, demos.action_dim)
+        );
+        let demo_rows = demo_rows.min(size);
+        let own = size - demo_rows;
+        assert!(
+            own == 0 || self.len > 0,
+            "ReplayBuffer::sample on an empty buffer"
+        );
+        assert!(
+            demo_rows == 0 || demos.len > 0,
+            "no demonstrations to sample"
+        );
+        self.shape(size, batch);
+        for i in 0..own {
+            let k = rng.random_range(0..self.len);
+            self.copy_row(k, i, batch, 0.0);
+        }
+        for i in own..size {
+            let k = rng.random_range(0..demos.len);
+            demos.copy_row(k, i, batch, 1.0);
+        }
+    }
+
+    fn shape(&self, size: usize, batch: &mut Batch) {
         let (o, a) = (self.obs_dim, self.action_dim);
         batch.obs.resize(size, o);
         batch.action.resize(size, a);
@@ -111,24 +162,28 @@ impl ReplayBuffer {
         batch.cost.resize(size, 1);
         batch.next_obs.resize(size, o);
         batch.done.resize(size, 1);
-        for i in 0..size {
-            let k = rng.random_range(0..self.len);
-            batch
-                .obs
-                .row_mut(i)
-                .copy_from_slice(&self.obs[k * o..(k + 1) * o]);
-            batch
-                .action
-                .row_mut(i)
-                .copy_from_slice(&self.action[k * a..(k + 1) * a]);
-            batch.reward.as_mut_slice()[i] = self.reward[k];
-            batch.cost.as_mut_slice()[i] = self.cost[k];
-            batch
-                .next_obs
-                .row_mut(i)
-                .copy_from_slice(&self.next_obs[k * o..(k + 1) * o]);
-            batch.done.as_mut_slice()[i] = self.done[k];
-        }
+        batch.demo.resize(size, 1);
+    }
+
+    /// Slot `k` into row `i` of `batch`, marked `demo`.
+    fn copy_row(&self, k: usize, i: usize, batch: &mut Batch, demo: f32) {
+        let (o, a) = (self.obs_dim, self.action_dim);
+        batch
+            .obs
+            .row_mut(i)
+            .copy_from_slice(&self.obs[k * o..(k + 1) * o]);
+        batch
+            .action
+            .row_mut(i)
+            .copy_from_slice(&self.action[k * a..(k + 1) * a]);
+        batch.reward.as_mut_slice()[i] = self.reward[k];
+        batch.cost.as_mut_slice()[i] = self.cost[k];
+        batch
+            .next_obs
+            .row_mut(i)
+            .copy_from_slice(&self.next_obs[k * o..(k + 1) * o]);
+        batch.done.as_mut_slice()[i] = self.done[k];
+        batch.demo.as_mut_slice()[i] = demo;
     }
 
     /// Section of a checkpoint: dimensions, fill state and the filled slots.
@@ -222,5 +277,34 @@ mod tests {
             seen[x as usize] = true;
         }
         assert_eq!(seen, [false, false, true, true, true]);
+    }
+
+    #[test]
+    fn demonstration_rows_come_last_and_are_marked() {
+        let mut own = ReplayBuffer::new(8, 1, 1);
+        let mut demos = ReplayBuffer::new(4, 1, 1);
+        for k in 0..8 {
+            own.push(&[k as f32], &[0.0], 0.0, 0.0, &[0.0], false);
+        }
+        for k in 0..4 {
+            demos.push(&[100.0 + k as f32], &[1.0], 0.0, 0.0, &[0.0], false);
+        }
+        let mut batch = Batch::default();
+        own.sample_with_demos(&demos, &mut StdRng::seed_from_u64(3), 16, 4, &mut batch);
+        for i in 0..16 {
+            let (x, d) = (batch.obs.get(i, 0), batch.demo.get(i, 0));
+            if i < 12 {
+                assert!(x < 8.0 && d == 0.0, "row {i}: {x} marked {d}");
+            } else {
+                assert!(x >= 100.0 && d == 1.0, "row {i}: {x} marked {d}");
+                assert_eq!(batch.action.get(i, 0), 1.0);
+            }
+        }
+        // No demonstration rows: the very draws of `sample`, every row unmarked.
+        let mut plain = Batch::default();
+        own.sample(&mut StdRng::seed_from_u64(9), 16, &mut plain);
+        own.sample_with_demos(&demos, &mut StdRng::seed_from_u64(9), 16, 0, &mut batch);
+        assert_eq!(batch, plain);
+        assert!(plain.demo.as_slice().iter().all(|&d| d == 0.0));
     }
 }

@@ -282,6 +282,22 @@ fn run<E: Environment>(
     let mut saved_at = None;
     // Episodes from this index on never warm up (see `SacConfig::warmup_max_fraction`).
     let warmup_episode_cap = (sac.warmup_max_fraction * cfg.episodes as f64).ceil() as usize;
+    let demos = if sac.demo_fraction > 0.0 {
+        match env.demonstrations() {
+            Some(d) if !d.is_empty() => Some(d),
+            _ => {
+                return Err(SacError::Config(
+                    "SacConfig.demo_fraction: the configuration mixes demonstrations into \
+                     every batch, but the environment has none (rl2 train makes them with \
+                     --demonstrations; or set demo_fraction to 0)"
+                        .into(),
+                ))
+            }
+        }
+    } else {
+        None
+    };
+    let demo_rows = (sac.demo_fraction * sac.batch_size as f64).round() as usize;
     while st.episodes_done < end {
         let e = st.episodes_done;
         let mut rng = stream_rng(st.seed, e as u64);
@@ -327,7 +343,16 @@ fn run<E: Environment>(
             let warmed = !warming || st.total_steps > sac.warmup_steps as u64;
             if warmed && st.replay.len() >= sac.batch_size {
                 for _ in 0..sac.updates_per_step {
-                    st.replay.sample(&mut rng, sac.batch_size, &mut batch);
+                    match &demos {
+                        Some(d) => st.replay.sample_with_demos(
+                            d,
+                            &mut rng,
+                            sac.batch_size,
+                            demo_rows,
+                            &mut batch,
+                        ),
+                        None => st.replay.sample(&mut rng, sac.batch_size, &mut batch),
+                    }
                     let s = st.agent.update(&batch, &mut rng, lr);
                     critic_sum += s.critic_loss;
                     cost_critic_sum += s.cost_critic_loss.unwrap_or(0.0);

@@ -100,7 +100,14 @@ impl Shard {
         b.reward.copy_rows_from(&batch.reward, rows.clone());
         b.cost.copy_rows_from(&batch.cost, rows.clone());
         b.next_obs.copy_rows_from(&batch.next_obs, rows.clone());
-        b.done.copy_rows_from(&batch.done, rows);
+        b.done.copy_rows_from(&batch.done, rows.clone());
+        if batch.demo.rows() == batch.obs.rows() {
+            b.demo.copy_rows_from(&batch.demo, rows);
+        } else {
+            // A batch made by hand, without demonstration marks: none is one.
+            b.demo.resize(rows.len(), 1);
+            b.demo.fill(0.0);
+        }
     }
 
     /// Eq. (27), then eq. (26) for both critics with their gradients on `critic_tapes`;
@@ -329,10 +336,11 @@ impl SacAgent {
             let [s0, s1] = &mut w.shards;
             let (st, a, c) = (&*store, &*actor, &*critics);
             let pair = cost.as_ref().map(|h| (&h.critics, h.lambda(st) as f32));
+            let bc = config.bc_weight as f32;
             let (l0, l1) = both(
                 parallel,
-                || actor_loss(s0, st, a, c, pair, alpha, rows),
-                || actor_loss(s1, st, a, c, pair, alpha, rows),
+                || actor_loss(s0, st, a, c, pair, alpha, bc, rows),
+                || actor_loss(s1, st, a, c, pair, alpha, bc, rows),
             );
             let tapes = [Some(&s0.actor_tape), s1_part.then_some(&s1.actor_tape)];
             let [a_params] = store.split_mut([actor.params()]);

@@ -45,6 +45,7 @@ pub fn tiny_run(out: &Path, rounds: usize, seed: u64) -> RunConfig {
         stop_after_round: None,
         stop_training_after: None,
         validate: false,
+        demonstrations: None,
     }
 }
 

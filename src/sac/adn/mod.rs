@@ -2,8 +2,10 @@
 //! physical) to the learner's `Environment` (f32) and the training and resume entry
 //! points; the deterministic test of a trained agent on named days is `evaluate`.
 
+mod demonstration;
 mod evaluate;
 
+pub use demonstration::Demonstration;
 use evaluate::run_deterministic;
 pub use evaluate::{check_agent, test_day, test_day_detail, validation_days, DayTest};
 
@@ -18,7 +20,8 @@ use crate::env::{
 
 use super::reward_shaping::storage_potential_k;
 use super::{
-    Environment, Preset, RewardShaping, SacAgent, SacError, StepOutcome, TrainConfig, TrainOutcome,
+    Environment, Preset, ReplayBuffer, RewardShaping, SacAgent, SacError, StepOutcome, TrainConfig,
+    TrainOutcome,
 };
 
 /// `AdnEnv` seen by the learner: training episodes are random training days with the
@@ -43,6 +46,8 @@ pub struct AdnTask<'a> {
     /// The safety layer of `rl2 train --shield` (see [`AdnTask::with_shield`]).
     shield: Option<Shield>,
     shield_summary: ShieldSummary,
+    /// The days a demonstrator played ([`AdnTask::with_demonstrations`]).
+    demonstrations: Arc<[Demonstration]>,
 }
 
 impl<'a> AdnTask<'a> {
@@ -66,7 +71,16 @@ impl<'a> AdnTask<'a> {
             reward_sum: 0.0,
             shield: None,
             shield_summary: ShieldSummary::default(),
+            demonstrations: Arc::from(Vec::new()),
         }
+    }
+
+    /// Demonstrations for the learner: each day's set-points are played on that day
+    /// (noise-free, as named days are) when the training starts, and the transitions,
+    /// with this task's own reward, become [`Environment::demonstrations`].
+    pub fn with_demonstrations(mut self, demonstrations: Arc<[Demonstration]>) -> Self {
+        self.demonstrations = demonstrations;
+        self
     }
 
     /// Safe exploration: every action, the random warm-up ones included, passes the
@@ -89,6 +103,16 @@ impl<'a> AdnTask<'a> {
             penalised: preset.sac.lagrangian.is_none(),
             ..Self::with_shaping(env, preset.reward.clone(), preset.sac.gamma)
         }
+    }
+
+    fn start(&mut self, day: DayChoice, rng: &mut StdRng, obs: &mut [f32]) {
+        self.voltage_penalty_sum = 0.0;
+        self.branch_penalty_sum = 0.0;
+        self.reward_sum = 0.0;
+        self.shield_summary = ShieldSummary::default();
+        let o = self.env.reset(day, rng);
+        copy_obs(o, obs);
+        self.potential_k = self.potential_now();
     }
 
     fn potential_now(&self) -> f64 {
@@ -117,13 +141,7 @@ impl Environment for AdnTask<'_> {
         self.env.action_dim()
     }
     fn reset(&mut self, rng: &mut StdRng, obs: &mut [f32]) {
-        self.voltage_penalty_sum = 0.0;
-        self.branch_penalty_sum = 0.0;
-        self.reward_sum = 0.0;
-        self.shield_summary = ShieldSummary::default();
-        let o = self.env.reset(DayChoice::Training, rng);
-        copy_obs(o, obs);
-        self.potential_k = self.potential_now();
+        self.start(DayChoice::Training, rng, obs);
     }
     fn correct_action(&mut self, action: &mut [f32]) {
         let Some(shield) = self.shield.as_mut() else {
@@ -211,6 +229,13 @@ impl Environment for AdnTask<'_> {
             ),
         ]
     }
+    fn demonstrations(&mut self) -> Option<ReplayBuffer> {
+        if self.demonstrations.is_empty() {
+            return None;
+        }
+        let demos = Arc::clone(&self.demonstrations);
+        Some(demonstration::play(self, &demos))
+    }
 }
 
 /// The environment an agent acts on: the scenario with the observation set whose length
@@ -245,6 +270,17 @@ fn check_preset(env: &AdnEnv, preset: &Preset) -> Result<(), SacError> {
     Ok(())
 }
 
+/// What a training adds to the plain task: the shield of safe exploration and the
+/// demonstrations (both off by default).
+#[derive(Default)]
+pub struct TaskOptions {
+    /// Every action passes the shield first (see [`AdnTask::with_shield`]).
+    pub shield: Option<Shield>,
+    /// Played into the demonstration buffer (see [`AdnTask::with_demonstrations`]);
+    /// used where the preset's `demo_fraction` is above 0.
+    pub demonstrations: Option<Arc<[Demonstration]>>,
+}
+
 /// Trains SAC on `env` (its scenario and penalty design, eq. 24) with `preset`'s
 /// hyperparameters and reward shaping; `env` must have the preset's observation set.
 pub fn train(
@@ -252,33 +288,35 @@ pub fn train(
     preset: &Preset,
     cfg: &TrainConfig,
 ) -> Result<TrainOutcome, SacError> {
-    train_shielded(env, preset, cfg, None)
+    train_with(env, preset, cfg, TaskOptions::default())
 }
 
-/// [`train`], with every action passing `shield` first (safe exploration; see
-/// [`AdnTask::with_shield`]).
-pub fn train_shielded(
+/// [`train`] with a shield and demonstrations ([`TaskOptions`]).
+pub fn train_with(
     env: &mut AdnEnv,
     preset: &Preset,
     cfg: &TrainConfig,
-    shield: Option<Shield>,
+    options: TaskOptions,
 ) -> Result<TrainOutcome, SacError> {
-    let mut task = task_for(env, preset, shield)?;
+    let mut task = task_for(env, preset, options)?;
     super::train(&mut task, &preset.sac, cfg)
 }
 
-/// The learner's view of `env` under `preset`, behind `shield` if given.
+/// The learner's view of `env` under `preset`, with `options`.
 fn task_for<'a>(
     env: &'a mut AdnEnv,
     preset: &Preset,
-    shield: Option<Shield>,
+    options: TaskOptions,
 ) -> Result<AdnTask<'a>, SacError> {
     check_preset(env, preset)?;
-    let task = AdnTask::for_preset(env, preset);
-    Ok(match shield {
-        Some(shield) => task.with_shield(shield),
-        None => task,
-    })
+    let mut task = AdnTask::for_preset(env, preset);
+    if let Some(shield) = options.shield {
+        task = task.with_shield(shield);
+    }
+    if let Some(demos) = options.demonstrations {
+        task = task.with_demonstrations(demos);
+    }
+    Ok(task)
 }
 
 /// Continues the training run saved in `checkpoint` on `env` up to `cfg.episodes`
@@ -292,18 +330,19 @@ pub fn resume(
     checkpoint: &Path,
     cfg: &TrainConfig,
 ) -> Result<TrainOutcome, SacError> {
-    resume_shielded(env, preset, checkpoint, cfg, None)
+    resume_with(env, preset, checkpoint, cfg, TaskOptions::default())
 }
 
-/// [`resume`] of a [`train_shielded`] run (pass the same shield setting).
-pub fn resume_shielded(
+/// [`resume`] of a [`train_with`] run (pass the same options: the demonstrations are
+/// played again, not kept in the checkpoint).
+pub fn resume_with(
     env: &mut AdnEnv,
     preset: &Preset,
     checkpoint: &Path,
     cfg: &TrainConfig,
-    shield: Option<Shield>,
+    options: TaskOptions,
 ) -> Result<TrainOutcome, SacError> {
-    let mut task = task_for(env, preset, shield)?;
+    let mut task = task_for(env, preset, options)?;
     super::resume(&mut task, checkpoint, cfg)
 }
 

@@ -1,0 +1,247 @@
+//! Demonstrations for the agent: the in-process optimum of every training day (the
+//! DistFlow relaxation through Clarabel, [`crate::baseline::solve_in_process`]), its
+//! set-points handed to `sac` as [`Demonstration`]s. This module owns both ends (the
+//! optimiser and the trainer's input) so that `sac` never imports `baseline`.
+//!
+//! The optimum of a day uses that day's whole profile: a demonstration is perfect
+//! foresight. The agent that learns from it still acts from its observation alone; a
+//! preset with demonstrations says so in its name and doc.
+//!
+//! Each day is cached as `<cache>/<date>.json` with a fingerprint of the model's input
+//! (the scenario's network, devices, tariff and that day's profile), so a cache made
+//! for another scenario, or before a scenario file changed, is solved again rather than
+//! read. Days whose relaxation is not exact, or that fail, are left out (and counted).
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::baseline::{self, DayData};
+use crate::env::{Day, Scenario, Setpoints};
+use crate::refine::persist::{read_json, write_json};
+use crate::refine::RefineError;
+use crate::sac::adn::Demonstration;
+
+/// One cached day.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct CachedDay {
+    rl2_version: String,
+    day: String,
+    /// FNV-1a of the model's input (see the module doc), hex.
+    input_fingerprint: String,
+    exact: bool,
+    objective_k: Option<f64>,
+    solve_time_s: f64,
+    /// Empty where the day has no usable optimum (`finding` says why).
+    setpoints: Vec<Setpoints>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    finding: Option<String>,
+}
+
+/// What [`training_day_optima`] made.
+#[derive(Clone, Debug)]
+pub struct DemonstrationSet {
+    pub demonstrations: Arc<[Demonstration]>,
+    /// Days solved now (the rest came from the cache).
+    pub solved: usize,
+    /// Days left out: not exact or no solution, with the first reason.
+    pub left_out: usize,
+    pub first_left_out: Option<String>,
+    /// Wall time of the whole call, s.
+    pub wall_s: f64,
+}
+
+fn fnv1a(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+fn fingerprint(scenario: &Scenario, day: Day) -> Result<String, RefineError> {
+    let data = DayData::from_scenario(scenario, day).map_err(|e| bad_day(day, e))?;
+    let text = serde_json::to_string(&data).map_err(|e| RefineError::Campaign(e.to_string()))?;
+    Ok(fnv1a(text.as_bytes()))
+}
+
+fn bad_day(day: Day, e: baseline::BaselineError) -> RefineError {
+    RefineError::Campaign(format!("the optimum of training day {day}: {e}"))
+}
+
+fn solve_day(scenario: &Scenario, day: Day, input: String) -> Result<CachedDay, RefineError> {
+    let model = baseline::build(scenario, day).map_err(|e| bad_day(day, e))?;
+    let solved = match baseline::solve_in_process(&model) {
+        Ok(s) => s,
+        // A solution the checks refuse (Clarabel's tolerance above the row tolerance
+        // on some day) leaves the day out; it does not stop the others.
+        Err(e) => {
+            return Ok(CachedDay {
+                rl2_version: crate::VERSION.into(),
+                day: day.to_string(),
+                input_fingerprint: input,
+                exact: false,
+                objective_k: None,
+                solve_time_s: 0.0,
+                setpoints: Vec::new(),
+                finding: Some(e.to_string()),
+            })
+        }
+    };
+    let exactness = solved.exactness.as_ref();
+    let exact = exactness.is_some_and(|x| x.exact);
+    let (setpoints, objective_k, finding) = match (&solved.schedule, exact) {
+        (Some(s), true) => (s.setpoints.clone(), Some(s.objective_k), None),
+        (Some(s), false) => (
+            Vec::new(),
+            Some(s.objective_k),
+            exactness.and_then(|x| x.finding.clone()),
+        ),
+        (None, _) => (
+            Vec::new(),
+            None,
+            Some(format!("Clarabel ended with status {}", solved.run.status)),
+        ),
+    };
+    Ok(CachedDay {
+        rl2_version: crate::VERSION.into(),
+        day: day.to_string(),
+        input_fingerprint: input,
+        exact,
+        objective_k,
+        solve_time_s: solved.run.solve_time_s,
+        setpoints,
+        finding,
+    })
+}
+
+/// The default cache of a scenario's demonstrations: `$RL2_CACHE_DIR`, else
+/// `$XDG_CACHE_HOME/rl2`, else `~/.cache/rl2`, then `demonstrations/<scenario name>`.
+pub fn default_cache_dir(scenario: &Scenario) -> Option<PathBuf> {
+    let env_dir = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
+    let root = env_dir("RL2_CACHE_DIR")
+        .or_else(|| env_dir("XDG_CACHE_HOME").map(|d| d.join("rl2")))
+        .or_else(|| env_dir("HOME").map(|d| d.join(".cache").join("rl2")))?;
+    Some(root.join("demonstrations").join(&scenario.name))
+}
+
+/// The optimum of every training day of `scenario` as demonstrations, from `cache_dir`
+/// where cached there for the same input, else solved (on rayon's pool, a day per
+/// task) and cached. A progress bar on standard error when `progress`.
+pub fn training_day_optima(
+    scenario: &Arc<Scenario>,
+    cache_dir: &Path,
+    progress: bool,
+) -> Result<DemonstrationSet, RefineError> {
+    let started = std::time::Instant::now();
+    let days = scenario.training_days().to_vec();
+    let bar = if progress {
+        let pb = ProgressBar::new(days.len() as u64);
+        let style = ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:25}] {pos}/{len} training-day optima (demonstrations)",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar());
+        pb.set_style(style.progress_chars("=> "));
+        pb
+    } else {
+        ProgressBar::hidden()
+    };
+    let solved = AtomicUsize::new(0);
+    let results: Vec<Result<(Day, CachedDay), RefineError>> = days
+        .par_iter()
+        .map(|&day| {
+            let input = fingerprint(scenario, day)?;
+            let file = cache_dir.join(format!("{day}.json"));
+            let cached = read_json::<CachedDay>(&file)
+                .ok()
+                .filter(|c| c.input_fingerprint == input && c.day == day.to_string());
+            let entry = match cached {
+                Some(c) => c,
+                None => {
+                    let c = solve_day(scenario, day, input)?;
+                    write_json(&file, &c)?;
+                    solved.fetch_add(1, Ordering::Relaxed);
+                    c
+                }
+            };
+            bar.inc(1);
+            Ok((day, entry))
+        })
+        .collect();
+    bar.finish_and_clear();
+    let mut demonstrations = Vec::with_capacity(days.len());
+    let (mut left_out, mut first_left_out) = (0, None);
+    for r in results {
+        let (day, entry) = r?;
+        if entry.setpoints.len() == scenario.steps {
+            demonstrations.push(Demonstration {
+                day,
+                setpoints: entry.setpoints,
+            });
+        } else {
+            left_out += 1;
+            if first_left_out.is_none() {
+                let why = entry.finding.unwrap_or_else(|| "no schedule".into());
+                first_left_out = Some(format!("{day}: {why}"));
+            }
+        }
+    }
+    Ok(DemonstrationSet {
+        demonstrations: Arc::from(demonstrations),
+        solved: solved.into_inner(),
+        left_out,
+        first_left_out,
+        wall_s: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// The demonstrations a training with `preset` learns from: none unless its
+/// `demo_fraction` is above 0, else the optimum of every training day from the default
+/// cache ([`default_cache_dir`]). Made once per process and cache directory: the
+/// trainings of a campaign running side by side share one set (the second waits for
+/// the first instead of solving the same days again).
+pub fn for_preset(
+    preset: &crate::sac::Preset,
+    scenario: &Arc<Scenario>,
+    progress: bool,
+) -> Result<Option<Arc<[Demonstration]>>, RefineError> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static MADE: OnceLock<Mutex<HashMap<PathBuf, Arc<[Demonstration]>>>> = OnceLock::new();
+    if preset.sac.demo_fraction <= 0.0 {
+        return Ok(None);
+    }
+    let dir = default_cache_dir(scenario).ok_or_else(|| {
+        RefineError::Campaign(format!(
+            "preset `{}` learns from demonstrations, which are cached under $RL2_CACHE_DIR, \
+             $XDG_CACHE_HOME or $HOME: none of them is set",
+            preset.name
+        ))
+    })?;
+    let mut made = MADE
+        .get_or_init(|| Mutex::new(HashMap::new()))
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some(d) = made.get(&dir) {
+        return Ok(Some(Arc::clone(d)));
+    }
+    let set = training_day_optima(scenario, &dir, progress)?;
+    if set.demonstrations.is_empty() {
+        return Err(RefineError::Campaign(format!(
+            "no training day of {} has an exact optimum to learn from ({})",
+            scenario.name,
+            set.first_left_out.unwrap_or_default()
+        )));
+    }
+    made.insert(dir, Arc::clone(&set.demonstrations));
+    Ok(Some(set.demonstrations))
+}

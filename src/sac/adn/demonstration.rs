@@ -1,0 +1,63 @@
+//! Demonstrations for the learner: a demonstrator's set-points on named days (rl2's
+//! use: the optimum of each training day, made by `paper`, which owns the optimiser),
+//! played through the task so that each transition carries the task's own observation,
+//! reward and discount, exactly as the agent's would.
+
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+
+use crate::env::{Day, DayChoice, Setpoints};
+
+use super::{AdnTask, Environment, ReplayBuffer};
+
+/// One day as a demonstrator played it: the set-points of every step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Demonstration {
+    pub day: Day,
+    pub setpoints: Vec<Setpoints>,
+}
+
+/// The transitions of `demos` on `task` (its environment is left at the end of the last
+/// day; a training resets it before its first episode).
+pub(super) fn play(task: &mut AdnTask<'_>, demos: &[Demonstration]) -> ReplayBuffer {
+    let (o, a) = (task.observation_dim(), task.action_dim());
+    let capacity = demos
+        .iter()
+        .map(|d| d.setpoints.len())
+        .sum::<usize>()
+        .max(1);
+    let mut buffer = ReplayBuffer::new(capacity, o, a);
+    let (mut obs, mut next_obs) = (vec![0f32; o], vec![0f32; o]);
+    let (mut action, mut action_f32) = (vec![0f64; a], vec![0f32; a]);
+    for demo in demos {
+        // A named day has no noise: the generator is never drawn from.
+        task.start(
+            DayChoice::Named(demo.day),
+            &mut StdRng::seed_from_u64(0),
+            &mut obs,
+        );
+        for sp in &demo.setpoints {
+            task.env
+                .scenario()
+                .devices
+                .setpoints_to_action(sp, &mut action);
+            for (x, v) in action_f32.iter_mut().zip(&action) {
+                *x = *v as f32;
+            }
+            let out = task.step(&action_f32, &mut next_obs);
+            buffer.push(
+                &obs,
+                &action_f32,
+                out.reward,
+                out.cost,
+                &next_obs,
+                out.terminated,
+            );
+            std::mem::swap(&mut obs, &mut next_obs);
+            if out.terminated || out.truncated {
+                break;
+            }
+        }
+    }
+    buffer
+}
