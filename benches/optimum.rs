@@ -12,7 +12,7 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion, SamplingMode};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rl2::baseline::{build, solve_in_process, solve_with_scip};
@@ -26,7 +26,13 @@ fn scenario(dir: &str) -> Arc<Scenario> {
 
 fn bench_optimum(c: &mut Criterion) {
     let mut g = c.benchmark_group("optimum");
-    g.sample_size(10).measurement_time(Duration::from_secs(20));
+    // Seconds an iteration: flat sampling (the same iteration count in every sample)
+    // keeps the run to about ten iterations each, where criterion's linear sampling
+    // asks for 55.
+    g.sample_size(10)
+        .sampling_mode(SamplingMode::Flat)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(10));
     for feeder in ["ieee33", "ieee69"] {
         let s = scenario(&format!("cases/{feeder}"));
         let day = s.test_day();
