@@ -172,6 +172,7 @@ pub struct DemonstrationsRecord {
 /// The optimum of every training day, for a preset that learns from demonstrations.
 pub(super) fn make_demonstrations(
     scenario: &Arc<Scenario>,
+    margin_pu: f64,
     cache: Option<&Path>,
     fallback: &Path,
     quiet: bool,
@@ -187,7 +188,8 @@ pub(super) fn make_demonstrations(
             dir.display()
         );
     }
-    let set = demonstrations::training_day_optima(scenario, &dir, !quiet).map_err(flat)?;
+    let set =
+        demonstrations::training_day_optima(scenario, &dir, margin_pu, !quiet).map_err(flat)?;
     if set.demonstrations.is_empty() {
         return Err(fail(format!(
             "no training day of {} has an exact optimum to learn from ({})",
@@ -410,8 +412,13 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         ..TrainConfig::default()
     };
     let (demos, demo_record) = if preset.sac.demo_fraction > 0.0 {
-        let (d, r) =
-            make_demonstrations(&scenario, args.demo_cache.as_deref(), &args.out, args.quiet)?;
+        let (d, r) = make_demonstrations(
+            &scenario,
+            preset.demo_voltage_margin_pu,
+            args.demo_cache.as_deref(),
+            &args.out,
+            args.quiet,
+        )?;
         (Some(d), Some(r))
     } else {
         (None, None)

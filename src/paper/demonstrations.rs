@@ -64,9 +64,19 @@ fn fnv1a(bytes: &[u8]) -> String {
     format!("{h:016x}")
 }
 
-fn fingerprint(scenario: &Scenario, day: Day) -> Result<String, RefineError> {
-    let data = DayData::from_scenario(scenario, day).map_err(|e| bad_day(day, e))?;
-    let text = serde_json::to_string(&data).map_err(|e| RefineError::Campaign(e.to_string()))?;
+/// The model's input of `day`, with the band tightened by `margin_pu`.
+fn day_data(scenario: &Scenario, day: Day, margin_pu: f64) -> Result<DayData, RefineError> {
+    scenario
+        .check_day(day)
+        .map_err(|e| bad_day(day, e.into()))?;
+    let mut data = DayData::from_scenario(scenario, day).map_err(|e| bad_day(day, e))?;
+    data.v_min_pu += margin_pu;
+    data.v_max_pu -= margin_pu;
+    Ok(data)
+}
+
+fn fingerprint(data: &DayData) -> Result<String, RefineError> {
+    let text = serde_json::to_string(data).map_err(|e| RefineError::Campaign(e.to_string()))?;
     Ok(fnv1a(text.as_bytes()))
 }
 
@@ -74,8 +84,8 @@ fn bad_day(day: Day, e: baseline::BaselineError) -> RefineError {
     RefineError::Campaign(format!("the optimum of training day {day}: {e}"))
 }
 
-fn solve_day(scenario: &Scenario, day: Day, input: String) -> Result<CachedDay, RefineError> {
-    let model = baseline::build(scenario, day).map_err(|e| bad_day(day, e))?;
+fn solve_day(day: Day, data: DayData, input: String) -> Result<CachedDay, RefineError> {
+    let model = baseline::build_from_data(data).map_err(|e| bad_day(day, e))?;
     let solved = match baseline::solve_in_process(&model) {
         Ok(s) => s,
         // A solution the checks refuse (Clarabel's tolerance above the row tolerance
@@ -120,6 +130,14 @@ fn solve_day(scenario: &Scenario, day: Day, input: String) -> Result<CachedDay, 
     })
 }
 
+fn margin_dir(cache_dir: &Path, margin_pu: f64) -> PathBuf {
+    if margin_pu > 0.0 {
+        cache_dir.join(format!("margin-{margin_pu}"))
+    } else {
+        cache_dir.to_path_buf()
+    }
+}
+
 /// The default cache of a scenario's demonstrations: `$RL2_CACHE_DIR`, else
 /// `$XDG_CACHE_HOME/rl2`, else `~/.cache/rl2`, then `demonstrations/<scenario name>`.
 pub fn default_cache_dir(scenario: &Scenario) -> Option<PathBuf> {
@@ -134,15 +152,18 @@ pub fn default_cache_dir(scenario: &Scenario) -> Option<PathBuf> {
     Some(root.join("demonstrations").join(&scenario.name))
 }
 
-/// The optimum of every training day of `scenario` as demonstrations, from `cache_dir`
-/// where cached there for the same input, else solved (on rayon's pool, a day per
-/// task) and cached. A progress bar on standard error when `progress`.
+/// The optimum of every training day of `scenario` as demonstrations, the voltage band
+/// tightened by `margin_pu`, from `cache_dir` (its subdirectory `margin-<pu>` for a
+/// margin) where cached there for the same input, else solved (on rayon's pool, a day
+/// per task) and cached. A progress bar on standard error when `progress`.
 pub fn training_day_optima(
     scenario: &Arc<Scenario>,
     cache_dir: &Path,
+    margin_pu: f64,
     progress: bool,
 ) -> Result<DemonstrationSet, RefineError> {
     let started = std::time::Instant::now();
+    let cache_dir = &margin_dir(cache_dir, margin_pu);
     let days = scenario.training_days().to_vec();
     let bar = if progress {
         let pb = ProgressBar::new(days.len() as u64);
@@ -159,7 +180,8 @@ pub fn training_day_optima(
     let results: Vec<Result<(Day, CachedDay), RefineError>> = days
         .par_iter()
         .map(|&day| {
-            let input = fingerprint(scenario, day)?;
+            let data = day_data(scenario, day, margin_pu)?;
+            let input = fingerprint(&data)?;
             let file = cache_dir.join(format!("{day}.json"));
             let cached = read_json::<CachedDay>(&file)
                 .ok()
@@ -167,7 +189,7 @@ pub fn training_day_optima(
             let entry = match cached {
                 Some(c) => c,
                 None => {
-                    let c = solve_day(scenario, day, input)?;
+                    let c = solve_day(day, data, input)?;
                     write_json(&file, &c)?;
                     solved.fetch_add(1, Ordering::Relaxed);
                     c
@@ -231,10 +253,12 @@ pub fn for_preset(
         .get_or_init(|| Mutex::new(HashMap::new()))
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
-    if let Some(d) = made.get(&dir) {
+    let margin = preset.demo_voltage_margin_pu;
+    let key = margin_dir(&dir, margin);
+    if let Some(d) = made.get(&key) {
         return Ok(Some(Arc::clone(d)));
     }
-    let set = training_day_optima(scenario, &dir, progress)?;
+    let set = training_day_optima(scenario, &dir, margin, progress)?;
     if set.demonstrations.is_empty() {
         return Err(RefineError::Campaign(format!(
             "no training day of {} has an exact optimum to learn from ({})",
@@ -242,6 +266,32 @@ pub fn for_preset(
             set.first_left_out.unwrap_or_default()
         )));
     }
-    made.insert(dir, Arc::clone(&set.demonstrations));
+    made.insert(key, Arc::clone(&set.demonstrations));
     Ok(Some(set.demonstrations))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_margin_tightens_the_band_and_has_a_cache_of_its_own() {
+        let scenario = Scenario::load(Path::new("cases/ieee33")).unwrap();
+        let day = scenario.training_days()[0];
+        let plain = day_data(&scenario, day, 0.0).unwrap();
+        let tight = day_data(&scenario, day, 0.005).unwrap();
+        assert_eq!(plain.v_min_pu, scenario.v_min_pu);
+        assert!((tight.v_min_pu - (scenario.v_min_pu + 0.005)).abs() < 1e-12);
+        assert!((tight.v_max_pu - (scenario.v_max_pu - 0.005)).abs() < 1e-12);
+        // Another input, another fingerprint: a cache of one never passes for the other.
+        assert_ne!(fingerprint(&plain).unwrap(), fingerprint(&tight).unwrap());
+        assert_eq!(fingerprint(&plain).unwrap(), fingerprint(&plain).unwrap());
+        let base = Path::new("/cache/ieee33");
+        assert_eq!(margin_dir(base, 0.0), base);
+        assert_eq!(margin_dir(base, 0.005), base.join("margin-0.005"));
+        // A day outside the data is an error that names it, not a panic.
+        let outside = Day::parse("2031-01-01").unwrap();
+        let err = day_data(&scenario, outside, 0.0).unwrap_err().to_string();
+        assert!(err.contains("2031-01-01"), "{err}");
+    }
 }

@@ -28,6 +28,16 @@ pub struct Preset {
     pub reward: RewardShaping,
     #[serde(default = "paper_observation")]
     pub observation: ObservationSet,
+    /// The demonstrator of a preset with `sac.demo_fraction` above 0 is the optimum of
+    /// each training day with the voltage band tightened by this much on both sides
+    /// (pu): an imitation of an optimum that rides the band's edge steps over it. 0 =
+    /// the scenario's own band.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub demo_voltage_margin_pu: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 fn paper_observation() -> ObservationSet {
@@ -51,6 +61,7 @@ impl Preset {
             sac: SacConfig::default(),
             reward: RewardShaping::default(),
             observation: ObservationSet::Paper,
+            demo_voltage_margin_pu: 0.0,
         }
     }
 
@@ -103,6 +114,7 @@ impl Preset {
                 day_end_terminal: true,
             },
             observation: ObservationSet::Tariff,
+            demo_voltage_margin_pu: 0.0,
         }
     }
 
@@ -143,6 +155,11 @@ impl Preset {
     }
 
     pub fn validate(&self) -> Result<(), SacError> {
+        if !(0.0..=0.02).contains(&self.demo_voltage_margin_pu) {
+            return Err(SacError::Config(
+                "Preset.demo_voltage_margin_pu: must be in [0, 0.02] pu".into(),
+            ));
+        }
         self.sac.validate()?;
         self.reward.validate()
     }
