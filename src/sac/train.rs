@@ -288,8 +288,9 @@ fn run<E: Environment>(
             _ => {
                 return Err(SacError::Config(
                     "SacConfig.demo_fraction: the configuration mixes demonstrations into \
-                     every batch, but the environment has none (rl2 train makes them with \
-                     --demonstrations; or set demo_fraction to 0)"
+                     every batch, but the environment has none (rl2 train, rl2 run and rl2 \
+                     reproduce make them for such a preset; a library caller passes them \
+                     in sac::adn::TaskOptions; or set demo_fraction to 0)"
                         .into(),
                 ))
             }
