@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod baseline;
+mod demonstrations;
 mod dispatch;
 mod files;
 pub mod penalty;

@@ -24,6 +24,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use super::demonstrations::{make_demonstrations, DemonstrationsRecord};
 use super::files::{read_design_file, read_preset, verified_penalty, write_json};
 use super::simulate::print_summary;
 use super::summary::{print_shield, print_yardsticks};
@@ -31,7 +32,6 @@ use super::{fail, flat, CliError};
 use crate::env::{
     AdnEnv, DayMetrics, DaysSummary, Scenario, Shield, ShieldConfig, ShieldSummary, Yardsticks,
 };
-use crate::paper::demonstrations;
 pub use crate::penalty::default_design;
 use crate::penalty::PenaltyDesign;
 use crate::sac::adn::TaskOptions;
@@ -154,70 +154,6 @@ pub struct TrainRecord {
     pub test_shield: Option<ShieldSummary>,
     #[serde(default)]
     pub validation_shield: Option<ShieldSummary>,
-}
-
-/// Where a training's demonstrations came from.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct DemonstrationsRecord {
-    /// What demonstrated: the in-process optimum (perfect foresight) of each day.
-    pub source: String,
-    pub days: usize,
-    /// Training days without an exact optimum, left out.
-    pub left_out: usize,
-    /// Days solved by this command (the others came from the cache), and its seconds.
-    pub solved_now: usize,
-    pub wall_s: f64,
-}
-
-/// The optimum of every training day, for a preset that learns from demonstrations.
-pub(super) fn make_demonstrations(
-    scenario: &Arc<Scenario>,
-    margin_pu: f64,
-    cache: Option<&Path>,
-    fallback: &Path,
-    quiet: bool,
-) -> Result<(Arc<[sac::adn::Demonstration]>, DemonstrationsRecord), CliError> {
-    let dir = cache
-        .map(Path::to_path_buf)
-        .or_else(|| demonstrations::default_cache_dir(scenario))
-        .unwrap_or_else(|| fallback.join("demonstrations"));
-    if !quiet {
-        eprintln!(
-            "demonstrations: the optimum of each of the {} training days (cache {})",
-            scenario.training_days().len(),
-            dir.display()
-        );
-    }
-    let set =
-        demonstrations::training_day_optima(scenario, &dir, margin_pu, !quiet).map_err(flat)?;
-    if set.demonstrations.is_empty() {
-        return Err(fail(format!(
-            "no training day of {} has an exact optimum to learn from ({})",
-            scenario.name,
-            set.first_left_out.unwrap_or_default()
-        )));
-    }
-    if !quiet {
-        eprintln!(
-            "demonstrations: {} days ({} solved now, {} left out{}) in {:.1} s",
-            set.demonstrations.len(),
-            set.solved,
-            set.left_out,
-            set.first_left_out
-                .as_deref()
-                .map(|w| format!(", first {w}"))
-                .unwrap_or_default(),
-            set.wall_s
-        );
-    }
-    let record = DemonstrationsRecord {
-        source: "in-process optimum of each training day (perfect foresight)".into(),
-        days: set.demonstrations.len(),
-        left_out: set.left_out,
-        solved_now: set.solved,
-        wall_s: set.wall_s,
-    };
-    Ok((set.demonstrations, record))
 }
 
 fn same_formulas(a: &PenaltyDesign, b: &PenaltyDesign) -> bool {

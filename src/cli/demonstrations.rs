@@ -1,0 +1,76 @@
+//! What `rl2 train` prints and records of the demonstrations a preset asks for (the
+//! optimum of every training day; made by `paper::demonstrations`).
+
+use std::path::Path;
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use super::{fail, flat, CliError};
+use crate::env::Scenario;
+use crate::paper::demonstrations;
+use crate::sac;
+
+/// Where a training's demonstrations came from.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct DemonstrationsRecord {
+    /// What demonstrated: the in-process optimum (perfect foresight) of each day.
+    pub source: String,
+    pub days: usize,
+    /// Training days without an exact optimum, left out.
+    pub left_out: usize,
+    /// Days solved by this command (the others came from the cache), and its seconds.
+    pub solved_now: usize,
+    pub wall_s: f64,
+}
+
+/// The optimum of every training day, for a preset that learns from demonstrations.
+pub(super) fn make_demonstrations(
+    scenario: &Arc<Scenario>,
+    margin_pu: f64,
+    cache: Option<&Path>,
+    fallback: &Path,
+    quiet: bool,
+) -> Result<(Arc<[sac::adn::Demonstration]>, DemonstrationsRecord), CliError> {
+    let dir = cache
+        .map(Path::to_path_buf)
+        .or_else(|| demonstrations::default_cache_dir(scenario))
+        .unwrap_or_else(|| fallback.join("demonstrations"));
+    if !quiet {
+        eprintln!(
+            "demonstrations: the optimum of each of the {} training days (cache {})",
+            scenario.training_days().len(),
+            dir.display()
+        );
+    }
+    let set =
+        demonstrations::training_day_optima(scenario, &dir, margin_pu, !quiet).map_err(flat)?;
+    if set.demonstrations.is_empty() {
+        return Err(fail(format!(
+            "no training day of {} has an exact optimum to learn from ({})",
+            scenario.name,
+            set.first_left_out.unwrap_or_default()
+        )));
+    }
+    if !quiet {
+        eprintln!(
+            "demonstrations: {} days ({} solved now, {} left out{}) in {:.1} s",
+            set.demonstrations.len(),
+            set.solved,
+            set.left_out,
+            set.first_left_out
+                .as_deref()
+                .map(|w| format!(", first {w}"))
+                .unwrap_or_default(),
+            set.wall_s
+        );
+    }
+    let record = DemonstrationsRecord {
+        source: "in-process optimum of each training day (perfect foresight)".into(),
+        days: set.demonstrations.len(),
+        left_out: set.left_out,
+        solved_now: set.solved,
+        wall_s: set.wall_s,
+    };
+    Ok((set.demonstrations, record))
+}
