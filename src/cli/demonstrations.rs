@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use super::{fail, flat, CliError};
+use super::{flat, CliError};
 use crate::env::Scenario;
 use crate::paper::demonstrations;
 use crate::sac;
@@ -45,13 +45,6 @@ pub(super) fn make_demonstrations(
     }
     let set =
         demonstrations::training_day_optima(scenario, &dir, margin_pu, !quiet).map_err(flat)?;
-    if set.demonstrations.is_empty() {
-        return Err(fail(format!(
-            "no training day of {} has an exact optimum to learn from ({})",
-            scenario.name,
-            set.first_left_out.unwrap_or_default()
-        )));
-    }
     if !quiet {
         eprintln!(
             "demonstrations: {} days ({} solved now, {} left out{}) in {:.1} s",

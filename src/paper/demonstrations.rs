@@ -155,7 +155,8 @@ pub fn default_cache_dir(scenario: &Scenario) -> Option<PathBuf> {
 /// The optimum of every training day of `scenario` as demonstrations, the voltage band
 /// tightened by `margin_pu`, from `cache_dir` (its subdirectory `margin-<pu>` for a
 /// margin) where cached there for the same input, else solved (on rayon's pool, a day
-/// per task) and cached. A progress bar on standard error when `progress`.
+/// per task) and cached; an error when no day has a usable optimum. A progress bar on
+/// standard error when `progress`.
 pub fn training_day_optima(
     scenario: &Arc<Scenario>,
     cache_dir: &Path,
@@ -217,6 +218,13 @@ pub fn training_day_optima(
             }
         }
     }
+    if demonstrations.is_empty() {
+        return Err(RefineError::Campaign(format!(
+            "no training day of {} has an exact optimum to learn from ({})",
+            scenario.name,
+            first_left_out.unwrap_or_default()
+        )));
+    }
     Ok(DemonstrationSet {
         demonstrations: Arc::from(demonstrations),
         solved: solved.into_inner(),
@@ -259,13 +267,6 @@ pub fn for_preset(
         return Ok(Some(Arc::clone(d)));
     }
     let set = training_day_optima(scenario, &dir, margin, progress)?;
-    if set.demonstrations.is_empty() {
-        return Err(RefineError::Campaign(format!(
-            "no training day of {} has an exact optimum to learn from ({})",
-            scenario.name,
-            set.first_left_out.unwrap_or_default()
-        )));
-    }
     made.insert(key, Arc::clone(&set.demonstrations));
     Ok(Some(set.demonstrations))
 }
