@@ -40,7 +40,9 @@ fn bench_shield(c: &mut Criterion) {
     });
 
     // The day's peak load under idle: undervoltage, corrected with reactive power.
-    let f = &scn.day_profile(day).load_factor;
+    let f: Vec<f64> = (scn.day_profile(day).load_p_mw.iter())
+        .map(|row| row.iter().sum())
+        .collect();
     let peak = (0..f.len()).max_by(|&a, &b| f[a].total_cmp(&f[b])).unwrap();
     env.reset(DayChoice::Named(day), &mut StdRng::seed_from_u64(0));
     for _ in 0..peak {

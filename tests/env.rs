@@ -10,8 +10,8 @@ use std::sync::{Arc, OnceLock};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rl2::env::{
-    run_day, AdnEnv, ConstantPolicy, DayChoice, FnPenalty, IdlePolicy, NoPenalty, ObservationSet,
-    Policy, RulePolicy, SafetyPenalty, Scenario, Setpoints, TraceRow,
+    run_day, AdnEnv, ConstantPolicy, DayChoice, DayProfile, FnPenalty, IdlePolicy, NoPenalty,
+    ObservationSet, Policy, RulePolicy, SafetyPenalty, Scenario, Setpoints, TraceRow,
 };
 use rl2::penalty::{CompiledDesign, PenaltyDesign, PenaltySpec};
 
@@ -59,6 +59,11 @@ fn ieee69() -> Arc<Scenario> {
         .clone()
 }
 
+/// The one load factor of an IEEE scenario at step `t` (bus 2 carries a load).
+fn shared_factor(s: &Scenario, p: &DayProfile, t: usize) -> f64 {
+    p.load_p_mw[t][1] / s.network.buses[1].pd_mw
+}
+
 fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol
 }
@@ -82,9 +87,16 @@ fn scenario_days_and_limits() {
     assert_eq!((l.v_min_pu, l.v_max_pu, l.s_max_mva), (0.95, 1.05, 5.0));
     assert_eq!(ieee69().limits().s_max_mva, 4.7);
     let p = s.day_profile(s.test_day());
-    assert_eq!(p.load_factor.len(), 96);
+    assert_eq!((p.load_p_mw.len(), p.load_q_mvar.len()), (96, 96));
+    // Every bus's load follows the one load column: P_t / P_base is the same at every bus.
+    let factors: Vec<f64> = (0..96).map(|t| shared_factor(&s, &p, t)).collect();
+    for (t, row) in p.load_p_mw.iter().enumerate() {
+        for (b, p_mw) in s.network.buses.iter().zip(row) {
+            assert!(close(*p_mw, b.pd_mw * factors[t], 1e-15), "{t} {p_mw}");
+        }
+    }
     // The spec: the test day peaks at 92 % of the annual load peak.
-    let peak = p.load_factor.iter().copied().fold(0.0, f64::max);
+    let peak = factors.iter().copied().fold(0.0, f64::max);
     assert!(close(peak, 0.9225, 5e-4), "{peak}");
     assert_eq!(
         (
@@ -117,7 +129,7 @@ fn hand_computed_step_on_ieee33() {
         IdlePolicy.act(&env, &mut a);
         env.step(&a);
     }
-    let f = env.profile().load_factor[48];
+    let f = shared_factor(&s, env.profile(), 48);
     let pv_av = env.pv_available_mw().to_vec();
     assert!(pv_av[0] > 0.3 && pv_av[1] > 0.3, "{pv_av:?}");
     let soc0 = env.soc_frac().to_vec();
@@ -267,10 +279,9 @@ fn training_days_and_noise() {
             "{d}"
         );
         seen.insert(d);
-        let f = env.profile().load_factor[0];
         for (i, b) in s.network.buses.iter().enumerate() {
             if b.pd_mw > 0.0 {
-                let r = env.loads_mw().0[i] / (b.pd_mw * f);
+                let r = env.loads_mw().0[i] / env.profile().load_p_mw[0][i];
                 assert!((0.91 - 1e-12..=1.09 + 1e-12).contains(&r), "{r}");
                 ratios.push(r);
             }
@@ -285,8 +296,7 @@ fn training_days_and_noise() {
     );
     // A named day is noise-free.
     env.reset(DayChoice::Named(s.test_day()), &mut rng);
-    let f = env.profile().load_factor[0];
-    assert_eq!(env.loads_mw().0[1], s.network.buses[1].pd_mw * f);
+    assert_eq!(env.loads_mw().0[1], env.profile().load_p_mw[0][1]);
 }
 
 // ---- policies ----

@@ -127,7 +127,9 @@ fn peak_step_state(scn: &Arc<Scenario>) -> (OwnedState, Vec<f64>) {
     let mut env = AdnEnv::new(Arc::clone(scn), Arc::new(NoPenalty)).unwrap();
     let day = scn.test_day();
     let peak = {
-        let f = &scn.day_profile(day).load_factor;
+        let f: Vec<f64> = (scn.day_profile(day).load_p_mw.iter())
+            .map(|row| row.iter().sum())
+            .collect();
         (0..f.len()).max_by(|&a, &b| f[a].total_cmp(&f[b])).unwrap()
     };
     env.reset(DayChoice::Named(day), &mut StdRng::seed_from_u64(0));

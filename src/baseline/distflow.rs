@@ -107,8 +107,21 @@ pub fn build_with(data: DayData, options: ModelOptions) -> Result<MisocpModel, B
     let d = &data;
     let tree = Tree::orient(d)?;
     let t_max = d.steps;
+    let n_bus = d.buses.len();
+    if let Some(row) = d
+        .load_p_mw
+        .iter()
+        .chain(&d.load_q_mvar)
+        .find(|r| r.len() != n_bus)
+    {
+        return Err(BaselineError::InvalidModel(format!(
+            "a step's bus loads have {} values for {n_bus} buses",
+            row.len()
+        )));
+    }
     let series = [
-        ("load factors", d.load_factor.len()),
+        ("steps of bus loads (P)", d.load_p_mw.len()),
+        ("steps of bus loads (Q)", d.load_q_mvar.len()),
         ("buy prices", d.buy_price_per_kwh.len()),
         ("sell prices", d.sell_price_per_kwh.len()),
     ];
@@ -130,15 +143,15 @@ pub fn build_with(data: DayData, options: ModelOptions) -> Result<MisocpModel, B
     }
     // |P_0| is at most what the slack's branches carry plus the slack bus's own load.
     let slack = &d.buses[d.slack];
-    let max_f = d.load_factor.iter().fold(0.0_f64, |m, f| m.max(f.abs()));
+    let slack_load_mw = d.load_p_mw[..t_max]
+        .iter()
+        .fold(0.0_f64, |m, row| m.max(row[d.slack].abs()));
     let rating = match options.capacity_slack {
         Some(_) => 10.0 * d.s_max_mva,
         None => d.s_max_mva,
     };
-    let big_m = tree.children[d.slack].len() as f64 * rating
-        + slack.pd_mw.abs() * max_f
-        + slack.gs_mw.abs()
-        + 1.0;
+    let big_m =
+        tree.children[d.slack].len() as f64 * rating + slack_load_mw + slack.gs_mw.abs() + 1.0;
     let name = format!("rl2_distflow_{}_{}", d.case_name, d.day)
         .replace(|c: char| !c.is_ascii_alphanumeric(), "_");
     let buses = |v: Vec<usize>| device_tags(&v, d);

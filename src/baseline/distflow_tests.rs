@@ -5,15 +5,25 @@ use crate::baseline::input::{BessData, BranchData, BusData, DgData, PvData};
 use crate::baseline::scip::{pyscipopt_available, solve, SolveStatus, SolverChoice, SolverOptions};
 use crate::baseline::solution::read_solution;
 
-fn bus(id: u32, pd_mw: f64, qd_mvar: f64) -> BusData {
+fn bus(id: u32) -> BusData {
     BusData {
         id,
-        pd_mw,
-        qd_mvar,
         gs_mw: 0.0,
         bs_mvar: 0.0,
     }
 }
+
+/// `[step][bus]` loads: each bus's base times the step's factor.
+fn bus_loads(base: &[f64], factors: &[f64]) -> Vec<Vec<f64>> {
+    factors
+        .iter()
+        .map(|f| base.iter().map(|b| b * f).collect())
+        .collect()
+}
+
+const TINY_P_MW: [f64; 3] = [0.0, 1.0, 0.8];
+const TINY_Q_MVAR: [f64; 3] = [0.0, 0.5, 0.3];
+const TINY_FACTORS: [f64; 4] = [0.8, 1.0, 1.0, 0.7];
 
 fn line(from: usize, to: usize, r_pu: f64, x_pu: f64) -> BranchData {
     BranchData {
@@ -34,7 +44,7 @@ pub(crate) fn tiny_day() -> DayData {
         case_name: "tiny".into(),
         day: "2016-02-04".into(),
         base_mva: 10.0,
-        buses: vec![bus(1, 0.0, 0.0), bus(2, 1.0, 0.5), bus(3, 0.8, 0.3)],
+        buses: vec![bus(1), bus(2), bus(3)],
         slack: 0,
         slack_vm_pu: 1.0,
         branches: vec![line(0, 1, 0.01, 0.02), line(2, 1, 0.02, 0.01)],
@@ -70,7 +80,8 @@ pub(crate) fn tiny_day() -> DayData {
         v_min_pu: 0.95,
         v_max_pu: 1.05,
         s_max_mva: 5.0,
-        load_factor: vec![0.8, 1.0, 1.0, 0.7],
+        load_p_mw: bus_loads(&TINY_P_MW, &TINY_FACTORS),
+        load_q_mvar: bus_loads(&TINY_Q_MVAR, &TINY_FACTORS),
         sell_price_per_kwh: buy.iter().map(|b| b / 2.0).collect(),
         buy_price_per_kwh: buy,
         step_span: Vec::new(),
@@ -163,8 +174,12 @@ fn meshes_and_islands_are_refused() {
     let e = build_from_data(d).unwrap_err().to_string();
     assert!(e.contains("bus 3 is not connected"), "{e}");
     let mut d = tiny_day();
-    d.load_factor.pop();
+    d.load_p_mw.pop();
     assert!(build_from_data(d).is_err());
+    let mut d = tiny_day();
+    d.load_q_mvar[2].pop();
+    let e = build_from_data(d).unwrap_err().to_string();
+    assert!(e.contains("2 values for 3 buses"), "{e}");
 }
 
 #[test]
@@ -334,9 +349,8 @@ fn a_relaxation_that_burns_energy_is_reported_not_returned_as_optimal() {
 fn a_soft_band_lets_an_impossible_step_through_with_its_slack() {
     // Loads far beyond what the band allows from 1 pu at the slack.
     let mut d = tiny_day();
-    for b in &mut d.buses[1..] {
-        b.pd_mw *= 12.0;
-        b.qd_mvar *= 12.0;
+    for x in d.load_p_mw.iter_mut().chain(&mut d.load_q_mvar).flatten() {
+        *x *= 12.0;
     }
     d.s_max_mva = 50.0;
     let hard = build_from_data(d.clone()).unwrap();

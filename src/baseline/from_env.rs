@@ -58,8 +58,6 @@ impl DayData {
                 .iter()
                 .map(|b| BusData {
                     id: b.id.0,
-                    pd_mw: b.pd_mw,
-                    qd_mvar: b.qd_mvar,
                     gs_mw: b.gs_mw,
                     bs_mvar: b.bs_mvar,
                 })
@@ -103,7 +101,8 @@ impl DayData {
             v_min_pu: scenario.v_min_pu,
             v_max_pu: scenario.v_max_pu,
             s_max_mva: scenario.s_max_mva,
-            load_factor: profile.load_factor,
+            load_p_mw: profile.load_p_mw,
+            load_q_mvar: profile.load_q_mvar,
             buy_price_per_kwh: profile.buy_price_per_kwh,
             sell_price_per_kwh: profile.sell_price_per_kwh,
             step_span: Vec::new(),

@@ -9,9 +9,6 @@ use serde::Serialize;
 pub struct BusData {
     /// The case's bus number.
     pub id: u32,
-    /// Base demand (the load at step t is `pd_mw · load_factor[t]`).
-    pub pd_mw: f64,
-    pub qd_mvar: f64,
     /// Shunt conductance / susceptance at 1 pu (MW consumed, MVAr injected).
     pub gs_mw: f64,
     pub bs_mvar: f64,
@@ -81,7 +78,9 @@ pub struct DayData {
     pub v_min_pu: f64,
     pub v_max_pu: f64,
     pub s_max_mva: f64,
-    pub load_factor: Vec<f64>,
+    /// Net demand of every bus, `[step][bus]` (MW, MVAr).
+    pub load_p_mw: Vec<Vec<f64>>,
+    pub load_q_mvar: Vec<Vec<f64>>,
     pub buy_price_per_kwh: Vec<f64>,
     pub sell_price_per_kwh: Vec<f64>,
     /// How many steps of `dt_h` each model step spans (empty: one each). A controller

@@ -27,7 +27,6 @@ impl Builder<'_> {
             m,
         );
         // Power balance at every bus, eqs. (1)–(2).
-        let f = d.load_factor[t];
         for j in 0..d.buses.len() {
             let mut p_terms = vec![(sv.v[j], -d.buses[j].gs_mw)];
             let mut q_terms = vec![(sv.v[j], self.bs_mvar[j])];
@@ -59,13 +58,13 @@ impl Builder<'_> {
                 format!("bal_p_{}_{s}", id(j)),
                 p_terms,
                 Sense::Eq,
-                d.buses[j].pd_mw * f,
+                d.load_p_mw[t][j],
             );
             pb.add_row(
                 format!("bal_q_{}_{s}", id(j)),
                 q_terms,
                 Sense::Eq,
-                d.buses[j].qd_mvar * f,
+                d.load_q_mvar[t][j],
             );
         }
         // The soft voltage band, eq. (16) with a penalised slack.

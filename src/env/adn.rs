@@ -217,12 +217,18 @@ impl AdnEnv {
     fn set_loads_and_pv(&mut self, t: usize) {
         let scn = &self.scenario;
         let n = self.pd_mw.len();
-        let f = self.profile.load_factor.get(t).copied().unwrap_or(0.0);
         let noise = &self.noise[(t * n).min(self.noise.len() - n)..][..n];
         let (pd, qd) = self.pf.demand_mut();
-        for (i, b) in scn.network.buses.iter().enumerate() {
-            self.pd_mw[i] = b.pd_mw * f * noise[i];
-            self.qd_mvar[i] = b.qd_mvar * f * noise[i];
+        let (p_row, q_row) = match (
+            self.profile.load_p_mw.get(t),
+            self.profile.load_q_mvar.get(t),
+        ) {
+            (Some(p), Some(q)) => (p.as_slice(), q.as_slice()),
+            _ => (&[][..], &[][..]),
+        };
+        for i in 0..n {
+            self.pd_mw[i] = p_row.get(i).copied().unwrap_or(0.0) * noise[i];
+            self.qd_mvar[i] = q_row.get(i).copied().unwrap_or(0.0) * noise[i];
             pd[i] = self.pd_mw[i];
             qd[i] = self.qd_mvar[i];
         }

@@ -13,13 +13,10 @@
 //!   `P_ch,max = (SOC_max − SOC_{t−1})·E/(η·Δt)`, so
 //!   `P_t ∈ [max(P_min, −P_ch,max), min(P_max, P_dis,max)]`.
 
-use serde::Deserialize;
-
 use crate::grid::{BusId, BusIdx, Network};
 
 use super::error::EnvError;
-use super::mapping::Devices;
-use super::scenario_file::{Checker, ScenarioFile};
+use super::scenario_file::{BessFile, Checker, DgFile, PvFile};
 
 /// A diesel generator (eqs. 6, 9–11).
 #[derive(Clone, Debug, PartialEq)]
@@ -147,45 +144,8 @@ impl BessSpec {
     }
 }
 
-// ---- the scenario file's device entries and their checks ----
-
-#[derive(Deserialize, Debug)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct DgFile {
-    pub bus: u32,
-    pub p_min_mw: f64,
-    pub p_max_mw: f64,
-    pub q_min_mvar: f64,
-    pub q_max_mvar: f64,
-    pub ramp_mw_per_step: f64,
-    pub p_initial_mw: f64,
-    pub cost_per_kwh: f64,
-}
-
-#[derive(Deserialize, Debug)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct PvFile {
-    pub bus: u32,
-    pub s_max_mva: f64,
-    pub profile_column: String,
-}
-
-#[derive(Deserialize, Debug)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct BessFile {
-    pub bus: u32,
-    pub p_min_mw: f64,
-    pub p_max_mw: f64,
-    pub energy_mwh: f64,
-    pub soc_min_frac: f64,
-    pub soc_max_frac: f64,
-    pub soc_initial_frac: f64,
-    pub efficiency: f64,
-    pub cost_charge_per_kwh: f64,
-    pub cost_discharge_per_kwh: f64,
-}
-
-fn bus(
+/// The bus of a device entry: a bus of the case, not the slack.
+fn device_bus(
     net: &Network,
     number: u32,
     field: &str,
@@ -214,15 +174,16 @@ fn bus(
     Ok((idx, id))
 }
 
-pub(crate) fn build_devices(
-    f: &ScenarioFile,
-    net: &Network,
-    chk: &Checker<'_>,
-) -> Result<Devices, EnvError> {
-    let mut dev = Devices::default();
-    for (k, d) in f.dgs.iter().enumerate() {
+impl DgSpec {
+    /// The DG of entry `k` of the file's `dgs`, checked.
+    pub(crate) fn from_file(
+        k: usize,
+        d: &DgFile,
+        net: &Network,
+        chk: &Checker<'_>,
+    ) -> Result<DgSpec, EnvError> {
         let n = |s: &str| format!("dgs[{k}].{s}");
-        let (bus, bus_id) = bus(net, d.bus, &n("bus"), chk)?;
+        let (bus, bus_id) = device_bus(net, d.bus, &n("bus"), chk)?;
         chk.non_negative(&n("p_min_mw"), d.p_min_mw)?;
         chk.ordered(&n("p_min_mw"), d.p_min_mw, &n("p_max_mw"), d.p_max_mw)?;
         chk.ordered(
@@ -234,7 +195,7 @@ pub(crate) fn build_devices(
         chk.non_negative(&n("ramp_mw_per_step"), d.ramp_mw_per_step)?;
         chk.within(&n("p_initial_mw"), d.p_initial_mw, 0.0, d.p_max_mw)?;
         chk.non_negative(&n("cost_per_kwh"), d.cost_per_kwh)?;
-        dev.dgs.push(DgSpec {
+        Ok(DgSpec {
             bus,
             bus_id,
             p_min_mw: d.p_min_mw,
@@ -244,21 +205,39 @@ pub(crate) fn build_devices(
             ramp_mw_per_step: d.ramp_mw_per_step,
             p_initial_mw: d.p_initial_mw,
             cost_per_kwh: d.cost_per_kwh,
-        });
+        })
     }
-    for (k, p) in f.pvs.iter().enumerate() {
-        let (bus, bus_id) = bus(net, p.bus, &format!("pvs[{k}].bus"), chk)?;
+}
+
+impl PvSpec {
+    /// The PV inverter of entry `k` of the file's `pvs`, checked.
+    pub(crate) fn from_file(
+        k: usize,
+        p: &PvFile,
+        net: &Network,
+        chk: &Checker<'_>,
+    ) -> Result<PvSpec, EnvError> {
+        let (bus, bus_id) = device_bus(net, p.bus, &format!("pvs[{k}].bus"), chk)?;
         chk.positive(&format!("pvs[{k}].s_max_mva"), p.s_max_mva)?;
-        dev.pvs.push(PvSpec {
+        Ok(PvSpec {
             bus,
             bus_id,
             s_max_mva: p.s_max_mva,
             profile_column: p.profile_column.clone(),
-        });
+        })
     }
-    for (k, b) in f.batteries.iter().enumerate() {
+}
+
+impl BessSpec {
+    /// The battery of entry `k` of the file's `batteries`, checked.
+    pub(crate) fn from_file(
+        k: usize,
+        b: &BessFile,
+        net: &Network,
+        chk: &Checker<'_>,
+    ) -> Result<BessSpec, EnvError> {
         let n = |s: &str| format!("batteries[{k}].{s}");
-        let (bus, bus_id) = bus(net, b.bus, &n("bus"), chk)?;
+        let (bus, bus_id) = device_bus(net, b.bus, &n("bus"), chk)?;
         chk.non_positive(&n("p_min_mw"), b.p_min_mw)?;
         chk.non_negative(&n("p_max_mw"), b.p_max_mw)?;
         chk.positive(&n("energy_mwh"), b.energy_mwh)?;
@@ -279,7 +258,7 @@ pub(crate) fn build_devices(
         chk.within(&n("efficiency"), b.efficiency, f64::MIN_POSITIVE, 1.0)?;
         chk.non_negative(&n("cost_charge_per_kwh"), b.cost_charge_per_kwh)?;
         chk.non_negative(&n("cost_discharge_per_kwh"), b.cost_discharge_per_kwh)?;
-        dev.batteries.push(BessSpec {
+        Ok(BessSpec {
             bus,
             bus_id,
             p_min_mw: b.p_min_mw,
@@ -291,9 +270,8 @@ pub(crate) fn build_devices(
             efficiency: b.efficiency,
             cost_charge_per_kwh: b.cost_charge_per_kwh,
             cost_discharge_per_kwh: b.cost_discharge_per_kwh,
-        });
+        })
     }
-    Ok(dev)
 }
 
 #[cfg(test)]

@@ -19,7 +19,11 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::grid::Network;
+
 use super::devices::{clamp, BessSpec, DgSpec, PvSpec};
+use super::error::EnvError;
+use super::scenario_file::{Checker, ScenarioFile};
 
 /// Physical set-points, one entry per device in scenario order.
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
@@ -95,6 +99,28 @@ pub fn inverse_affine(x: f64, lo: f64, hi: f64) -> f64 {
 }
 
 impl Devices {
+    /// The devices of a scenario file, each entry checked against the case.
+    pub(crate) fn from_file(
+        f: &ScenarioFile,
+        net: &Network,
+        chk: &Checker<'_>,
+    ) -> Result<Devices, EnvError> {
+        let dgs = f.dgs.iter().enumerate();
+        let pvs = f.pvs.iter().enumerate();
+        let batteries = f.batteries.iter().enumerate();
+        Ok(Devices {
+            dgs: dgs
+                .map(|(k, d)| DgSpec::from_file(k, d, net, chk))
+                .collect::<Result<_, _>>()?,
+            pvs: pvs
+                .map(|(k, p)| PvSpec::from_file(k, p, net, chk))
+                .collect::<Result<_, _>>()?,
+            batteries: batteries
+                .map(|(k, b)| BessSpec::from_file(k, b, net, chk))
+                .collect::<Result<_, _>>()?,
+        })
+    }
+
     /// Length of the action vector.
     pub fn action_dim(&self) -> usize {
         2 * self.dgs.len() + self.batteries.len() + self.pvs.len()

@@ -5,7 +5,9 @@
 //!
 //! - **Loads**: `P_L,i,t = P_base,i · f_t · ε_i,t`, `Q_L,i,t = Q_base,i · f_t · ε_i,t`, with
 //!   `f_t` the scenario's load column over its annual maximum and `ε = 1` except on
-//!   training days, where `ε_i,t ~ N(1, σ²)` clipped to `[0.91, 1.09]` (spec values).
+//!   training days, where `ε_i,t ~ N(1, σ²)` clipped to `[0.91, 1.09]` (spec values). A
+//!   scenario may instead give every load and non-dispatchable injection its own
+//!   columns; `P_base,i · f_t` is then the bus's net demand ([`demand`]).
 //! - **Action** (eq. 22): `a ∈ [−1, 1]^8` = (DG P ×2, DG Q ×2, BESS P ×2, PV Q ×2), mapped
 //!   affinely onto the device ratings, then clipped to the equipment constraints (eqs.
 //!   9–15): DG ramp window, BESS SOC band with η, PV inverter circle
@@ -28,6 +30,7 @@
 pub mod adn;
 pub mod cost;
 pub mod days;
+pub mod demand;
 pub mod devices;
 pub mod error;
 pub mod mapping;
@@ -44,6 +47,7 @@ pub mod trace;
 pub use adn::{AdnEnv, DayChoice, StepResult};
 pub use cost::StepCost;
 pub use days::Day;
+pub use demand::BusDemand;
 pub use devices::{BessSpec, DgSpec, PvSpec};
 pub use error::EnvError;
 pub use mapping::{Devices, Setpoints};

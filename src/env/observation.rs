@@ -5,7 +5,7 @@
 //!
 //! | block | entries | value / factor |
 //! | --- | --- | --- |
-//! | `p_load_bus{n}` | every bus, case order | P_L,i at step t / `max_i P_base,i` |
+//! | `p_load_bus{n}` | every bus, case order | P_L,i at step t / `max_i P_base,i` (a bus's P_base: the sum of its loads' ratings) |
 //! | `q_load_bus{n}` | every bus | Q_L,i at step t / `max_i |Q_base,i|` |
 //! | `vm_bus{n}` | every bus | (V_i − V_mid) / V_half, V from the last power flow; the band [V_min, V_max] maps to [−1, 1] |
 //! | `dg{k}_p_bus{n}` | each DG | P applied at step t−1 / P_max |
@@ -124,8 +124,8 @@ impl ObservationLayout {
         ObservationLayout {
             set,
             n_bus: buses.len(),
-            p_scale_mw: nonzero(buses.iter().map(|b| b.pd_mw.abs()).fold(0.0, f64::max)),
-            q_scale_mvar: nonzero(buses.iter().map(|b| b.qd_mvar.abs()).fold(0.0, f64::max)),
+            p_scale_mw: nonzero(s.demand.rated_p_mw().iter().copied().fold(0.0, f64::max)),
+            q_scale_mvar: nonzero(s.demand.rated_q_mvar().iter().copied().fold(0.0, f64::max)),
             v_mid_pu: 0.5 * (s.v_min_pu + s.v_max_pu),
             v_half_pu: nonzero(0.5 * (s.v_max_pu - s.v_min_pu)),
             dg_p_scale: dev.dgs.iter().map(|d| nonzero(d.p_max_mw)).collect(),

@@ -1,7 +1,8 @@
 //! A loaded scenario: the network, its devices, the limits, the tariff, the profiles and
 //! the split of the profile year into test, validation and training days.
 //!
-//! Load at bus i, step t of day d: `P = P_base,i · f_{d,t}`, `Q = Q_base,i · f_{d,t}`
+//! Demand at bus i, step t of day d: its loads and injections on their profile columns
+//! ([`BusDemand`]); on the IEEE scenarios `P = P_base,i · f_{d,t}`, `Q = Q_base,i · f_{d,t}`
 //! (one factor keeps each bus's power factor), `f = load_column / max` under
 //! `scaling: annual_max`. PV site k: `P_av = S_max,k · g_{k,d,t}` likewise.
 
@@ -11,7 +12,8 @@ use crate::grid::Network;
 use crate::penalty::Limits;
 
 use super::days::Day;
-use super::devices::{build_devices, BessSpec, DgSpec, PvSpec};
+use super::demand::{demand_terms, BusDemand};
+use super::devices::{BessSpec, DgSpec, PvSpec};
 use super::error::EnvError;
 use super::mapping::Devices;
 use super::profiles::{normalise_by_max, read_profiles, ColumnRequest};
@@ -29,7 +31,9 @@ pub struct LoadNoise {
 /// The noise-free profile of one day, `steps` values per vector.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct DayProfile {
-    pub load_factor: Vec<f64>,
+    /// Net demand `[step][bus]` (bus in case order), MW and MVAr.
+    pub load_p_mw: Vec<Vec<f64>>,
+    pub load_q_mvar: Vec<Vec<f64>>,
     /// `[pv site][step]`, per unit of the site's `s_max_mva`.
     pub pv_available_frac: Vec<Vec<f64>>,
     pub buy_price_per_kwh: Vec<f64>,
@@ -59,10 +63,10 @@ pub struct Scenario {
     /// Buy and sell price of each step of a day (the same every day).
     pub buy_price_per_kwh: Vec<f64>,
     pub sell_price_per_kwh: Vec<f64>,
+    /// The loads and injections of every bus, on their profile columns.
+    pub demand: BusDemand,
     first_day: Day,
     n_days: usize,
-    /// Load factor of every step of the profile year.
-    load_factor: Vec<f64>,
     /// PV per-unit availability of every step of the year, per site.
     pv_frac: Vec<Vec<f64>>,
     test_day: Day,
@@ -131,21 +135,23 @@ impl Scenario {
         )?;
         chk.within("training_noise.clip_max", n.clip_max, 1.0, f64::MAX)?;
         let (buy, sell) = compile_tariff(&f.tariff, f.steps, &chk)?;
-        let devices = build_devices(&f, &network, &chk)?;
+        let devices = Devices::from_file(&f, &network, &chk)?;
+        let terms = demand_terms(&f, &network, &chk)?;
 
-        // Profiles: the load column and each PV site's column.
-        let mut requests = vec![ColumnRequest {
-            field: "profiles.load_column",
-            column: &f.profiles.load_column,
-        }];
+        // Profiles: the loads' and injections' columns and each PV site's column.
         let pv_fields: Vec<String> = (0..f.pvs.len())
             .map(|k| format!("pvs[{k}].profile_column"))
             .collect();
-        for (k, pv) in f.pvs.iter().enumerate() {
-            requests.push(ColumnRequest {
-                field: &pv_fields[k],
-                column: &pv.profile_column,
-            });
+        let mut requests: Vec<ColumnRequest<'_>> = Vec::new();
+        let pv_columns = f
+            .pvs
+            .iter()
+            .zip(&pv_fields)
+            .map(|(pv, field)| (field.as_str(), pv.profile_column.as_str()));
+        for (field, column) in terms.iter().flat_map(|t| t.columns()).chain(pv_columns) {
+            if !requests.iter().any(|r| r.column == column) {
+                requests.push(ColumnRequest { field, column });
+            }
         }
         let table = read_profiles(
             &base.join(&f.profiles.file),
@@ -167,7 +173,7 @@ impl Scenario {
                 }),
             }
         };
-        let load_factor = scale("profiles.load_column", &f.profiles.load_column)?;
+        let demand = BusDemand::new(network.buses.len(), f.steps, &terms, scale)?;
         let pv_frac = f
             .pvs
             .iter()
@@ -272,9 +278,9 @@ impl Scenario {
             },
             buy_price_per_kwh: buy,
             sell_price_per_kwh: sell,
+            demand,
             first_day,
             n_days,
-            load_factor,
             pv_frac,
             test_day,
             validation,
@@ -357,9 +363,8 @@ impl Scenario {
             return;
         };
         let range = k * self.steps..(k + 1) * self.steps;
-        out.load_factor.clear();
-        out.load_factor
-            .extend_from_slice(&self.load_factor[range.clone()]);
+        self.demand
+            .fill_day(k, &mut out.load_p_mw, &mut out.load_q_mvar);
         out.pv_available_frac.resize(self.pv_frac.len(), Vec::new());
         for (dst, src) in out.pv_available_frac.iter_mut().zip(&self.pv_frac) {
             dst.clear();

@@ -34,9 +34,15 @@ pub(crate) struct ScenarioFile {
     pub test_day: String,
     pub validation_days: ValidationFile,
     pub training_noise: NoiseFile,
-    pub dgs: Vec<super::devices::DgFile>,
-    pub pvs: Vec<super::devices::PvFile>,
-    pub batteries: Vec<super::devices::BessFile>,
+    /// Loads on their own profile columns; without it every load of the case file
+    /// follows `profiles.load_column`.
+    #[serde(default)]
+    pub loads: Option<Vec<LoadFile>>,
+    #[serde(default)]
+    pub injections: Vec<InjectionFile>,
+    pub dgs: Vec<DgFile>,
+    pub pvs: Vec<PvFile>,
+    pub batteries: Vec<BessFile>,
 }
 
 fn default_beta_r() -> f64 {
@@ -52,7 +58,10 @@ fn default_pf_failure_penalty() -> f64 {
 pub(crate) struct ProfilesFile {
     /// CSV file, relative to the scenario directory.
     pub file: String,
-    pub load_column: String,
+    /// The one column every load of the case file follows (the IEEE scenarios); absent
+    /// when the scenario lists its `loads`.
+    #[serde(default)]
+    pub load_column: Option<String>,
     pub scaling: Scaling,
     /// How the time stamps are written (default `fixed`).
     #[serde(default = "default_clock")]
@@ -109,6 +118,69 @@ pub(crate) struct NoiseFile {
     pub sigma: f64,
     pub clip_min: f64,
     pub clip_max: f64,
+}
+
+// ---- the devices and loads of the file ----
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct DgFile {
+    pub bus: u32,
+    pub p_min_mw: f64,
+    pub p_max_mw: f64,
+    pub q_min_mvar: f64,
+    pub q_max_mvar: f64,
+    pub ramp_mw_per_step: f64,
+    pub p_initial_mw: f64,
+    pub cost_per_kwh: f64,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct PvFile {
+    pub bus: u32,
+    pub s_max_mva: f64,
+    pub profile_column: String,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct BessFile {
+    pub bus: u32,
+    pub p_min_mw: f64,
+    pub p_max_mw: f64,
+    pub energy_mwh: f64,
+    pub soc_min_frac: f64,
+    pub soc_max_frac: f64,
+    pub soc_initial_frac: f64,
+    pub efficiency: f64,
+    pub cost_charge_per_kwh: f64,
+    pub cost_discharge_per_kwh: f64,
+}
+
+/// A load on its own profile columns (`loads`): `P_t = p_mw · p_column[t]`,
+/// `Q_t = q_mvar · q_column[t]` (`q_column` defaults to `p_column`).
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct LoadFile {
+    pub bus: u32,
+    pub p_mw: f64,
+    pub q_mvar: f64,
+    pub p_column: String,
+    #[serde(default)]
+    pub q_column: Option<String>,
+}
+
+/// Non-dispatchable generation (`injections`: wind, hydro, PV the agent does not
+/// control): `P_t = p_mw · column[t]`, `Q_t = q_mvar · column[t]`.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct InjectionFile {
+    pub bus: u32,
+    pub p_mw: f64,
+    #[serde(default)]
+    pub q_mvar: f64,
+    pub column: String,
 }
 
 /// Checks of single values and of their order, each naming its field.

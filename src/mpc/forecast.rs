@@ -3,12 +3,13 @@
 //! `profile` the training days of the scenario (never the test or validation days).
 //!
 //! - `oracle`: the day's true profiles (a check: MPC on it lands on the day's optimum);
-//! - `persistence`: the current step's measured load factor and PV held constant;
+//! - `persistence`: the current step's measured bus loads and PV held constant;
 //! - `profile`: the mean of the training days of the same month and the same kind of day
 //!   (working day Monday–Friday, or weekend), step by step; where the training data has
 //!   no such day, the same kind of day over all months, then every training day;
 //! - `noisy:SIGMA`: the oracle with every value ahead multiplied by `1 + σ·ε`, `ε ~ N(0, 1)`
-//!   (clipped at zero), drawn once per day from a generator seeded by the date.
+//!   (clipped at zero; one draw per step for all the bus loads, one per step and PV site),
+//!   drawn once per day from a generator seeded by the date.
 
 use rand::rngs::StdRng;
 use rand::SeedableRng;
@@ -61,10 +62,12 @@ fn is_weekend(day: Day) -> bool {
 }
 
 /// The day-ahead series a forecast predicts for `day`, before the measurements of the
-/// day come in: load factor and PV availability (per site, per unit of its rating).
+/// day come in: bus loads and PV availability (per site, per unit of its rating).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct DayAhead {
-    pub load_factor: Vec<f64>,
+    /// `[step][bus]`, MW and MVAr.
+    pub load_p_mw: Vec<Vec<f64>>,
+    pub load_q_mvar: Vec<Vec<f64>>,
     pub pv_frac: Vec<Vec<f64>>,
     /// The training days it averages (`profile` only).
     pub days_used: usize,
@@ -95,16 +98,23 @@ pub fn profile_forecast(scenario: &Scenario, day: Day) -> DayAhead {
     };
     let steps = scenario.steps;
     let n_pv = scenario.pvs().len();
+    let n_bus = scenario.network.buses.len();
     let mut out = DayAhead {
-        load_factor: vec![0.0; steps],
+        load_p_mw: vec![vec![0.0; n_bus]; steps],
+        load_q_mvar: vec![vec![0.0; n_bus]; steps],
         pv_frac: vec![vec![0.0; steps]; n_pv],
         days_used: chosen.len(),
     };
     let mut p = DayProfile::default();
     for d in &chosen {
         scenario.fill_day_profile(*d, &mut p);
-        for (acc, x) in out.load_factor.iter_mut().zip(&p.load_factor) {
-            *acc += x;
+        for (acc, src) in [
+            (&mut out.load_p_mw, &p.load_p_mw),
+            (&mut out.load_q_mvar, &p.load_q_mvar),
+        ] {
+            for (a, x) in acc.iter_mut().flatten().zip(src.iter().flatten()) {
+                *a += x;
+            }
         }
         for (acc, src) in out.pv_frac.iter_mut().zip(&p.pv_available_frac) {
             for (a, x) in acc.iter_mut().zip(src) {
@@ -113,7 +123,11 @@ pub fn profile_forecast(scenario: &Scenario, day: Day) -> DayAhead {
         }
     }
     let n = chosen.len().max(1) as f64;
-    out.load_factor.iter_mut().for_each(|x| *x /= n);
+    out.load_p_mw
+        .iter_mut()
+        .chain(out.load_q_mvar.iter_mut())
+        .flatten()
+        .for_each(|x| *x /= n);
     out.pv_frac
         .iter_mut()
         .for_each(|s| s.iter_mut().for_each(|x| *x /= n));
@@ -125,18 +139,25 @@ pub fn noisy_forecast(truth: &DayProfile, day: Day, sigma: f64) -> DayAhead {
     let (y, m, d) = day.ymd();
     let mut rng = StdRng::seed_from_u64((y as u64) * 10_000 + (m as u64) * 100 + d as u64);
     let normal = Normal::new(0.0, sigma.max(0.0)).ok();
-    let mut noisy = |x: f64| match &normal {
-        Some(n) => (x * (1.0 + n.sample(&mut rng))).max(0.0),
-        None => x,
+    let mut factor = || match &normal {
+        Some(n) => (1.0 + n.sample(&mut rng)).max(0.0),
+        None => 1.0,
     };
-    let load_factor = truth.load_factor.iter().map(|&x| noisy(x)).collect();
+    let mut load_p_mw = truth.load_p_mw.clone();
+    let mut load_q_mvar = truth.load_q_mvar.clone();
+    for (p, q) in load_p_mw.iter_mut().zip(load_q_mvar.iter_mut()) {
+        let m = factor();
+        p.iter_mut().chain(q.iter_mut()).for_each(|x| *x *= m);
+    }
+    let mut noisy = |x: f64| x * factor();
     let pv_frac = truth
         .pv_available_frac
         .iter()
         .map(|s| s.iter().map(|&x| noisy(x).min(1.0)).collect())
         .collect();
     DayAhead {
-        load_factor,
+        load_p_mw,
+        load_q_mvar,
         pv_frac,
         days_used: 0,
     }

@@ -232,26 +232,32 @@ impl MpcPolicy {
             .horizon
             .unwrap_or(base.steps)
             .min(base.steps - t);
-        let (pd, _) = env.loads_mw();
-        let base_load: f64 = base.buses.iter().map(|b| b.pd_mw).sum();
-        // The measured load of the step, as the shared factor of the base loads.
-        let f_now = if base_load > 0.0 {
-            pd.iter().sum::<f64>() / base_load
-        } else {
-            base.load_factor[t]
-        };
+        // The step's measured bus loads, then the forecast's.
+        let (pd_now, qd_now) = env.loads_mw();
         let pv_now = env.pv_available_mw();
-        let ahead_f = |s: usize| match self.config.forecast {
-            Forecast::Oracle => base.load_factor[s],
-            Forecast::Persistence => f_now,
-            Forecast::Profile | Forecast::Noisy { .. } => self.ahead.load_factor[s],
+        let ahead = |s: usize| -> (&[f64], &[f64]) {
+            match self.config.forecast {
+                Forecast::Oracle => (&base.load_p_mw[s], &base.load_q_mvar[s]),
+                Forecast::Persistence => (pd_now, qd_now),
+                Forecast::Profile | Forecast::Noisy { .. } => {
+                    (&self.ahead.load_p_mw[s], &self.ahead.load_q_mvar[s])
+                }
+            }
         };
         let mut d = base.clone();
         d.day = format!("{}_t{t:03}", base.day);
         d.steps = h;
-        d.load_factor = (0..h)
-            .map(|i| if i == 0 { f_now } else { ahead_f(t + i) })
+        let rows: Vec<(&[f64], &[f64])> = (0..h)
+            .map(|i| {
+                if i == 0 {
+                    (pd_now, qd_now)
+                } else {
+                    ahead(t + i)
+                }
+            })
             .collect();
+        d.load_p_mw = rows.iter().map(|r| r.0.to_vec()).collect();
+        d.load_q_mvar = rows.iter().map(|r| r.1.to_vec()).collect();
         for (k, pv) in d.pvs.iter_mut().enumerate() {
             let truth = &base.pvs[k].p_available_mw;
             let ahead_pv = |s: usize| match self.config.forecast {
@@ -389,7 +395,21 @@ fn merge_far_steps(d: &mut DayData, t: usize, fine: usize, per_hour: usize) {
             .map(|&(a, n)| v[a..a + n].iter().sum::<f64>() / n as f64)
             .collect()
     };
-    d.load_factor = mean(&d.load_factor);
+    let mean_rows = |v: &[Vec<f64>]| -> Vec<Vec<f64>> {
+        groups
+            .iter()
+            .map(|&(a, n)| {
+                let mut row = v[a].clone();
+                for r in &v[a + 1..a + n] {
+                    row.iter_mut().zip(r).for_each(|(x, y)| *x += y);
+                }
+                row.iter_mut().for_each(|x| *x /= n as f64);
+                row
+            })
+            .collect()
+    };
+    d.load_p_mw = mean_rows(&d.load_p_mw);
+    d.load_q_mvar = mean_rows(&d.load_q_mvar);
     d.buy_price_per_kwh = mean(&d.buy_price_per_kwh);
     d.sell_price_per_kwh = mean(&d.sell_price_per_kwh);
     for pv in &mut d.pvs {
