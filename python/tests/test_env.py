@@ -7,6 +7,7 @@ Run from anywhere after `pip install ./python`: `python3 -m pytest python/tests`
 
 import json
 import math
+import os
 import subprocess
 from pathlib import Path
 
@@ -22,10 +23,19 @@ FEEDERS = ["ieee33", "ieee69"]
 TEST_DAY = "2016-02-04"
 
 
+def rl2_command() -> list:
+    """The rl2 command line of this repository: `$RL2_CLI` if set (`.ci/run` points it at
+    the binary `cargo test` has just built), else through cargo (built if needed; a plain
+    build compiles the dependencies again, without the tests' features)."""
+    if os.environ.get("RL2_CLI"):
+        return [os.environ["RL2_CLI"]]
+    return ["cargo", "run", "--quiet", "--bin", "rl2", "--"]
+
+
 def rl2_cli(*args: str) -> str:
-    """Runs the rl2 command line of this repository (built by cargo if needed)."""
+    """Runs the rl2 command line and returns what it printed."""
     out = subprocess.run(
-        ["cargo", "run", "--quiet", "--bin", "rl2", "--", *args],
+        [*rl2_command(), *args],
         cwd=REPO,
         check=True,
         capture_output=True,
@@ -187,7 +197,7 @@ def test_failed_design_raises_the_report(tmp_path):
     f.write_text(json.dumps(BAD))
     # The same report as the command line prints.
     out = subprocess.run(
-        ["cargo", "run", "--quiet", "--bin", "rl2", "--", "penalty", "check", "--case", "cases/ieee33", str(f)],
+        [*rl2_command(), "penalty", "check", "--case", "cases/ieee33", str(f)],
         cwd=REPO, capture_output=True, text=True,
     )
     assert out.returncode != 0
