@@ -431,6 +431,42 @@ fn tariff_observation_reads_the_prices_ahead() {
     assert_eq!(at(&env, "price_buy_in_4h"), 0.0);
 }
 
+/// The calendar observation: the tariff set plus the season and the kind of day, from
+/// the date alone (2016-02-04 was a Thursday, 2016-01-10 a Sunday; 2016 has 366 days).
+#[test]
+fn calendar_observation_reads_the_season_and_the_weekend() {
+    let s = ieee33();
+    let mut env =
+        AdnEnv::with_observation(s.clone(), Arc::new(NoPenalty), ObservationSet::Calendar).unwrap();
+    let names = env.observation_names();
+    assert_eq!(names.len(), env.observation_dim());
+    assert_eq!(env.observation_dim(), 3 * 33 + 12 + 2 + 8 + 3);
+    assert_eq!(
+        &names[names.len() - 3..],
+        ["year_sin", "year_cos", "weekend"]
+    );
+    let tail = |env: &mut AdnEnv, day: &str| -> Vec<f64> {
+        let day = rl2::env::Day::parse(day).unwrap();
+        let obs = env.reset(DayChoice::Named(day), &mut StdRng::seed_from_u64(0));
+        obs[obs.len() - 3..].to_vec()
+    };
+    let angle = std::f64::consts::TAU * 34.0 / 366.0; // February 4 is day 35
+    let thu = tail(&mut env, "2016-02-04");
+    assert!(close(thu[0], angle.sin(), 1e-12) && close(thu[1], angle.cos(), 1e-12));
+    assert_eq!(thu[2], 0.0);
+    assert_eq!(tail(&mut env, "2016-01-10")[2], 1.0);
+    let jan1 = tail(&mut env, "2016-01-01");
+    assert!(close(jan1[0], 0.0, 1e-12) && close(jan1[1], 1.0, 1e-12));
+    // The tariff entries are the default set's, unchanged.
+    let mut tariff = AdnEnv::new(s.clone(), Arc::new(NoPenalty)).unwrap();
+    let day = s.test_day();
+    let a = tariff
+        .reset(DayChoice::Named(day), &mut StdRng::seed_from_u64(0))
+        .to_vec();
+    let b = env.reset(DayChoice::Named(day), &mut StdRng::seed_from_u64(0));
+    assert_eq!(a[..], b[..a.len()]);
+}
+
 /// The exogenous cost is what the net load would cost at the step's price: under the
 /// idle policy the substation buys exactly the net load plus the losses.
 #[test]

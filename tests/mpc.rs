@@ -325,9 +325,10 @@ fn rl2_test_puts_an_agent_beside_the_mpc_by_price_window() {
     );
 }
 
-/// A preset with demonstrations: `rl2 train` makes the optimum of every training day
-/// itself, caches it per day, and a second training reads the cache; a cache file that
-/// is not one (truncated, another scenario's) is solved again.
+/// The default preset learns from demonstrations: `rl2 train` makes the optimum of every
+/// training day itself, caches it per day, and a second training reads the cache; a
+/// cache file that is not one (truncated, another scenario's) is solved again. (The
+/// preset file only makes the networks small; the demonstrations are the default's.)
 #[test]
 fn rl2_train_makes_and_caches_the_demonstrations_of_every_training_day() {
     let dir = tempfile::tempdir().unwrap();
@@ -337,8 +338,7 @@ fn rl2_train_makes_and_caches_the_demonstrations_of_every_training_day() {
     std::fs::write(
         &preset,
         r#"{"base": "rl2", "name": "demo-test", "sac": {"hidden_layers": 1, "hidden_units": 16,
-            "batch_size": 32, "replay_capacity": 500, "warmup_steps": 96,
-            "demo_fraction": 0.25, "bc_weight": 1.0}}"#,
+            "batch_size": 32, "replay_capacity": 500, "warmup_steps": 96}}"#,
     )
     .unwrap();
     let cache = dir.path().join("cache");
@@ -370,7 +370,12 @@ fn rl2_train_makes_and_caches_the_demonstrations_of_every_training_day() {
     );
     assert!(d["days"].as_u64().unwrap() > n / 2, "{d}");
     assert_eq!(d["solved_now"], n);
-    assert_eq!(first["preset"]["sac"]["demo_fraction"], 0.25);
+    let default = rl2::sac::Preset::rl2();
+    assert!(default.sac.demo_fraction > 0.0);
+    assert_eq!(
+        first["preset"]["sac"]["demo_fraction"],
+        default.sac.demo_fraction
+    );
     assert_eq!(std::fs::read_dir(&cache).unwrap().count() as u64, n);
 
     let day = s.training_days()[0].to_string();

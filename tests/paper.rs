@@ -97,6 +97,7 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         // tested on a small feeder (tests/mpc.rs) and their report on the committed
         // campaign (tests/comparators.rs).
         comparators: Default::default(),
+        designs: None,
     };
     let outcome = paper::reproduce(&cfg).unwrap();
     assert_eq!(outcome.designs.len(), 4);
@@ -147,7 +148,7 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     assert!(training.contains("test-day cost of the deterministic policy (rl2)"));
     let results: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
-    assert_eq!(results["preset"]["name"], "rl2");
+    assert_eq!(results["preset"]["name"], "rl2-no-demos");
     let evaluations = &results["designs"][0]["seeds"][0]["evaluation_test_cost_k"];
     assert_eq!(
         evaluations.as_array().map(Vec::len),
@@ -281,6 +282,7 @@ fn a_job_takes_a_finished_training_of_the_same_agent() {
             preset: preset.clone(),
             sac_lag: None,
             comparators: Default::default(),
+            designs: None,
         };
         paper::reproduce(&cfg).unwrap();
         out

@@ -142,6 +142,7 @@ fn one_round_against_a_real_local_model() {
     let o = Command::new(env!("CARGO_BIN_EXE_rl2"))
         .current_dir(manifest())
         .args(["run", "--case", "cases/ieee33", "--designer", "openai"])
+        .args(["--preset", "rl2-no-demos"])
         .args(["--rounds", "1", "--episodes", "1", "--no-validation"])
         .args(["--max-attempts", "2", "--checkpoint-every", "0"])
         .args(["--llm-model", "smollm2", "--llm-max-tokens", "300"])

@@ -15,6 +15,9 @@ use server::{Reply, TestServer};
 
 const SECRET: &str = "sk-test-SECRET-4711";
 
+/// `rl2` with no model endpoint in its environment. The runs here pass `--preset
+/// rl2-no-demos`: they test the loop's mechanics, not learning from the optimum of 335
+/// training days (tests/sac_adn.rs and tests/mpc.rs test that).
 fn rl2() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_rl2"));
     c.current_dir(env!("CARGO_MANIFEST_DIR"));
@@ -64,6 +67,8 @@ fn chat_designer_round_keeps_the_key_out_of_every_file() {
     let o = rl2()
         .args([
             "run",
+            "--preset",
+            "rl2-no-demos",
             "--case",
             "cases/ieee33",
             "--rounds",
@@ -132,6 +137,8 @@ fn interrupted_run_resumes_from_the_command_line() {
     let o = rl2()
         .args([
             "run",
+            "--preset",
+            "rl2-no-demos",
             "--case",
             "cases/ieee33",
             "--rounds",
@@ -236,6 +243,8 @@ fn chat_run(server: &TestServer, model: &str) -> Command {
     let mut c = rl2();
     c.args([
         "run",
+        "--preset",
+        "rl2-no-demos",
         "--llm-base-url",
         &server.base_url,
         "--llm-model",

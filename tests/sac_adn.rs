@@ -1,18 +1,17 @@
 //! SAC on the ieee33 energy-management environment (`rl2::sac::adn`): a short training
-//! with the fixed L2 penalty design and the default `rl2` preset comes within 10 % of the
-//! hand-written rule policy on the test day, and a resumed training continues exactly
-//! like an uninterrupted one.
+//! with the fixed L2 penalty design and the default `rl2` preset (demonstrations from
+//! the optimum of training days) beats the hand-written rule policy on the test day, and
+//! a resumed training continues exactly like an uninterrupted one.
 //!
 //! The CI budget: the learning test uses a smaller network than the preset's (2 × 64
 //! units, batch 128, 500 warm-up steps; 3 × 256 / batch 256 is the 500-episode run of
-//! `rl2 train`) so that 80 episodes (7,680 steps) fit in well under a minute of the dev
-//! profile. Figures got with exactly this configuration (`rl2 train --preset` with that
-//! overlay, 2016-02-04; rule policy 19.18 k, constant 0 24.45 k, idle 26.12 k):
-//! seed 1 19.42 k (0 violations), seed 2 20.66 k (1), seed 3 19.09 k (2); at 40
-//! episodes 20.79 (21 violations), 21.93 (2), 19.91 (2). No CI-sized budget beats the
-//! rule on every seed (seed 3 does), so the test asks for less than 1.10 × the rule's
-//! cost (21.10 k) and 3 k below constant 0: an untrained network acts near constant 0,
-//! and the paper's preset reached only 21.7 k at 40 episodes of this size.
+//! `rl2 train`) and the optimum of every 8th training day (42 days) as demonstrations,
+//! so that 80 episodes (7,680 steps) and the solves fit in about half a minute of the
+//! dev profile. Figures got with exactly this test (2016-02-04; rule policy 19.18 k,
+//! constant 0 24.45 k, idle 26.12 k): seed 1 18.10 k, seed 2 17.97 k, seed 3 17.92 k,
+//! each with 0 violations. The same network without demonstrations (the `rl2-no-demos`
+//! preset) got 19.42, 20.66 and 19.09 k, so the test asks for less than the rule's
+//! cost: a training that stops learning from its demonstrations fails it.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -20,6 +19,10 @@ use std::sync::Arc;
 use rl2::env::{run_day, AdnEnv, ConstantPolicy, IdlePolicy, RulePolicy, Scenario};
 use rl2::penalty::{default_design, CompiledDesign};
 use rl2::sac::{self, EpisodeLog, Preset, SacConfig, TrainConfig, CHECKPOINT_FILE};
+
+/// The CI-sized learning test's demonstrations: the optimum of every this many-th
+/// training day (42 of 335 days, a few seconds of solving).
+const DEMO_EVERY: usize = 8;
 
 fn l2_env() -> AdnEnv {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33");
@@ -29,9 +32,9 @@ fn l2_env() -> AdnEnv {
     AdnEnv::new(scenario, Arc::new(penalty)).expect("the environment builds")
 }
 
-/// The default preset with smaller networks (CI-sized) via `change`.
+/// The preset without demonstrations with smaller networks (CI-sized) via `change`.
 fn rl2_with(change: impl FnOnce(SacConfig) -> SacConfig) -> Preset {
-    let base = Preset::rl2();
+    let base = Preset::rl2_no_demos();
     Preset {
         sac: change(base.sac.clone()),
         ..base
@@ -39,20 +42,38 @@ fn rl2_with(change: impl FnOnce(SacConfig) -> SacConfig) -> Preset {
 }
 
 #[test]
-fn short_training_comes_within_ten_percent_of_the_rule_policy() {
+fn short_training_with_demonstrations_beats_the_rule_policy() {
     let mut env = l2_env();
     let day = env.scenario().day("2016-02-04").unwrap();
     let (idle, _) = run_day(&mut env, &mut IdlePolicy, day).unwrap();
     let (zero, _) = run_day(&mut env, &mut ConstantPolicy(0.0), day).unwrap();
     let (rule, _) = run_day(&mut env, &mut RulePolicy::new(), day).unwrap();
 
-    let sac = rl2_with(|s| SacConfig {
-        hidden_layers: 2,
-        hidden_units: 64,
-        batch_size: 128,
-        warmup_steps: 500,
-        ..s
-    });
+    // The default preset learns from the optimum of every training day; here of every
+    // DEMO_EVERY-th one, solved in-process into a temporary cache.
+    let preset = Preset::rl2();
+    assert!(preset.sac.demo_fraction > 0.0);
+    let sac = Preset {
+        sac: SacConfig {
+            hidden_layers: 2,
+            hidden_units: 64,
+            batch_size: 128,
+            warmup_steps: 500,
+            ..preset.sac.clone()
+        },
+        ..preset
+    };
+    let scenario = env.scenario_arc();
+    let days: Vec<_> = scenario
+        .training_days()
+        .iter()
+        .step_by(DEMO_EVERY)
+        .copied()
+        .collect();
+    let cache = tempfile::tempdir().unwrap();
+    let demos = rl2::paper::demonstrations::day_optima(&scenario, &days, cache.path(), 0.0, false)
+        .expect("the optimum of the demonstration days");
+    assert!(demos.demonstrations.len() * 10 >= days.len() * 9);
     let cfg = TrainConfig {
         episodes: 80,
         seed: 1,
@@ -60,7 +81,11 @@ fn short_training_comes_within_ten_percent_of_the_rule_policy() {
         out_dir: None,
         ..TrainConfig::default()
     };
-    let out = sac::adn::train(&mut env, &sac, &cfg).unwrap();
+    let options = sac::adn::TaskOptions {
+        shield: None,
+        demonstrations: Some(demos.demonstrations),
+    };
+    let out = sac::adn::train_with(&mut env, &sac, &cfg, options).unwrap();
     assert_eq!(out.log.len(), 80);
     let t = sac::adn::test_day_detail(&out.agent, &mut env, day, None).unwrap();
     let m = &t.metrics;
@@ -93,13 +118,13 @@ fn short_training_comes_within_ten_percent_of_the_rule_policy() {
         zero.cost_k
     );
     assert!(
-        m.cost_k < 1.10 * rule.cost_k,
-        "SAC {} k is not within 10 % of the rule policy's {} k",
+        m.cost_k < rule.cost_k,
+        "SAC {} k does not beat the rule policy's {} k",
         m.cost_k,
         rule.cost_k
     );
     assert!(
-        m.voltage_violations <= 10,
+        m.voltage_violations <= 5,
         "{} violations",
         m.voltage_violations
     );

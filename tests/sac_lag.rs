@@ -295,7 +295,8 @@ fn ieee33_sac_lag_keeps_the_test_day_within_budget() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33");
     let scenario = Arc::new(Scenario::load(&dir).unwrap());
     let l2 = CompiledDesign::compile(&default_design(), &scenario.limits()).unwrap();
-    let base = Preset::rl2();
+    // The preset these figures were measured with: no demonstrations.
+    let base = Preset::rl2_no_demos();
     let preset = Preset {
         sac: SacConfig {
             hidden_layers: 2,

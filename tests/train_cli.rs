@@ -6,9 +6,20 @@ use std::process::{Command, Output};
 
 const CASE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/cases/ieee33");
 
+/// Runs rl2. A training that names no preset and does not resume gets `--preset
+/// rl2-no-demos`: these tests are about the command's files and messages, not about
+/// learning from the optimum of 335 training days (tests/mpc.rs runs the default's
+/// demonstrations through `rl2 train` on a short scenario).
 fn rl2(args: &[&str]) -> Output {
+    let mut args = args.to_vec();
+    let chosen = args
+        .iter()
+        .any(|a| matches!(*a, "--preset" | "--resume" | "--sac"));
+    if args.first() == Some(&"train") && !chosen {
+        args.extend(["--preset", "rl2-no-demos"]);
+    }
     Command::new(env!("CARGO_BIN_EXE_rl2"))
-        .args(args)
+        .args(&args)
         .output()
         .expect("the rl2 binary runs")
 }
@@ -442,7 +453,7 @@ fn test_writes_the_trace_and_the_dispatch_figure_with_yardsticks() {
     );
     let rec: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("train.json")).unwrap()).unwrap();
-    assert_eq!(rec["preset"]["name"], "rl2");
+    assert_eq!(rec["preset"]["name"], "rl2-no-demos");
     assert_eq!(rec["validation"]["days"], 30);
     assert!((rec["yardsticks"]["rule"]["cost_k"].as_f64().unwrap() - 19.18).abs() < 0.01);
 
@@ -584,7 +595,7 @@ fn presets_by_name_and_file() {
     assert!(err.contains("g95.json") && err.contains("scael"), "{err}");
     let err = train_with("fastest");
     assert!(
-        err.contains("fastest") && err.contains("rl2, paper"),
+        err.contains("fastest") && err.contains("rl2, rl2-no-demos, paper"),
         "{err}"
     );
 }

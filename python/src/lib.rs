@@ -66,7 +66,7 @@ fn observation_set(name: &str) -> PyResult<ObservationSet> {
         .find(|s| s.name() == name)
         .ok_or_else(|| {
             value_error(format!(
-                "unknown observation set `{name}`: use \"tariff\" (rl2's default) or \"paper\""
+                "unknown observation set `{name}`: use \"tariff\" (rl2's default), \"calendar\" or \"paper\""
             ))
         })
 }

@@ -33,8 +33,9 @@ pub struct Args {
     /// Training episodes per seed (the paper trains 500).
     #[arg(long)]
     pub episodes: Option<usize>,
-    /// Training preset: rl2 (default), paper (Table II exactly), or a preset file (see
-    /// `rl2 train --help`).
+    /// Training preset: rl2 (default; learns from the optimum of every training day as
+    /// demonstrations), rl2-no-demos (no optimiser in the training), paper (Table II
+    /// exactly), or a preset file (see `rl2 train --help`).
     #[arg(long, value_name = "NAME|FILE")]
     pub preset: Option<String>,
     /// Rounds of the RL2 run made when --from is not given.
@@ -75,6 +76,12 @@ pub struct Args {
     /// on VVR + BVR, the Fin. row's preset otherwise) and its figure lagrangian.svg.
     #[arg(long)]
     pub no_sac_lag: bool,
+    /// The rows of the RL2 run's designs to train (comma-separated: init, mid, fin;
+    /// default all three). `--designs fin` trains the final design alone, for Fin., its
+    /// shield row and SAC-Lag; a later campaign in the same directory with more rows
+    /// takes the finished trainings.
+    #[arg(long, value_name = "LIST")]
+    pub designs: Option<String>,
     /// The SAC-Lag row's budget d on the mean per-step VVR + BVR [default: 1e-3].
     #[arg(long, value_name = "D", conflicts_with = "no_sac_lag")]
     pub cost_limit: Option<f64>,
@@ -217,7 +224,34 @@ fn config(args: &Args) -> Result<ReproduceConfig, CliError> {
             lag
         }),
         comparators: comparators(args)?,
+        designs: args.designs.as_deref().map(designs).transpose()?,
     })
+}
+
+/// The rows `--designs` names, in Table III's order.
+fn designs(list: &str) -> Result<Vec<String>, CliError> {
+    let named: Vec<String> = list
+        .split(',')
+        .map(|d| d.trim().to_lowercase())
+        .filter(|d| !d.is_empty())
+        .collect();
+    for d in &named {
+        if !plan::DESIGN_ROWS.iter().any(|r| plan::row_tag(r) == *d) {
+            return Err(CliError::Usage(format!(
+                "--designs: unknown design `{d}` (known: init, mid, fin)"
+            )));
+        }
+    }
+    if named.is_empty() {
+        return Err(CliError::Usage(
+            "--designs: name at least one of init, mid, fin".into(),
+        ));
+    }
+    Ok(plan::DESIGN_ROWS
+        .iter()
+        .filter(|r| named.contains(&plan::row_tag(r)))
+        .map(|r| r.to_string())
+        .collect())
 }
 
 /// The MPC rows of `--mpc` (each forecast checked now) and the validation optima (with

@@ -30,8 +30,9 @@ pub struct Args {
     /// Seed of every round's training (and of the offline designer's choices).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Training preset: rl2 (default), paper (Table II exactly), or a preset file (see
-    /// `rl2 train --help`).
+    /// Training preset: rl2 (default; learns from the optimum of every training day as
+    /// demonstrations), rl2-no-demos (no optimiser in the training), paper (Table II
+    /// exactly), or a preset file (see `rl2 train --help`).
     #[arg(long, value_name = "NAME|FILE")]
     pub preset: Option<String>,
     /// The operator's safety requirements in words.

@@ -70,9 +70,12 @@ pub struct Args {
     #[arg(long)]
     pub resume: bool,
     /// Training preset: `rl2` (the default: the policy-quality study's best
-    /// configuration), `paper` (Table II exactly, plain r'), or a JSON file overlaying
-    /// one of them (`{"base": "paper", "name": "...", "sac": {...}, "reward": {...},
-    /// "observation": "paper"|"tariff"}`). Not with --resume: the recorded one is used.
+    /// configuration, which learns from the optimum of every training day as
+    /// demonstrations, made once per scenario and cached, see --demo-cache),
+    /// `rl2-no-demos` (the same without demonstrations: no optimiser in the training),
+    /// `paper` (Table II exactly, plain r'), or a JSON file overlaying one of them
+    /// (`{"base": "paper", "name": "...", "sac": {...}, "reward": {...}, "observation":
+    /// "paper"|"tariff"|"calendar"}`). Not with --resume: the recorded one is used.
     #[arg(long, value_name = "NAME|FILE", conflicts_with = "resume")]
     pub preset: Option<String>,
     /// SAC hyperparameters as JSON (every field of `SacConfig`; missing ones keep the

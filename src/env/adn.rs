@@ -266,6 +266,7 @@ impl AdnEnv {
             step: self.t,
             steps: self.scenario.steps,
             buy_prices: &self.profile.buy_price_per_kwh,
+            day: self.day,
         };
         self.layout.fill(&inputs, &mut self.obs);
     }

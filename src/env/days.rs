@@ -64,6 +64,23 @@ impl Day {
     pub fn days_since(self, earlier: Day) -> i64 {
         i64::from(self.days_since_epoch) - i64::from(earlier.days_since_epoch)
     }
+
+    /// 0 = Monday … 6 = Sunday (1970-01-01 was a Thursday).
+    pub fn weekday(self) -> u32 {
+        (i64::from(self.days_since_epoch) + 3).rem_euclid(7) as u32
+    }
+
+    /// Saturday or Sunday.
+    pub fn is_weekend(self) -> bool {
+        self.weekday() >= 5
+    }
+
+    /// How far through its year the day starts: 0 on January 1, (n−1)/n on December 31.
+    pub fn year_fraction(self) -> f64 {
+        let (y, _, _) = self.ymd();
+        let jan1 = Day::from_ymd(y, 1, 1).unwrap_or(Day::EPOCH);
+        self.days_since(jan1) as f64 / days_in_year(y) as f64
+    }
 }
 
 impl fmt::Display for Day {

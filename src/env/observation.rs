@@ -27,6 +27,14 @@
 //! | `price_buy_max_ahead` | max of ρ_buy over steps t … T−1 / max ρ_buy (the dearest price still to come) |
 //! | `peak_steps_ahead` | steps t … T−1 at that dearest price, / T |
 //!
+//! [`ObservationSet::Calendar`] adds three more, from the date alone (a profile forecast's
+//! knowledge: the season and the kind of day, never the day's loads):
+//!
+//! | entry | value |
+//! | --- | --- |
+//! | `year_sin`, `year_cos` | sin and cos of 2π · (day of the year − 1)/(days in the year) |
+//! | `weekend` | 1 on Saturdays and Sundays, else 0 |
+//!
 //! [`ObservationSet::Paper`] stops after `price_buy` (eq. 21 plus time and price; the
 //! observation of rl2 before version 0.2, which `--preset paper` keeps).
 //!
@@ -48,22 +56,34 @@ pub enum ObservationSet {
     /// `Paper` plus the tariff ahead and a periodic clock.
     #[default]
     Tariff,
+    /// `Tariff` plus the season and the kind of day.
+    Calendar,
 }
 
 impl ObservationSet {
-    pub const ALL: [ObservationSet; 2] = [ObservationSet::Paper, ObservationSet::Tariff];
+    pub const ALL: [ObservationSet; 3] = [
+        ObservationSet::Paper,
+        ObservationSet::Tariff,
+        ObservationSet::Calendar,
+    ];
 
     /// The name used in files and on the command line.
     pub fn name(self) -> &'static str {
         match self {
             ObservationSet::Paper => "paper",
             ObservationSet::Tariff => "tariff",
+            ObservationSet::Calendar => "calendar",
         }
+    }
+
+    fn has_tariff(self) -> bool {
+        matches!(self, ObservationSet::Tariff | ObservationSet::Calendar)
     }
 }
 
 /// Steps ahead of the `price_buy_in_*` entries (1, 2, 4 and 8 hours at 15 min).
 const PRICE_LEAD_STEPS: [usize; 4] = [4, 8, 16, 32];
+const CALENDAR_NAMES: [&str; 3] = ["year_sin", "year_cos", "weekend"];
 const TARIFF_NAMES: [&str; 8] = [
     "time_sin",
     "time_cos",
@@ -115,6 +135,8 @@ pub(crate) struct ObsInputs<'a> {
     pub steps: usize,
     /// The day's buy price per step (the current one is `buy_prices[step]`, clamped).
     pub buy_prices: &'a [f64],
+    /// The day's date ([`Calendar`](ObservationSet::Calendar) only).
+    pub day: super::Day,
 }
 
 impl ObservationLayout {
@@ -153,6 +175,7 @@ impl ObservationLayout {
             + match self.set {
                 ObservationSet::Paper => 0,
                 ObservationSet::Tariff => TARIFF_NAMES.len(),
+                ObservationSet::Calendar => TARIFF_NAMES.len() + CALENDAR_NAMES.len(),
             }
     }
 
@@ -193,8 +216,11 @@ impl ObservationLayout {
         }
         names.push("time_of_day".into());
         names.push("price_buy".into());
-        if set == ObservationSet::Tariff {
+        if set.has_tariff() {
             names.extend(TARIFF_NAMES.iter().map(|n| n.to_string()));
+        }
+        if set == ObservationSet::Calendar {
+            names.extend(CALENDAR_NAMES.iter().map(|n| n.to_string()));
         }
         names
     }
@@ -238,7 +264,7 @@ impl ObservationLayout {
         let now = x.step.min(x.buy_prices.len().saturating_sub(1));
         put(x.step as f64 / steps as f64);
         put(price_at(now) / self.price_scale);
-        if self.set == ObservationSet::Tariff {
+        if self.set.has_tariff() {
             let angle = std::f64::consts::TAU * x.step as f64 / steps as f64;
             put(angle.sin());
             put(angle.cos());
@@ -250,6 +276,12 @@ impl ObservationLayout {
             put(max_ahead / self.price_scale);
             let at_max = ahead.iter().filter(|&&p| p >= max_ahead && p > 0.0).count();
             put(at_max as f64 / steps as f64);
+        }
+        if self.set == ObservationSet::Calendar {
+            let angle = std::f64::consts::TAU * x.day.year_fraction();
+            put(angle.sin());
+            put(angle.cos());
+            put(if x.day.is_weekend() { 1.0 } else { 0.0 });
         }
     }
 }

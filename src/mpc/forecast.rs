@@ -51,14 +51,8 @@ impl Forecast {
     }
 }
 
-/// 0 = Monday … 6 = Sunday.
-fn weekday(day: Day) -> i64 {
-    let monday = Day::from_ymd(2016, 1, 4).unwrap_or(Day::EPOCH);
-    day.days_since(monday).rem_euclid(7)
-}
-
 fn is_weekend(day: Day) -> bool {
-    weekday(day) >= 5
+    day.is_weekend()
 }
 
 /// The day-ahead series a forecast predicts for `day`, before the measurements of the
@@ -180,7 +174,7 @@ mod tests {
     #[test]
     fn weekdays_of_known_dates() {
         // 2016-02-04 was a Thursday, 2016-01-10 a Sunday (calendar).
-        assert_eq!(weekday(Day::from_ymd(2016, 2, 4).unwrap()), 3);
+        assert_eq!(Day::from_ymd(2016, 2, 4).unwrap().weekday(), 3);
         assert!(is_weekend(Day::from_ymd(2016, 1, 10).unwrap()));
         assert!(!is_weekend(Day::from_ymd(2016, 1, 11).unwrap()));
     }

@@ -163,9 +163,25 @@ pub fn training_day_optima(
     margin_pu: f64,
     progress: bool,
 ) -> Result<DemonstrationSet, RefineError> {
+    day_optima(
+        scenario,
+        scenario.training_days(),
+        cache_dir,
+        margin_pu,
+        progress,
+    )
+}
+
+/// [`training_day_optima`] of the given `days` only (a test's few days, say).
+pub fn day_optima(
+    scenario: &Arc<Scenario>,
+    days: &[Day],
+    cache_dir: &Path,
+    margin_pu: f64,
+    progress: bool,
+) -> Result<DemonstrationSet, RefineError> {
     let started = std::time::Instant::now();
     let cache_dir = &margin_dir(cache_dir, margin_pu);
-    let days = scenario.training_days().to_vec();
     let bar = if progress {
         let pb = ProgressBar::new(days.len() as u64);
         let style = ProgressStyle::with_template(

@@ -63,6 +63,8 @@ pub struct ReproduceConfig {
     pub sac_lag: Option<crate::sac::LagrangianConfig>,
     /// The MPC rows and the validation days' optima.
     pub comparators: ComparatorSettings,
+    /// The design rows trained (see [`CampaignSettings::designs`]; `None`: all).
+    pub designs: Option<Vec<String>>,
 }
 
 /// Everything `reproduce` measured, as written to `results.json`.
@@ -146,6 +148,7 @@ impl ReproduceConfig {
             }),
             rl2_run: self.rl2_run.clone(),
             comparators: self.comparators.clone(),
+            designs: self.designs.clone(),
         };
         Ok(Plan::new(self.command.clone(), settings, rounds, binary))
     }

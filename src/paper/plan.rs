@@ -73,7 +73,15 @@ pub struct CampaignSettings {
     /// (absent from plans written before these rows existed: none of them).
     #[serde(default)]
     pub comparators: ComparatorSettings,
+    /// The rows of the RL2 run's designs that are trained (`Init.`, `Mid.`, `Fin.`;
+    /// `None`: every row [`picked_rounds`] picks). `--designs fin` trains the final
+    /// design alone, and a later campaign with every row takes its trainings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub designs: Option<Vec<String>>,
 }
+
+/// The rows `--designs` may name.
+pub const DESIGN_ROWS: [&str; 3] = ["Init.", "Mid.", "Fin."];
 
 /// The comparator rows of the campaign.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -210,6 +218,9 @@ impl Plan {
             after_run.push("rl2-run".to_string());
         }
         let mut rows = picked_rounds(rounds);
+        if let Some(keep) = &settings.designs {
+            rows.retain(|(row, _)| keep.iter().any(|k| k == row));
+        }
         if settings.sac_lag.is_some() && rounds > 0 {
             rows.push((SAC_LAG_ROW, rounds));
         }
@@ -292,6 +303,7 @@ impl Plan {
     /// campaign copied, cloned or moved reads where it is.
     pub fn write(&self) -> Result<PathBuf, RefineError> {
         let path = self.path();
+        self.refuse_other_trainings()?;
         let portable = self.portable();
         let same = std::fs::read_to_string(&path)
             .ok()
@@ -302,6 +314,47 @@ impl Plan {
             write_json(&path, &portable)?;
         }
         Ok(path)
+    }
+
+    /// A training job is done when its result file exists, so a campaign directory that
+    /// holds finished trainings of another preset, episode count, scenario or RL2 run
+    /// would pass them off as this campaign's: refused, naming what differs.
+    fn refuse_other_trainings(&self) -> Result<(), RefineError> {
+        let Ok(old) = Plan::read(&self.path()) else {
+            return Ok(());
+        };
+        let trained = old
+            .jobs
+            .iter()
+            .any(|j| matches!(j.task, Task::Train { .. }) && j.is_done());
+        let (a, b) = (&old.settings, &self.settings);
+        let differs = [
+            (a.preset != b.preset, "the preset"),
+            (a.episodes != b.episodes, "the episodes"),
+            // A campaign without the SAC-Lag row has no SAC-Lag trainings to mistake.
+            (
+                a.sac_lag.is_some() && b.sac_lag.is_some() && a.sac_lag != b.sac_lag,
+                "the SAC-Lag budget",
+            ),
+            (a.case_dir != b.case_dir, "the scenario"),
+            (a.run_dir != b.run_dir, "the RL2 run"),
+        ];
+        let what: Vec<&str> = differs.iter().filter(|d| d.0).map(|d| d.1).collect();
+        if !trained || what.is_empty() {
+            return Ok(());
+        }
+        Err(RefineError::Campaign(format!(
+            "{} holds finished trainings of another campaign ({} differ: preset `{}`, {} \
+             episodes there; preset `{}`, {} episodes here), which this one would take as \
+             its own: give another --out, or move {} away",
+            self.settings.out_dir.display(),
+            what.join(", "),
+            a.preset.name,
+            a.episodes,
+            b.preset.name,
+            b.episodes,
+            self.settings.out_dir.join("train").display()
+        )))
     }
 
     /// The plan with its paths relative to `out_dir`, the binary of the commands

@@ -5,8 +5,9 @@
 //!   and the observation of eq. (21) plus time and price. `rl2 reproduce --preset paper`
 //!   shows it as the paper's method.
 //! - [`Preset::rl2`] (the default) is the best configuration of the policy-quality study
-//!   (`results/study/`); its choices and their measured effect are listed on the
-//!   function.
+//!   (`results/study/`): [`Preset::rl2_no_demos`] learning from the optimum of every
+//!   training day as demonstrations. Their choices and measured effects are listed on
+//!   the functions.
 //!
 //! A preset file (`rl2 train --preset FILE`) overlays a named base:
 //! `{"base": "rl2", "name": "my-variant", "sac": {"gamma": 0.95}, "reward": {"scale": 10}}`;
@@ -52,7 +53,7 @@ impl Default for Preset {
 
 impl Preset {
     /// The names [`Preset::named`] knows.
-    pub const NAMES: [&'static str; 2] = ["rl2", "paper"];
+    pub const NAMES: [&'static str; 3] = ["rl2", "rl2-no-demos", "paper"];
 
     /// Table II, plain r', the paper's observation.
     pub fn paper() -> Preset {
@@ -65,7 +66,44 @@ impl Preset {
         }
     }
 
-    /// rl2's default: the study's best configuration (results/study/README.md).
+    /// rl2's default: [`Preset::rl2_no_demos`] learning from demonstrations, the
+    /// in-process optimum of every training day (**it uses the optimiser during
+    /// training, perfect foresight included**; the trained agent acts from its
+    /// observation alone, with no solver and no future loads). `rl2 train` makes the
+    /// demonstrations itself, once per scenario (cached, see `paper::demonstrations`).
+    ///
+    /// Against `rl2-no-demos` it changes, each measured in `results/study/` (ieee33;
+    /// `rl2-no-demos` 18.72 k test / 13.42 k validation at 150 episodes, seeds 1–2; MPC
+    /// with a persistence forecast 17.78 / 12.22 k):
+    /// - three quarters of every batch from the demonstrations (`demo_fraction` 0.75),
+    ///   with the TD3+BC term `bc_weight` 1 on their rows: 17.71 ± 0.05 k / 12.43 k at
+    ///   VVR 0 at 150 episodes (`d6-demo75`); half the batch 18.05 k / 12.76 k;
+    /// - the learning rate decayed from 1e-3 to 1e-5 over the run (`lr_end`), so that
+    ///   the policy holds still at the end instead of drifting off the band (a constant
+    ///   1e-3 with demonstrations: 18.03 k at VVR 1.5e-2 after 500 episodes): 17.66 k /
+    ///   12.32 k at VVR 0 after 500 episodes (`d8-demo75-lr1e-5-500`, seed 1).
+    ///
+    /// What did not help (results/study/demo5–demo8): a BC weight of 3 or 10, 90 %
+    /// demonstrations (17.59 / 12.32 k at 500 episodes, the same validation cost), two
+    /// updates per step, a batch of 512, γ 0.995, a tightened demonstrator band, the
+    /// season and the weekend in the observation (`calendar`: 17.79 / 12.49 k).
+    pub fn rl2() -> Preset {
+        let base = Preset::rl2_no_demos();
+        Preset {
+            name: "rl2".into(),
+            sac: SacConfig {
+                demo_fraction: 0.75,
+                bc_weight: 1.0,
+                lr_end: 1e-5,
+                ..base.sac
+            },
+            ..base
+        }
+    }
+
+    /// The study's best configuration without demonstrations (rl2's default before
+    /// 0.3; results/study/README.md): reinforcement learning alone, no optimiser
+    /// anywhere in the training.
     ///
     /// Against `paper` it changes, each with its measured effect (ieee33 test-day cost,
     /// 150 episodes, mean of seeds 1–2; `paper` 23.17 k, the rule policy 19.18 k):
@@ -97,9 +135,9 @@ impl Preset {
     /// and 18.39–18.55 k with a behaviour-cloning term (`bc_weight` 1 or 10, test-day
     /// VVR 1.3e-3–3.2e-3); γ = 1, 18.63 k at VVR 4.7e-3. None reaches MPC with a
     /// persistence forecast (17.78 k).
-    pub fn rl2() -> Preset {
+    pub fn rl2_no_demos() -> Preset {
         Preset {
-            name: "rl2".into(),
+            name: "rl2-no-demos".into(),
             sac: SacConfig {
                 alpha: 4e-4,
                 lr_end: 1e-3,
@@ -122,6 +160,7 @@ impl Preset {
     pub fn named(name: &str) -> Option<Preset> {
         match name {
             "rl2" | "default" => Some(Preset::rl2()),
+            "rl2-no-demos" => Some(Preset::rl2_no_demos()),
             "paper" => Some(Preset::paper()),
             _ => None,
         }

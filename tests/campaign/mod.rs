@@ -24,7 +24,7 @@ impl Mini {
         let root = tempfile::tempdir().unwrap();
         fs::write(
             root.path().join("preset.json"),
-            r#"{"base": "rl2", "sac": {"warmup_steps": 96}}"#,
+            r#"{"base": "rl2-no-demos", "sac": {"warmup_steps": 96}}"#,
         )
         .unwrap();
         Mini { root }

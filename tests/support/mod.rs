@@ -14,14 +14,16 @@ pub fn case_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33")
 }
 
-/// The `rl2` preset with a warm-up of one day, so that 2-episode trainings learn.
+/// The `rl2-no-demos` preset with a warm-up of one day, so that 2-episode trainings
+/// learn. The loop's tests train without demonstrations: the optimum of 335 training
+/// days is not what they test (tests/sac_adn.rs and tests/mpc.rs test those).
 pub fn tiny_preset() -> Preset {
     Preset {
         sac: SacConfig {
             warmup_steps: 96,
-            ..Preset::rl2().sac
+            ..Preset::rl2_no_demos().sac
         },
-        ..Preset::rl2()
+        ..Preset::rl2_no_demos()
     }
 }
 
