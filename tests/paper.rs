@@ -145,7 +145,7 @@ fn tiny_reproduce_writes_every_table_and_figure() {
     assert_eq!(names.len(), 14, "{names:?}");
     assert!(names[4].starts_with("MISOCP 17.42 k"), "{names:?}");
     assert!(names[5].starts_with("rule policy 19.18 k"), "{names:?}");
-    assert!(training.contains("test-day cost of the deterministic policy (rl2)"));
+    assert!(training.contains("test-day cost of the deterministic policy (rl2-no-demos)"));
     let results: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     assert_eq!(results["preset"]["name"], "rl2-no-demos");

@@ -276,3 +276,75 @@ fn jobs_run_one_by_one_write_the_local_runs_table() {
     assert!(moved.join("train/fin-seed2/seed_run.json").is_file());
     assert_eq!(snapshot(&local.join("campaign")), before);
 }
+
+/// `--designs` keeps only the named rows' trainings; a campaign directory holding a
+/// finished training gains rows under the same preset, and refuses another preset (its
+/// trainings would pass for this campaign's: a job is done when its result exists).
+#[test]
+fn designs_pick_the_rows_and_another_presets_trainings_are_refused() {
+    let mini = Mini::new();
+    let w = mini.workdir("designs");
+    let plan_only = |extra: &[&str]| {
+        let mut a = mini.args(&[
+            "--designer",
+            "offline",
+            "--no-misocp",
+            "--mpc",
+            "none",
+            "--no-sac-lag",
+            "--plan-only",
+        ]);
+        a.extend(strings(extra));
+        rl2(&w, &a)
+    };
+    let trains = || -> Vec<String> {
+        job_ids(&read_json(&w.join("campaign/plan.json")))
+            .into_iter()
+            .filter(|j| j.starts_with("train/"))
+            .collect()
+    };
+    let stderr = |o: &std::process::Output| String::from_utf8_lossy(&o.stderr).into_owned();
+
+    let out = plan_only(&["--designs", "fin"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(trains(), ["train/fin-seed1", "train/fin-seed2"]);
+    let out = plan_only(&["--designs", "fin,final"]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("--designs: unknown design `final`"),
+        "{}",
+        stderr(&out)
+    );
+
+    // A finished training of this preset: the campaign may gain the Init. row.
+    let done = w.join("campaign/train/fin-seed1/seed_run.json");
+    fs::create_dir_all(done.parent().unwrap()).unwrap();
+    fs::write(&done, "{}").unwrap();
+    let out = plan_only(&[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let all = [
+        "train/init-seed1",
+        "train/init-seed2",
+        "train/fin-seed1",
+        "train/fin-seed2",
+    ];
+    assert_eq!(trains(), all);
+
+    // Another preset (the same file, other contents) is refused, the plan left as it was.
+    let before = fs::read(w.join("campaign/plan.json")).unwrap();
+    fs::write(
+        mini.root.path().join("preset.json"),
+        r#"{"base": "rl2-no-demos", "sac": {"warmup_steps": 97}}"#,
+    )
+    .unwrap();
+    let out = plan_only(&[]);
+    assert!(!out.status.success());
+    let e = stderr(&out);
+    assert!(
+        e.contains("holds finished trainings of another campaign")
+            && e.contains("(other preset:")
+            && e.contains("campaign/train"),
+        "{e}"
+    );
+    assert_eq!(fs::read(w.join("campaign/plan.json")).unwrap(), before);
+}

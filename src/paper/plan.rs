@@ -329,22 +329,22 @@ impl Plan {
             .any(|j| matches!(j.task, Task::Train { .. }) && j.is_done());
         let (a, b) = (&old.settings, &self.settings);
         let differs = [
-            (a.preset != b.preset, "the preset"),
-            (a.episodes != b.episodes, "the episodes"),
+            (a.preset != b.preset, "preset"),
+            (a.episodes != b.episodes, "episode count"),
             // A campaign without the SAC-Lag row has no SAC-Lag trainings to mistake.
             (
                 a.sac_lag.is_some() && b.sac_lag.is_some() && a.sac_lag != b.sac_lag,
-                "the SAC-Lag budget",
+                "SAC-Lag budget",
             ),
-            (a.case_dir != b.case_dir, "the scenario"),
-            (a.run_dir != b.run_dir, "the RL2 run"),
+            (a.case_dir != b.case_dir, "scenario"),
+            (a.run_dir != b.run_dir, "RL2 run"),
         ];
         let what: Vec<&str> = differs.iter().filter(|d| d.0).map(|d| d.1).collect();
         if !trained || what.is_empty() {
             return Ok(());
         }
         Err(RefineError::Campaign(format!(
-            "{} holds finished trainings of another campaign ({} differ: preset `{}`, {} \
+            "{} holds finished trainings of another campaign (other {}: preset `{}`, {} \
              episodes there; preset `{}`, {} episodes here), which this one would take as \
              its own: give another --out, or move {} away",
             self.settings.out_dir.display(),
