@@ -38,8 +38,10 @@ fn reports_from_a_copy(feeder: &str) {
     // a scenario: the clone's own cases/, copied beside it.
     let clone = tmp.path().join("clone");
     copy_dir(&root().join("cases"), &clone.join("cases"));
+    // The whole of results/paper: a campaign's designs may come from another's RL2 run
+    // (`--from results/paper/no-demos/<feeder>/rl2-run`).
+    copy_dir(&root().join("results/paper"), &clone.join("results/paper"));
     let campaign = clone.join("results/paper").join(feeder);
-    copy_dir(&committed, &campaign);
     fs::remove_file(campaign.join("results.json")).unwrap();
     fs::remove_file(campaign.join("table3.md")).unwrap();
 
