@@ -101,9 +101,9 @@ impl Preset {
         }
     }
 
-    /// The study's best configuration without demonstrations (rl2's default before
-    /// 0.3; results/study/README.md): reinforcement learning alone, no optimiser
-    /// anywhere in the training.
+    /// The study's best configuration without demonstrations (rl2's default until it
+    /// learned from them, 2026-12-22; results/study/README.md): reinforcement learning
+    /// alone, no optimiser anywhere in the training.
     ///
     /// Against `paper` it changes, each with its measured effect (ieee33 test-day cost,
     /// 150 episodes, mean of seeds 1–2; `paper` 23.17 k, the rule policy 19.18 k):
@@ -129,12 +129,10 @@ impl Preset {
     /// violations), 3 × 128 units with 3 updates per step (19.86 k, 30–40 violation
     /// bus-steps), and combining the warm-up with γ 0.8 (19.75 k).
     ///
-    /// Not in it either (results/study/README.md, "Against MPC"; seed 1, 150 episodes):
-    /// demonstrations from the optimum of every training day (`demo_fraction`, which
-    /// uses the optimiser during training, perfect foresight included), 18.34 k without
-    /// and 18.39–18.55 k with a behaviour-cloning term (`bc_weight` 1 or 10, test-day
-    /// VVR 1.3e-3–3.2e-3); γ = 1, 18.63 k at VVR 4.7e-3. None reaches MPC with a
-    /// persistence forecast (17.78 k).
+    /// Demonstrations from the optimum of every training day are what [`Preset::rl2`]
+    /// adds to it (the first screens of them, 150 episodes, seed 1: 18.34 k without a
+    /// behaviour-cloning term, 18.39–18.55 k with one at test-day VVR 1.3e-3–3.2e-3,
+    /// before the learning-rate decay; results/study/README.md, "Against MPC").
     pub fn rl2_no_demos() -> Preset {
         Preset {
             name: "rl2-no-demos".into(),
