@@ -159,6 +159,14 @@ mod tests {
     }
 
     #[test]
+    fn weekdays_of_known_dates() {
+        // 2016-02-04 was a Thursday, 2016-01-10 a Sunday (calendar).
+        assert_eq!(Day::from_ymd(2016, 2, 4).unwrap().weekday(), 3);
+        assert!(Day::from_ymd(2016, 1, 10).unwrap().is_weekend());
+        assert!(!Day::from_ymd(2016, 1, 11).unwrap().is_weekend());
+    }
+
+    #[test]
     fn rejects_bad_dates() {
         for bad in [
             "2016-2-04",

@@ -51,10 +51,6 @@ impl Forecast {
     }
 }
 
-fn is_weekend(day: Day) -> bool {
-    day.is_weekend()
-}
-
 /// The day-ahead series a forecast predicts for `day`, before the measurements of the
 /// day come in: bus loads and PV availability (per site, per unit of its rating).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -74,7 +70,7 @@ pub fn profile_forecast(scenario: &Scenario, day: Day) -> DayAhead {
     let same_month_kind: Vec<Day> = train
         .iter()
         .copied()
-        .filter(|d| d.ymd().1 == month && is_weekend(*d) == is_weekend(day))
+        .filter(|d| d.ymd().1 == month && d.is_weekend() == day.is_weekend())
         .collect();
     let chosen = if !same_month_kind.is_empty() {
         same_month_kind
@@ -82,7 +78,7 @@ pub fn profile_forecast(scenario: &Scenario, day: Day) -> DayAhead {
         let kind: Vec<Day> = train
             .iter()
             .copied()
-            .filter(|d| is_weekend(*d) == is_weekend(day))
+            .filter(|d| d.is_weekend() == day.is_weekend())
             .collect();
         if kind.is_empty() {
             train.to_vec()
@@ -169,13 +165,5 @@ mod tests {
         for bad in ["", "perfect", "noisy:", "noisy:-1", "noisy:x", "noisy:2"] {
             assert!(Forecast::parse(bad).is_err(), "{bad}");
         }
-    }
-
-    #[test]
-    fn weekdays_of_known_dates() {
-        // 2016-02-04 was a Thursday, 2016-01-10 a Sunday (calendar).
-        assert_eq!(Day::from_ymd(2016, 2, 4).unwrap().weekday(), 3);
-        assert!(is_weekend(Day::from_ymd(2016, 1, 10).unwrap()));
-        assert!(!is_weekend(Day::from_ymd(2016, 1, 11).unwrap()));
     }
 }
