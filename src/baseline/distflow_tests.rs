@@ -193,6 +193,10 @@ fn two_bus_optimum_matches_the_exact_branch_flow() {
     d.branches.truncate(1);
     (d.dgs, d.pvs, d.batteries) = (vec![], vec![], vec![]);
     d.steps = 1;
+    for loads in [&mut d.load_p_mw, &mut d.load_q_mvar] {
+        loads.truncate(1);
+        loads[0].truncate(2);
+    }
     let m = build_from_data(d).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let files = m.export(dir.path(), "two").unwrap();
