@@ -79,6 +79,32 @@ impl Actor {
     /// Taped sample for a batch `obs: B × obs_dim` with fixed noise `ξ: B × A`:
     /// returns `(a, log π(a|s))` as `B × A` and `B × 1` nodes.
     pub fn sample(&self, g: &mut Graph, obs: Var, noise: &Matrix, trainable: bool) -> (Var, Var) {
+        let (action, log_prob, _) = self.sample_parts(g, obs, noise, trainable);
+        (action, log_prob)
+    }
+
+    /// [`Actor::sample`], plus the deterministic action `tanh μ(s)` (`B × A`): the one
+    /// the trained policy acts with, which the behaviour-cloning term can pull on.
+    pub fn sample_with_mean(
+        &self,
+        g: &mut Graph,
+        obs: Var,
+        noise: &Matrix,
+        trainable: bool,
+    ) -> (Var, Var, Var) {
+        let (action, log_prob, mu) = self.sample_parts(g, obs, noise, trainable);
+        let mean_action = g.tanh(mu);
+        (action, log_prob, mean_action)
+    }
+
+    /// `(a, log π(a|s), μ)`: the mean's tanh is taped only where it is used.
+    fn sample_parts(
+        &self,
+        g: &mut Graph,
+        obs: Var,
+        noise: &Matrix,
+        trainable: bool,
+    ) -> (Var, Var, Var) {
         let a_dim = self.action_dim;
         assert_eq!(noise.cols(), a_dim, "Actor::sample: noise columns");
         let out = self.net.forward(g, obs, trainable);
@@ -112,7 +138,7 @@ impl Actor {
             }
         });
         let log_prob = g.sub(c, per_row);
-        (action, log_prob)
+        (action, log_prob, mu)
     }
 
     /// Batch inference (no tape): `action ← a`, `log_prob ← log π(a|s)` for noise `ξ`.

@@ -12,7 +12,9 @@ use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
 use super::*;
-use crate::sac::losses::{actor_loss, alpha_loss, cost_targets, critic_loss, td_targets};
+use crate::sac::losses::{
+    actor_loss, alpha_loss, cost_targets, critic_loss, td_targets, BehaviourCloning,
+};
 use crate::sac::{LagrangianConfig, ReplayBuffer, SacConfig};
 
 const H: f32 = 1e-3;
@@ -137,14 +139,25 @@ fn actor_loss_gradient_matches_finite_differences_and_freezes_the_critics() {
     };
     // α = 0: the loss is −min Q(s, ã) alone, so only ∂Q/∂a through the frozen critics
     // carries gradient to θ; α = 0.5: both terms of eq. (28); then SAC-Lag's + λ max Q_c.
-    // Last, the behaviour-cloning term on two demonstration rows of five.
+    // Last, the behaviour-cloning term on two demonstration rows of five, on the sampled
+    // action and on the deterministic one.
     let mut demo_batch = batch.clone();
     demo_batch.demo = Matrix::from_vec(5, 1, vec![1.0, 0.0, 0.0, 1.0, 0.0]);
+    let none = BehaviourCloning::default();
+    let sampled = BehaviourCloning {
+        weight: 0.7,
+        on_mean: false,
+    };
+    let on_mean = BehaviourCloning {
+        on_mean: true,
+        ..sampled
+    };
     let cases = [
-        (0.0, None, 0.0, &batch),
-        (0.5, None, 0.0, &batch),
-        (0.5, Some((&h.critics, 0.8f32)), 0.0, &batch),
-        (0.5, None, 0.7, &demo_batch),
+        (0.0, None, none, &batch),
+        (0.5, None, none, &batch),
+        (0.5, Some((&h.critics, 0.8f32)), none, &batch),
+        (0.5, None, sampled, &demo_batch),
+        (0.5, None, on_mean, &demo_batch),
     ];
     for (alpha, cost, bc, batch) in cases {
         let mut shard = whole_batch_shard(batch, &noise);
@@ -172,7 +185,7 @@ fn actor_loss_gradient_matches_finite_differences_and_freezes_the_critics() {
         );
         check(
             &format!(
-                "actor loss, α = {alpha}, cost term {}, bc {bc}",
+                "actor loss, α = {alpha}, cost term {}, bc {bc:?}",
                 cost.is_some()
             ),
             &agent.store,
@@ -242,9 +255,10 @@ fn two_shards_gradients_add_up_to_the_whole_batch_gradient() {
     let mut all = whole_batch_shard(&batch, &noise);
     let mut s0 = whole_batch_shard(&b0, &rows_of(&noise, 0..3));
     let mut s1 = whole_batch_shard(&b1, &rows_of(&noise, 3..5));
-    let l = actor_loss(&mut all, &agent.store, a, c, None, 0.5, 0.0, 5);
-    let l0 = actor_loss(&mut s0, &agent.store, a, c, None, 0.5, 0.0, 5);
-    let l1 = actor_loss(&mut s1, &agent.store, a, c, None, 0.5, 0.0, 5);
+    let none = BehaviourCloning::default();
+    let l = actor_loss(&mut all, &agent.store, a, c, None, 0.5, none, 5);
+    let l0 = actor_loss(&mut s0, &agent.store, a, c, None, 0.5, none, 5);
+    let l1 = actor_loss(&mut s1, &agent.store, a, c, None, 0.5, none, 5);
     assert!(
         (l - (l0 + l1)).abs() < 1e-5,
         "actor loss {l} vs {l0} + {l1}"
@@ -268,12 +282,12 @@ fn direct_actor_loss(
     batch: &Batch,
     noise: &Matrix,
     alpha: f32,
-    bc: f32,
+    bc: BehaviourCloning,
 ) -> f32 {
     let mut tape = Tape::new();
     let mut g = tape.record(store);
     let s = g.input(&batch.obs);
-    let (a, lp) = actor.sample(&mut g, s, noise, true);
+    let (a, lp, mean) = actor.sample_with_mean(&mut g, s, noise, true);
     let q1 = critics[0].q(&mut g, s, a, false);
     let q2 = critics[1].q(&mut g, s, a, false);
     let q = g.min(q1, q2);
@@ -290,7 +304,7 @@ fn direct_actor_loss(
         d = g.add(d, qc);
     }
     let mut loss = g.mean(d);
-    if bc > 0.0 {
+    if bc.weight > 0.0 {
         let (rows, cols) = batch.action.shape();
         let mask = Matrix::from_vec(
             rows,
@@ -300,12 +314,13 @@ fn direct_actor_loss(
                 .collect(),
         );
         let shown = g.input(&batch.action);
-        let diff = g.sub(a, shown);
+        let cloned = if bc.on_mean { mean } else { a };
+        let diff = g.sub(cloned, shown);
         let sq = g.square(diff);
         let mask = g.input(&mask);
         let masked = g.mul(sq, mask);
         let total = g.sum(masked);
-        let term = g.scale(total, bc / rows as f32);
+        let term = g.scale(total, bc.weight / rows as f32);
         loss = g.add(loss, term);
     }
     g.scalar(loss)

@@ -91,6 +91,17 @@ pub(crate) struct PullWork {
     ones: Matrix,
     /// `G = ∂L/∂ã` with the critics frozen.
     pull: Matrix,
+    /// `∂L/∂ tanh μ(s)`: the behaviour-cloning term's pull when it acts on the mean.
+    mean_pull: Matrix,
+}
+
+/// The actor loss's behaviour-cloning term `weight Σ_demo ‖x − a_demo‖² / B`, `x` the
+/// sampled action `ã` (TD3+BC's deterministic actor has no other) or, with `on_mean`,
+/// the deterministic action `tanh μ(s)` that the trained policy is tested with.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct BehaviourCloning {
+    pub weight: f32,
+    pub on_mean: bool,
 }
 
 /// Adds `scale · ∂Q_pick/∂ã` row by row to `w.pull`, `Q_pick` the member `pick` of the
@@ -136,10 +147,11 @@ fn pull_toward(
 /// ∂Q_ψi/∂ã) / B`. The actor tape then back-propagates `Σ α log π / B + Σ ã ⊙ G`, whose
 /// gradient in θ is exactly this shard's share of `∂L/∂θ`.
 ///
-/// With `bc_weight > 0` the loss gains the behaviour-cloning term `bc_weight Σ_demo
-/// ‖ã − a‖² / B` over the batch's demonstration rows (`a` the demonstrator's action), as
-/// TD3+BC adds it to the actor's loss; its gradient in `ã`, `2 bc_weight (ã − a) / B`,
-/// joins `G` on those rows.
+/// With `bc.weight > 0` the loss gains the behaviour-cloning term `w Σ_demo ‖ã − a‖² / B`
+/// over the batch's demonstration rows (`a` the demonstrator's action), as TD3+BC adds it
+/// to the actor's loss; its gradient in `ã`, `2 w (ã − a) / B`, joins `G` on those rows.
+/// With `bc.on_mean` the term is on `tanh μ(s)` instead, its gradient a second pull on
+/// that node.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn actor_loss(
     shard: &mut Shard,
@@ -148,7 +160,7 @@ pub(crate) fn actor_loss(
     critics: &[Critic; 2],
     cost: Option<(&[Critic; 2], f32)>,
     alpha: f32,
-    bc_weight: f32,
+    bc: BehaviourCloning,
     batch_size: usize,
 ) -> f32 {
     let Shard {
@@ -169,7 +181,13 @@ pub(crate) fn actor_loss(
     }
     let mut g = actor_tape.record(store);
     let s = g.input(obs);
-    let (a, lp) = actor.sample(&mut g, s, actor_noise, true);
+    let (a, lp, mean) = if bc.on_mean && bc.weight > 0.0 {
+        let (a, lp, mean) = actor.sample_with_mean(&mut g, s, actor_noise, true);
+        (a, lp, Some(mean))
+    } else {
+        let (a, lp) = actor.sample(&mut g, s, actor_noise, true);
+        (a, lp, None)
+    };
     w.ones.resize(rows, 1);
     w.ones.fill(1.0);
     let (_, cols) = g.value(a).shape();
@@ -194,14 +212,22 @@ pub(crate) fn actor_loss(
         None => 0.0,
     };
     let mut bc_sum = 0.0f64;
-    if bc_weight > 0.0 && batch.demo.rows() == rows {
-        let coef = 2.0 * bc_weight / b;
+    if bc.weight > 0.0 && batch.demo.rows() == rows {
+        let coef = 2.0 * bc.weight / b;
+        let (cloned, pull) = match mean {
+            Some(m) => {
+                w.mean_pull.resize(rows, cols);
+                w.mean_pull.fill(0.0);
+                (g.value(m), &mut w.mean_pull)
+            }
+            None => (ac, &mut w.pull),
+        };
         for r in 0..rows {
             if batch.demo.as_slice()[r] <= 0.0 {
                 continue;
             }
-            let (sampled, shown) = (ac.row(r), batch.action.row(r));
-            for ((p, &x), &y) in w.pull.row_mut(r).iter_mut().zip(sampled).zip(shown) {
+            let (x_row, shown) = (cloned.row(r), batch.action.row(r));
+            for ((p, &x), &y) in pull.row_mut(r).iter_mut().zip(x_row).zip(shown) {
                 let d = x - y;
                 *p += coef * d;
                 bc_sum += f64::from(d * d);
@@ -214,10 +240,16 @@ pub(crate) fn actor_loss(
     let entropy = g.scale(lp, alpha);
     let entropy = g.sum(entropy);
     let entropy = g.scale(entropy, 1.0 / b);
-    let surrogate = g.add(entropy, pulled);
+    let mut surrogate = g.add(entropy, pulled);
+    if let Some(m) = mean {
+        let gm = g.input(&w.mean_pull);
+        let cloned = g.mul(m, gm);
+        let cloned = g.sum(cloned);
+        surrogate = g.add(surrogate, cloned);
+    }
     g.backward(surrogate);
     log_prob.copy_from(g.value(lp));
-    let bc = f64::from(bc_weight) * bc_sum;
+    let bc = f64::from(bc.weight) * bc_sum;
     (g.scalar(entropy) as f64 + (cost_sum - min_q_sum + bc) / batch_size as f64) as f32
 }
 

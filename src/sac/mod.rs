@@ -193,10 +193,18 @@ pub struct SacConfig {
     /// demonstration rows (TD3+BC's term, here beside SAC's loss); 0 = none.
     #[serde(skip_serializing_if = "is_zero")]
     pub bc_weight: f64,
+    /// Clone the demonstrations into the deterministic action `tanh μ(s)`, the one the
+    /// trained policy is tested with, rather than into the sampled `ã`; false = `ã`.
+    #[serde(skip_serializing_if = "is_false")]
+    pub bc_on_mean: bool,
 }
 
 fn is_zero(x: &f64) -> bool {
     *x == 0.0
+}
+
+fn is_false(x: &bool) -> bool {
+    !*x
 }
 
 impl Default for SacConfig {
@@ -224,6 +232,7 @@ impl Default for SacConfig {
             lagrangian: None,
             demo_fraction: 0.0,
             bc_weight: 0.0,
+            bc_on_mean: false,
         }
     }
 }

@@ -36,7 +36,9 @@ use super::actor::Actor;
 use super::agent::SacAgent;
 use super::critic::Critic;
 use super::lagrangian::CostHead;
-use super::losses::{actor_loss, alpha_loss, cost_targets, critic_loss, td_targets, PullWork};
+use super::losses::{
+    actor_loss, alpha_loss, cost_targets, critic_loss, td_targets, BehaviourCloning, PullWork,
+};
 use super::replay::Batch;
 
 /// The losses of one update.
@@ -336,7 +338,10 @@ impl SacAgent {
             let [s0, s1] = &mut w.shards;
             let (st, a, c) = (&*store, &*actor, &*critics);
             let pair = cost.as_ref().map(|h| (&h.critics, h.lambda(st) as f32));
-            let bc = config.bc_weight as f32;
+            let bc = BehaviourCloning {
+                weight: config.bc_weight as f32,
+                on_mean: config.bc_on_mean,
+            };
             let (l0, l1) = both(
                 parallel,
                 || actor_loss(s0, st, a, c, pair, alpha, bc, rows),
