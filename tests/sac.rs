@@ -308,6 +308,30 @@ fn agent_file_round_trip_and_bad_files() {
     assert!(msg.contains("not an rl2 SAC agent"), "{msg}");
     let missing = SacAgent::load(&dir.path().join("missing.rl2")).unwrap_err();
     assert!(matches!(missing, SacError::File(_)), "{missing}");
+
+    // With the policy average, the file holds it and the loaded agent acts with it.
+    let averaged = SacConfig {
+        policy_average_tau: 0.05,
+        ..tiny_sac()
+    };
+    let out = train(&mut PointMass::new(), &averaged, &cfg).unwrap();
+    out.agent.save(&path).unwrap();
+    let back = SacAgent::load(&path).unwrap();
+    assert_eq!(back.params(), out.agent.params());
+    let obs = vec![0.25f32; back.obs_dim()];
+    let (mut a, mut b) = (
+        vec![0.0f32; back.action_dim()],
+        vec![0.0; back.action_dim()],
+    );
+    back.act_deterministic(&obs, &mut a);
+    out.agent
+        .deterministic_actor()
+        .mean_action(out.agent.params(), &obs, &mut b);
+    assert_eq!(a, b);
+    out.agent
+        .actor()
+        .mean_action(out.agent.params(), &obs, &mut b);
+    assert_ne!(a, b, "the average is not the last actor");
 }
 
 #[test]

@@ -49,10 +49,22 @@ impl Actor {
         cfg: &SacConfig,
         rng: &mut StdRng,
     ) -> Self {
+        Actor::named(store, "actor", obs_dim, action_dim, cfg, rng)
+    }
+
+    /// [`Actor::new`] with its tensors named `name…` (the policy average's copy).
+    pub(crate) fn named(
+        store: &mut ParamStore,
+        name: &str,
+        obs_dim: usize,
+        action_dim: usize,
+        cfg: &SacConfig,
+        rng: &mut StdRng,
+    ) -> Self {
         let mut sizes = vec![obs_dim];
         sizes.extend(std::iter::repeat_n(cfg.hidden_units, cfg.hidden_layers));
         sizes.push(2 * action_dim);
-        let net = Mlp::new(store, "actor", &sizes, Activation::Relu, rng);
+        let net = Mlp::new(store, name, &sizes, Activation::Relu, rng);
         Actor {
             ids: net.params(),
             net,

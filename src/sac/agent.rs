@@ -1,8 +1,9 @@
 //! The SAC agent: networks, targets, optimizers, and acting.
 //!
 //! All tensors live in one [`ParamStore`], in this order: actor, critic 1, critic 2,
-//! target 1, target 2, log α, and for SAC-Lag cost critic 1, 2, cost target 1, 2, λ.
-//! Targets start as copies of the critics.
+//! target 1, target 2, log α, for SAC-Lag cost critic 1, 2, cost target 1, 2, λ, and
+//! with `policy_average_tau` the actor's average last. Targets start as copies of the
+//! critics, the average as a copy of the actor.
 
 use rand::rngs::StdRng;
 use rand::SeedableRng;
@@ -31,6 +32,9 @@ pub struct SacAgent {
     pub(crate) alpha_opt: Adam,
     /// SAC-Lag's cost critics and multiplier (`config.lagrangian`).
     pub(crate) cost: Option<CostHead>,
+    /// The Polyak average of the actor's weights (`config.policy_average_tau`), the
+    /// deterministic policy's weights when present.
+    pub(crate) policy_average: Option<Actor>,
     /// Critic updates done so far (the actor steps on every `policy_update_every`-th).
     pub(crate) updates: u64,
     /// Scratch of the update step (tapes, batch buffers); not part of the state.
@@ -73,6 +77,21 @@ impl SacAgent {
             .lagrangian
             .as_ref()
             .map(|l| CostHead::new(&mut store, obs_dim, action_dim, config, l, rng));
+        // Drawn from a stream of its own (and overwritten at once), so that turning the
+        // average on changes no other initial weight nor the caller's `rng`.
+        let policy_average = (config.policy_average_tau > 0.0).then(|| {
+            let mut scratch = StdRng::seed_from_u64(0);
+            let avg = Actor::named(
+                &mut store,
+                "actor_average",
+                obs_dim,
+                action_dim,
+                config,
+                &mut scratch,
+            );
+            store.soft_update(avg.params(), actor.params(), 1.0);
+            avg
+        });
         let adam =
             |ids: &[ParamId], store: &ParamStore| Adam::new(ids.to_vec(), store, config.adam);
         Ok(SacAgent {
@@ -91,6 +110,7 @@ impl SacAgent {
             targets,
             log_alpha,
             cost,
+            policy_average,
             updates: 0,
             work: Box::default(),
         })
@@ -106,9 +126,16 @@ impl SacAgent {
     }
 
     /// The deterministic policy `tanh μ(s)` (testing); `out` has `action_dim` entries.
-    /// No tape; allocates nothing after the first call on a thread.
+    /// No tape; allocates nothing after the first call on a thread. With
+    /// `policy_average_tau`, μ is the averaged actor's.
     pub fn act_deterministic(&self, obs: &[f32], out: &mut [f32]) {
-        self.actor.mean_action(&self.store, obs, out);
+        self.deterministic_actor()
+            .mean_action(&self.store, obs, out);
+    }
+
+    /// The actor whose mean is the deterministic policy: the average, where there is one.
+    pub fn deterministic_actor(&self) -> &Actor {
+        self.policy_average.as_ref().unwrap_or(&self.actor)
     }
 
     /// A stochastic action `tanh(μ + σ ξ)`, `ξ ~ N(0, I)` from `rng` (exploration).

@@ -541,3 +541,61 @@ fn a_batch_of_one_row_updates_on_one_shard() {
     assert_ne!(p1, before, "the update changed nothing");
     assert!(s1.iter().all(|s| s.critic_loss.is_finite()));
 }
+
+#[test]
+fn the_policy_average_follows_the_actor_by_tau_and_is_the_deterministic_policy() {
+    let cfg = |tau: f64| SacConfig {
+        hidden_layers: 2,
+        hidden_units: 8,
+        batch_size: 5,
+        replay_capacity: 16,
+        policy_average_tau: tau,
+        ..SacConfig::default()
+    };
+    let (_, batch, _) = small_agent(false);
+    let obs = [0.3f32, -0.2, 0.7];
+    // Off: no average tensors, and the same initial weights as with it on.
+    let plain = SacAgent::new(3, 2, &cfg(0.0), &mut StdRng::seed_from_u64(5)).unwrap();
+    let mut avg = SacAgent::new(3, 2, &cfg(0.25), &mut StdRng::seed_from_u64(5)).unwrap();
+    assert_eq!(
+        avg.store.len(),
+        plain.store.len() + plain.actor.params().len()
+    );
+    for p in plain.store.ids() {
+        assert_eq!(
+            plain.store.value(p),
+            avg.store.value(p),
+            "{}",
+            plain.store.name(p)
+        );
+    }
+    let before: Vec<Matrix> = (avg.actor.params().iter())
+        .map(|&p| avg.store.value(p).clone())
+        .collect();
+    // The first update steps the actor (update 0 is an actor step).
+    avg.update(&batch, &mut StdRng::seed_from_u64(6), 1e-2);
+    let Some(average) = avg.policy_average.as_ref() else {
+        panic!("policy_average_tau > 0 keeps an average")
+    };
+    for ((&a, &m), old) in avg.actor.params().iter().zip(average.params()).zip(&before) {
+        let (now, mean) = (avg.store.value(a), avg.store.value(m));
+        assert_ne!(now, old, "the actor moved");
+        for ((&x, &o), &y) in now
+            .as_slice()
+            .iter()
+            .zip(old.as_slice())
+            .zip(mean.as_slice())
+        {
+            assert!(
+                (y - (0.75 * o + 0.25 * x)).abs() < 1e-6,
+                "{y} vs the average"
+            );
+        }
+    }
+    let (mut live, mut det, mut of_avg) = ([0.0f32; 2], [0.0f32; 2], [0.0f32; 2]);
+    avg.actor.mean_action(&avg.store, &obs, &mut live);
+    average.mean_action(&avg.store, &obs, &mut of_avg);
+    avg.act_deterministic(&obs, &mut det);
+    assert_eq!(det, of_avg);
+    assert_ne!(det, live);
+}

@@ -197,6 +197,12 @@ pub struct SacConfig {
     /// trained policy is tested with, rather than into the sampled `ã`; false = `ã`.
     #[serde(skip_serializing_if = "is_false")]
     pub bc_on_mean: bool,
+    /// Act, when deterministic, with a Polyak average of the actor's weights (after each
+    /// actor step `θ̄ ← (1 − τ̄) θ̄ + τ̄ θ`) rather than with the last weights; this is τ̄,
+    /// 0 = off. The average smooths the step-to-step wobble of the weights that the
+    /// test-day cost shows late in a run; exploration keeps the live actor.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub policy_average_tau: f64,
 }
 
 fn is_zero(x: &f64) -> bool {
@@ -233,6 +239,7 @@ impl Default for SacConfig {
             demo_fraction: 0.0,
             bc_weight: 0.0,
             bc_on_mean: false,
+            policy_average_tau: 0.0,
         }
     }
 }
@@ -274,6 +281,9 @@ impl SacConfig {
         }
         if !(self.bc_weight >= 0.0 && self.bc_weight.is_finite()) {
             return bad("bc_weight", "must be 0 or positive");
+        }
+        if !(0.0..=1.0).contains(&self.policy_average_tau) {
+            return bad("policy_average_tau", "must be in [0, 1] (0 = off)");
         }
         if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less) {
             return bad("log_std_min", "must be below log_std_max");

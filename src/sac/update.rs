@@ -240,6 +240,7 @@ impl SacAgent {
             critic_opts,
             alpha_opt,
             cost,
+            policy_average,
             updates,
             work,
             action_dim,
@@ -350,6 +351,13 @@ impl SacAgent {
             let tapes = [Some(&s0.actor_tape), s1_part.then_some(&s1.actor_tape)];
             let [a_params] = store.split_mut([actor.params()]);
             actor_opt.step_sharded(a_params, lr, |p| shard_grads(tapes, p));
+            if let Some(avg) = policy_average {
+                store.soft_update(
+                    avg.params(),
+                    actor.params(),
+                    config.policy_average_tau as f32,
+                );
+            }
             actor_l = Some(l0 as f64 + l1 as f64);
             if config.auto_alpha {
                 w.log_prob.resize(rows, 1);
