@@ -81,14 +81,14 @@ impl Preset {
     /// - the learning rate decayed from 1e-3 to 1e-5 over the run (`lr_end`), so that
     ///   the policy holds still at the end instead of drifting off the band (a constant
     ///   1e-3 with demonstrations: 18.03 k at VVR 1.5e-2 after 500 episodes): 17.66 k /
-    ///   12.32 k at VVR 0 after 500 episodes (`d8-demo75-lr1e-5-500`, seed 1);
-    /// - the behaviour-cloning term on the deterministic action `tanh μ(s)`, the one
-    ///   the policy is tested with, rather than on the sampled one (`bc_on_mean`):
-    ///   17.75 ± 0.06 k / 12.45 ± 0.00 k against 17.77 ± 0.08 k / 12.54 ± 0.04 k, both
-    ///   at VVR 0, 150 episodes, seeds 1–2, in one sitting (`demo9`).
+    ///   12.32 k at VVR 0 after 500 episodes (`d8-demo75-lr1e-5-500`, seed 1).
     ///
-    /// What did not help (results/study/demo5–demo9): a BC weight of 3 or 10 (on the
-    /// deterministic action, 3: 17.85 / 12.46 k), α 4e-5 (17.78 / 12.50 k), 90 %
+    /// What did not help (results/study/demo5–demo9): the behaviour-cloning term on the
+    /// deterministic action `tanh μ(s)` (`bc_on_mean`; 17.75 / 12.45 k against 17.77 /
+    /// 12.54 k at 150 episodes, seeds 1–2, but Fin. through `rl2 reproduce`, 5 seeds ×
+    /// 500 episodes: 17.68 ± 0.04 / 12.38 k against this preset's 17.65 ± 0.07 / 12.36 k,
+    /// results/paper/bc-mean), a BC weight of 3 or 10 (on the deterministic action, 3:
+    /// 17.85 / 12.46 k), α 4e-5 (17.78 / 12.50 k), 90 %
     /// demonstrations (17.59 / 12.32 k at 500 episodes, the same validation cost), two
     /// updates per step, a batch of 512, γ 0.995, a tightened demonstrator band, the
     /// season and the weekend in the observation (`calendar`: 17.79 / 12.49 k).
@@ -99,7 +99,6 @@ impl Preset {
             sac: SacConfig {
                 demo_fraction: 0.75,
                 bc_weight: 1.0,
-                bc_on_mean: true,
                 lr_end: 1e-5,
                 ..base.sac
             },
