@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Import one SimBench grid as an rl2 scenario directory (MATPOWER case, profiles, scenario).
+"""Import one SimBench grid, or several stacked behind one slack bus, as an rl2 scenario
+directory (MATPOWER case, profiles, scenario).
 
 Command (from the repository root; the wheel is `pip download simbench==1.6.3 --no-deps
 -d /tmp/simbench`, 91 MB):
@@ -7,8 +8,8 @@ Command (from the repository root; the wheel is `pip download simbench==1.6.3 --
     python3 tools/simbench_import.py \\
         --from /tmp/simbench/simbench-1.6.3-py3-none-any.whl \\
         --code 1-MV-rural--0-sw --out cases/simbench-mv-rural \\
-        [--pf-result FILE [--pf-result-note TEXT]] [--dg BUS]... [--battery BUS]... \\
-        [--name NAME] [--force]
+        [--code CODE]... [--pf-result FILE [--pf-result-note TEXT]] [--dg BUS]... \\
+        [--battery BUS]... [--name NAME] [--force]
 
 cases/simbench-mv-rural was made by exactly
 
@@ -18,6 +19,21 @@ cases/simbench-mv-rural was made by exactly
         --pf-result tests/fixtures/simbench/NodePFResult-1-MV-rural--0-sw.csv \\
         --pf-result-note "a stand-in for SimBench's NodePFResult, computed with pandapower 3.5.6 \\
 from simbench 1.6.3 by tests/fixtures/simbench/make_node_pf_result.py"
+
+`--code` given several times (repeats allowed) stacks the grids behind one slack bus (see
+"Several grids" below). The radial feeder of 889 buses (888 branches) for the scaling
+table, 1-MV-rural, 1-MV-semiurb, 1-MV-urban and 1-MV-comm each twice behind one
+substation, not shipped (profiles.csv 22 MB), is made by exactly
+
+    python3 tools/simbench_import.py \\
+        --from /tmp/simbench/simbench-1.6.3-py3-none-any.whl \\
+        --code 1-MV-rural--0-sw --code 1-MV-semiurb--0-sw \\
+        --code 1-MV-urban--0-sw --code 1-MV-comm--0-sw \\
+        --code 1-MV-rural--0-sw --code 1-MV-semiurb--0-sw \\
+        --code 1-MV-urban--0-sw --code 1-MV-comm--0-sw \\
+        --out /tmp/simbench-mv-889
+
+(1 + 2 x (93 + 113 + 136 + 102) = 889 buses: bus 1 and each grid's buses but its slack.)
 
 Python's standard library only. `--from` is the simbench wheel (or any zip) read in place,
 or a folder: an unpacked wheel, a `1-complete_data-mixed-all-<s>-sw` folder or a per-grid
@@ -87,6 +103,36 @@ check above (the MV busbar comes out at 1.01366 pu, with 8.1 MW flowing back int
 grid). Without either, the slack voltage is the slack busbar's Node.vmSetp (the
 set point of its transformer's tap controller) and no reference-pf.csv is written.
 
+Several grids behind one slack (--code given more than once)
+-------------------------------------------------------------
+Each `--code` is read as above, in the given order; repeats are separate copies. The codes
+must share one data set (one scenario digit) and one voltage level. Every grid's slack, the
+low-side busbar of its feeding transformer(s), is merged into the one slack bus 1, as if all
+the grids were fed from one substation busbar; here, unlike with one code, a grid whose
+feeding transformers feed separate busbars (1-MV-urban: MV3.101 busbar1A and busbar1B, their
+coupler open) has them all merged into bus 1 too. The other buses follow grid by grid, each
+grid's buses consecutive and numbered depth first from its busbar as alone: bus 1, then
+grid 1's buses 2..n1, grid 2's n1+1.., and so on, so a grid's bus b (b > 1) alone is bus
+b + (the buses of the grids before it, bus 1 not counted) here, and `--dg` / `--battery`
+take these stacked numbers. Each grid stays in per unit on its own Node.vmR (a 10 kV grid
+on a 20 kV grid's bus 1 hangs on it as through an ideal transformer of ratio 1 pu); bus
+1's Pd/Qd and shunt are the sum of the grids' slack busbars'. Loads, RES, storage and their
+profile references are kept; profiles.csv holds the union of the referenced columns (each
+once; SimBench's profile names are shared by all grids). Names written out (case.m's line
+comments, bus-names.csv, the transformer list) stay unique: every node, line, transformer
+and storage name of a grid whose code is given more than once gets ` #k`, k = the position
+of its `--code` (1-based): `MV1.101 Bus 4 #1`, `MV1.101 Bus 4 #5`; a code given once keeps
+SimBench's names. The slack voltage is grid 1's (NodePFResult's vm if the source has one,
+otherwise Node.vmSetp: 1.025 pu in all four MV grids). `--pf-result` is an error with
+several codes; a source's own NodePFResult (a per-grid download, one grid repeated) gives
+reference-pf.csv and the self-check only if every grid has one at that same slack voltage
+(the ideal slack decouples the grids, so each grid's NodePFResult holds in the stack), and
+is not used for a grid whose feeding busbars were merged. Default devices: the one-grid rule
+below applied to each grid by itself (its own peak-load and surplus steps, its own voltages,
+which with the ideal slack are those it has in the stack), so two DGs and two batteries per
+grid, each scaled by its own grid's peak load; a `--dg` / `--battery` device is scaled by the
+peak of the grid its bus is in.
+
 Output (in --out)
 -----------------
 case.m          MATPOWER version 2, baseMVA 10, MW/MVAr/per unit; the gen row of the slack.
@@ -124,7 +170,8 @@ scenario.json   `loads`: one entry per Load row (P = pLoad * <profile>_pload[t],
                 ramp 0.2 MW/step; battery +-0.5 MW, 2 MWh) times k = (the grid's coincident
                 peak load of 2016) / 3.715 MW (ieee33's peak: case33bw's total load, whose
                 profile is scaled to its annual maximum), to 4 significant digits; costs,
-                SOC limits and efficiency are ieee33's.
+                SOC limits and efficiency are ieee33's. With several `--code`: this per grid
+                (two DGs, two batteries in each, that grid's k; see "Several grids").
 bus-names.csv   bus, SimBench node name (the busbar or node that stands for the bus), vmR,
                 subnet, and all SimBench nodes merged into the bus.
 reference-pf.csv  bus, node, vm_pu, va_deg: NodePFResult on the case's buses, va relative to
@@ -190,7 +237,7 @@ https://opendatacommons.org/licenses/odbl/1-0/ ; contents under the Database Con
 License 1.0, https://opendatacommons.org/licenses/dbcl/1-0/ .
 
 The files of this directory (case.m, profiles.csv, scenario.json, bus-names.csv,
-reference-pf.csv) are a derived database of SimBench: grid {code} of the data set
+reference-pf.csv) are a derived database of SimBench: {grids} of the data set
 {dataset}, {source}, converted by rl2's tools/simbench_import.py (rows of the grid
 selected, switches resolved, values converted to per unit; profile values unchanged,
 time stamps rewritten as ISO 8601). They are offered under the same license, the ODbL 1.0:
@@ -444,7 +491,10 @@ class Grid:
     pass
 
 
-def build_grid(source, code, level_want, subnet, pf_result_path):
+def build_grid(source, code, level_want, subnet, pf_result_path, merge_feeding=False):
+    """One grid. merge_feeding (stacking several --code): several separate feeding busbars
+    are merged into the one slack instead of being an error, and then the grid's
+    NodePFResult is not used (one slack voltage for busbars SimBench feeds separately)."""
     g = Grid()
     g.code = code
     g.subnet = subnet
@@ -579,15 +629,19 @@ def build_grid(source, code, level_want, subnet, pf_result_path):
         lines.append(r)
 
     # --- classes (buses) and what hangs on them
-    members = {}
-    for n in level_nodes:
-        members.setdefault(merge.find(n), []).append(n)
-    has_element = set(merge.find(r.text("node")) for r in loads + res + stor)
-    line_ends = {}
-    for r in lines:
-        for col in ("nodeA", "nodeB"):
-            c = merge.find(r.text(col))
-            line_ends[c] = line_ends.get(c, 0) + 1
+    def index_classes():
+        members = {}
+        for n in level_nodes:
+            members.setdefault(merge.find(n), []).append(n)
+        has_element = set(merge.find(r.text("node")) for r in loads + res + stor)
+        line_ends = {}
+        for r in lines:
+            for col in ("nodeA", "nodeB"):
+                c = merge.find(r.text(col))
+                line_ends[c] = line_ends.get(c, 0) + 1
+        return members, has_element, line_ends
+
+    members, has_element, line_ends = index_classes()
 
     def floating(c):
         """An end left open: auxiliary nodes only, nothing attached but this one line."""
@@ -603,6 +657,13 @@ def build_grid(source, code, level_want, subnet, pf_result_path):
             slack_classes.append(c)
     if not slack_classes:
         fail(f"{sw_t.name}: column `cond`", "every feeding transformer is switched off")
+    g.merged_feeding = []
+    if len(slack_classes) > 1 and merge_feeding:
+        g.merged_feeding = [rep_name(members[c], node_type) for c in slack_classes]
+        for c in slack_classes[1:]:
+            merge.union(slack_classes[0], c)
+        members, has_element, line_ends = index_classes()
+        slack_classes = [merge.find(slack_classes[0])]
     if len(slack_classes) > 1:
         names = ", ".join(f"`{rep_name(members[c], node_type)}`" for c in slack_classes)
         fail(f"{tr_t.name}: column `nodeLV`", f"{len(slack_classes)} separate feeding busbars "
@@ -615,7 +676,7 @@ def build_grid(source, code, level_want, subnet, pf_result_path):
         fa, fb = floating(ca), floating(cb)
         lt = line_types[r.text("type")]
         length = r.number("length", positive=True)
-        entry = {"row": r, "a": ca, "b": cb, "length": length,
+        entry = {"row": r, "name": r.text("id"), "a": ca, "b": cb, "length": length,
                  "r_ohm": lt.number("r", non_negative=True) * length,
                  "x_ohm": lt.number("x", non_negative=True) * length,
                  "b_us": lt.number("b", non_negative=True) * length,
@@ -691,6 +752,15 @@ def build_grid(source, code, level_want, subnet, pf_result_path):
     g.n_lines_total = len(lines)
     g.nodes_table = nodes_t.name
     g.line_table = line_t.name
+    # What stack_grids generalises: the bus of each element row, the copy (--code) of each
+    # bus and row, the names written out.
+    g.node_row = {c: level_nodes[g.rep[c]] for c in order}
+    g.element_bus = {r: g.bus_of[merge.find(r.text("node"))] for r in loads + res + stor}
+    g.element_copy = {r: 0 for r in loads + res + stor}
+    g.copy_of = {c: 0 for c in order}
+    g.codes = [code]
+    g.namers = [lambda x: x]
+    g.feeding_names = [r.text("id") for r, _ in feeding]
 
     # --- per-unit data
     for c in order:
@@ -742,7 +812,7 @@ def build_grid(source, code, level_want, subnet, pf_result_path):
         g.pf_source = f"from {os.path.basename(pf_result_path)}, given by --pf-result" + (
             " in place of the source's NodePFResult.csv" if source.exists("NodePFResult")
             else " because the source has no NodePFResult.csv")
-    elif source.exists("NodePFResult"):
+    elif source.exists("NodePFResult") and not g.merged_feeding:
         pf_t = Table(source, "NodePFResult", ["node", "vm", "va"])
         pf_name = pf_t.name
         g.pf_source = (f"NodePFResult.csv of the source ({pf_t.name}), SimBench's power flow "
@@ -776,7 +846,115 @@ def build_grid(source, code, level_want, subnet, pf_result_path):
                  "voltage set point, and there is no NodePFResult (give --pf-result)")
         g.slack_vm = setp[0]
         g.slack_vm_source = f"Node.vmSetp of `{g.rep[slack]}` (no NodePFResult at hand)"
+    g.no_reference_note = (None if g.reference is not None else
+                           "no NodePFResult: slack voltage from Node.vmSetp, no reference-pf.csv")
     return g
+
+
+def stack_grids(grids, codes):
+    """Several grids behind one slack: each grid's slack busbar is merged into bus 1, its
+    other buses follow the previous grids' (in --code order, each numbered depth first as
+    alone). Class keys become (copy, class), the slack ("slack",). The names of a grid
+    whose code is given more than once get ` #<copy>` (1-based position of its --code)."""
+    s = Grid()
+    slack = ("slack",)
+    s.slack = slack
+    s.codes = list(codes)
+    s.code = " + ".join(codes)
+    s.subnet = ", ".join(g.subnet for g in grids)
+    s.namers = []
+    s.order = [slack]
+    s.parent, s.branch_of, s.rep, s.kv, s.node_row = {}, {}, {}, {}, {}
+    s.members = {slack: []}
+    s.shunt, s.pd, s.qd = {slack: 0j}, {slack: 0.0}, {slack: 0.0}
+    s.copy_of = {}
+    s.open_lines, s.load_rows, s.res_rows, s.stor_rows, s.feeding_names = [], [], [], [], []
+    s.element_copy, s.element_bus = {}, {}
+    s.n_switches = sum(g.n_switches for g in grids)
+    s.n_open_switches = sum(g.n_open_switches for g in grids)
+    s.n_lines_total = sum(g.n_lines_total for g in grids)
+    s.merged_feeding = []
+    keys = []
+    for k, g in enumerate(grids):
+        if codes.count(codes[k]) > 1:
+            nm = (lambda suffix: lambda x: x + suffix)(f" #{k + 1}")
+        else:
+            nm = (lambda x: x)
+        s.namers.append(nm)
+        key = (lambda k, g: lambda c: slack if c == g.slack else (k, c))(k, g)
+        keys.append(key)
+        for c in g.order[1:]:
+            kc = (k, c)
+            s.order.append(kc)
+            s.parent[kc] = key(g.parent[c])
+            s.branch_of[kc] = g.branch_of[c]
+            s.members[kc] = [nm(x) for x in g.members[c]]
+            s.rep[kc] = nm(g.rep[c])
+            s.kv[kc] = g.kv[c]
+            s.node_row[kc] = g.node_row[c]
+            s.shunt[kc], s.pd[kc], s.qd[kc] = g.shunt[c], g.pd[c], g.qd[c]
+            s.copy_of[kc] = k
+        s.members[slack] += [nm(x) for x in g.members[g.slack]]
+        s.shunt[slack] += g.shunt[g.slack]
+        s.pd[slack] += g.pd[g.slack]
+        s.qd[slack] += g.qd[g.slack]
+        for e in [g.branch_of[c] for c in g.order[1:]] + [e for e, _ in g.open_lines]:
+            e["name"] = nm(e["row"].text("id"))
+        s.open_lines += [(e, None if c is None else key(c)) for e, c in g.open_lines]
+        s.load_rows += g.load_rows
+        s.res_rows += g.res_rows
+        s.stor_rows += g.stor_rows
+        for r in g.load_rows + g.res_rows + g.stor_rows:
+            s.element_copy[r] = k
+        s.feeding_names += [nm(x) for x in g.feeding_names]
+        s.merged_feeding += [nm(x) for x in g.merged_feeding]
+    g0 = grids[0]
+    s.rep[slack] = s.namers[0](g0.rep[g0.slack])
+    s.kv[slack] = g0.kv[g0.slack]
+    s.node_row[slack] = g0.node_row[g0.slack]
+    s.bus_of = {c: i + 1 for i, c in enumerate(s.order)}
+    for k, g in enumerate(grids):
+        for r in g.load_rows + g.res_rows + g.stor_rows:
+            s.element_bus[r] = s.bus_of[keys[k](g.merge.find(r.text("node")))]
+
+    # Names written out (bus-names.csv, case.m) must be unique across the copies.
+    for what, names in (("node", [n for c in s.order for n in s.members[c]]),
+                        ("line", [e["name"] for e in s.branch_of.values()]
+                         + [e["name"] for e, _ in s.open_lines]),
+                        ("transformer", s.feeding_names)):
+        seen = set()
+        for n in names:
+            if n in seen:
+                fail("--code", f"{what} name `{n}` occurs in two of the stacked grids")
+            seen.add(n)
+
+    # The slack voltage: the first grid's (as its one-code import takes it); the reference
+    # only when every grid has one at that same slack voltage (an ideal slack decouples the
+    # grids, so each grid's own NodePFResult is then the stacked grid's).
+    s.slack_vm = g0.slack_vm
+    first = g0.slack_vm_source.replace(f"`{g0.rep[g0.slack]}`", f"`{s.rep[slack]}`")
+    differ = [(codes[k], g.slack_vm) for k, g in enumerate(grids) if g.slack_vm != s.slack_vm]
+    if differ:
+        s.slack_vm_source = (f"{first}, grid 1's; it replaces the other grids' own ("
+                             + ", ".join(f"{c}: {fmt(v)}" for c, v in differ) + ")")
+    else:
+        s.slack_vm_source = f"{first}, grid 1's, the same in every grid"
+    if all(g.reference is not None for g in grids) and not differ:
+        s.reference = {slack: g0.reference[g0.slack]}
+        for k, g in enumerate(grids):
+            for c in g.order[1:]:
+                s.reference[(k, c)] = g.reference[c]
+        s.pf_source = "; ".join(sorted({g.pf_source for g in grids})) + ", grid by grid"
+        s.no_reference_note = None
+    else:
+        s.reference = None
+        s.pf_source = None
+        s.no_reference_note = (
+            "no NodePFResult: slack voltage from Node.vmSetp, no reference-pf.csv"
+            if all(g.reference is None for g in grids) else
+            "no reference-pf.csv: " + ("the grids' slack voltages differ" if differ else
+                                       "not every stacked grid has a usable NodePFResult"))
+    return s
 
 
 class FileSource:
@@ -945,7 +1123,7 @@ def write_case(path, g, name, code, dataset, source_desc, level):
     bus_lines, branch_lines = [], []
     for c in g.order:
         k = g.bus_of[c]
-        r = g.node_rows[g.rep[c]]
+        r = g.node_row[c]
         vmax = r.number("vmMax", null_ok=True) or 1.1
         vmin = r.number("vmMin", null_ok=True) or 0.9
         kind = 3 if c == g.slack else 1
@@ -958,13 +1136,13 @@ def write_case(path, g, name, code, dataset, source_desc, level):
         f, t = g.bus_of[g.parent[c]], g.bus_of[c]
         branch_lines.append(f"\t{f}\t{t}\t{fmt(e['r_pu'])}\t{fmt(e['x_pu'])}\t{fmt(e['b_pu'])}"
                             f"\t{fmt(round(e['rate_mva'], 4))}\t0\t0\t0\t0\t1\t-360\t360;"
-                            f"\t% {e['row'].text('id')}")
-    dropped = [f"%     {e['row'].text('id')}" + (
+                            f"\t% {e['name']}")
+    dropped = [f"%     {e['name']}" + (
         f" (open end; charging as a shunt at bus {g.bus_of[c]})" if c is not None else
         " (open at both ends)") for e, c in g.open_lines]
     func = re.sub(r"\W", "_", name)
-    text = f"""function mpc = {func}
-%{func.upper()}  SimBench grid {code} ({g.subnet}) as a radial MATPOWER case for rl2
+    if len(g.codes) == 1:
+        head = f"""%{func.upper()}  SimBench grid {code} ({g.subnet}) as a radial MATPOWER case for rl2
 %
 %   Source: SimBench (https://simbench.de), data set {dataset}, {source_desc};
 %   ODbL 1.0, see NOTICE. Converted by rl2's tools/simbench_import.py:
@@ -972,9 +1150,35 @@ def write_case(path, g, name, code, dataset, source_desc, level):
 %            switches, {g.n_open_switches} open); bus names in bus-names.csv; numbered depth
 %            first from the slack
 %     slack: bus 1 = `{g.rep[g.slack]}`, the low-side busbar of the feeding transformer(s)
-%            {', '.join(r.text('id') for r, _ in g.feeding)}; Vm = {fmt(g.slack_vm)} =
+%            {', '.join(g.feeding_names)}; Vm = {fmt(g.slack_vm)} =
 %            {g.slack_vm_source}
-%     Pd, Qd: the static state of SimBench (NodePFResult's): sum of Load pLoad/qLoad and
+"""
+    else:
+        import textwrap
+
+        def wrapped(text, indent):
+            return ("\n%" + indent).join(textwrap.wrap(text, 88 - len(indent),
+                                                       break_on_hyphens=False))
+        kvs = sorted({g.kv[c] for c in g.order})
+        head = f"""%{func.upper()}  {len(g.codes)} SimBench grids stacked behind one slack bus as a radial
+%   MATPOWER case for rl2: {wrapped(', '.join(g.codes) + f' ({g.subnet})', '   ')}
+%
+%   Source: SimBench (https://simbench.de), data set {dataset}, {source_desc};
+%   ODbL 1.0, see NOTICE. Converted by rl2's tools/simbench_import.py:
+%     buses: the grids' voltLvl-{level} nodes, merged by closed switches ({g.n_switches}
+%            switches, {g.n_open_switches} open); bus names in bus-names.csv (` #k`: grid k of
+%            a code given more than once); bus 1 the common slack, then grid by grid in
+%            --code order, each numbered depth first from its slack busbar
+%     slack: bus 1 = `{g.rep[g.slack]}` and every other grid's feeding busbar, merged: the
+%            {wrapped("low sides of the feeding transformers " + ', '.join(g.feeding_names)
+                      + " (as if one substation busbar fed them all); Vm = "
+                      + fmt(g.slack_vm) + " = " + g.slack_vm_source, '            ')}
+%     rated voltages: {', '.join(fmt(v) + ' kV' for v in kvs)}; each grid in per unit on its own
+%            Node.vmR, so a grid of another rated voltage than bus 1's hangs on it as through
+%            an ideal transformer of ratio 1 pu
+"""
+    text = f"""function mpc = {func}
+{head}%     Pd, Qd: the static state of SimBench (NodePFResult's): sum of Load pLoad/qLoad and
 %            Storage pStor/qStor minus sum of RES pRES/qRES at the bus, MW and MVAr
 %     branches: Line.csv with LineType r, x (ohm/km), b (uS/km) times length, per unit on
 %            baseMVA and the bus's Node.vmR (z_base = vmR^2 / baseMVA); rateA = sqrt(3)
@@ -1035,27 +1239,36 @@ def main(argv=None):
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=__doc__.split("Which rows (mirroring")[0].rstrip(),
         epilog="Which rows are the grid's, how switches, lines, the reference state, the "
-        "profiles, the PVs, RES and devices are converted and placed: the docstring at the "
-        "top of tools/simbench_import.py.")
+        "profiles,\nthe PVs, RES and devices are converted and placed, and how several "
+        "--code are\nstacked: the docstring at the top of tools/simbench_import.py.")
     ap.add_argument("--from", dest="source", required=True, metavar="WHEEL|DIR",
                     help="the simbench wheel (or a zip) or a folder of SimBench CSV files")
-    ap.add_argument("--code", required=True, help="SimBench code of a single-level grid, "
-                    "e.g. 1-MV-rural--0-sw")
+    ap.add_argument("--code", required=True, action="append", metavar="CODE",
+                    help="SimBench code of a single-level grid, e.g. 1-MV-rural--0-sw; "
+                    "repeatable (repeats allowed): the grids are stacked behind one slack "
+                    "bus, their feeding busbars merged into bus 1")
     ap.add_argument("--out", required=True, metavar="DIR", help="scenario directory to write")
     ap.add_argument("--dg", type=int, action="append", default=[], metavar="BUS",
-                    help="put a DG (ieee33's ratings scaled to the grid's peak load) at this "
-                    "case bus; repeatable; default: two at the lowest-voltage buses")
+                    help="put a DG (ieee33's ratings scaled to the peak load of the grid the "
+                    "bus is in) at this case bus; repeatable; default: two per grid, at the "
+                    "lowest-voltage buses")
     ap.add_argument("--battery", type=int, action="append", default=[], metavar="BUS",
-                    help="put a battery (ieee33's ratings scaled) at this case bus; "
-                    "repeatable; default: two at the highest-voltage buses")
+                    help="put a battery (ieee33's ratings scaled likewise) at this case bus; "
+                    "repeatable; default: two per grid, at the highest-voltage buses")
     ap.add_argument("--pf-result", metavar="FILE", help="NodePFResult.csv-format file "
-                    "(node;vm;va) for when the source has no NodePFResult.csv (the wheel)")
+                    "(node;vm;va) for when the source has no NodePFResult.csv (the wheel); "
+                    "one --code only")
     ap.add_argument("--pf-result-note", metavar="TEXT", help="where the --pf-result file "
                     "comes from, for NOTICE")
     ap.add_argument("--name", help="scenario name (default: the --out folder's name)")
     ap.add_argument("--force", action="store_true", help="replace an existing --out")
     args = ap.parse_args(argv)
 
+    codes = args.code
+    stacked = len(codes) > 1
+    if stacked and args.pf_result:
+        fail("--pf-result", f"only with one --code ({len(codes)} given): its NodePFResult "
+             "is one grid's power flow at that grid's own slack voltage")
     out = os.path.normpath(args.out)
     if os.path.exists(out) and not args.force:
         fail(out, "exists; pass --force to replace it")
@@ -1067,9 +1280,24 @@ def main(argv=None):
     if not os.path.isdir(parent):
         fail(out, f"the parent folder {parent} does not exist")
     name = args.name or os.path.basename(out)
-    subnet, level, scenario, dataset = parse_code(args.code)
+    parsed = [parse_code(c) for c in codes]
+    subnet, level, scenario, dataset = parsed[0]
+    for c, (_, lv, _, ds) in zip(codes[1:], parsed[1:]):
+        if ds != dataset:
+            fail(f"--code {c}", f"is of the data set {ds}, --code {codes[0]} of {dataset}; "
+                 "stacked grids must share one data set (one scenario 0, 1 or 2)")
+        if lv != level:
+            fail(f"--code {c}", f"is of another voltage level than --code {codes[0]}; "
+                 "stacked grids must share one level")
+    code_label = codes[0] if not stacked else " + ".join(codes)
     source = Source(args.source, dataset)
-    g = build_grid(source, args.code, level, subnet, args.pf_result)
+    if stacked:
+        grids = [build_grid(source, c, lv, sn, None, merge_feeding=True)
+                 for c, (sn, lv, _, _) in zip(codes, parsed)]
+        g = stack_grids(grids, codes)
+    else:
+        g = build_grid(source, args.code[0], level, subnet, args.pf_result)
+    n_copy = len(codes)
 
     # --- profiles
     load_cols, res_cols, stor_cols = [], [], []
@@ -1088,7 +1316,7 @@ def main(argv=None):
     res_cols.sort(key=natural_key)
     stor_cols.sort(key=natural_key)
     if set(load_cols) & set(res_cols):
-        fail(args.code, f"profile names in both LoadProfile and RESProfile: "
+        fail(code_label, f"profile names in both LoadProfile and RESProfile: "
              f"{sorted(set(load_cols) & set(res_cols))}")
     # StorageProfile reuses RESProfile's names (lv_rural1, ...) for other series.
     stor_name = {c: (c + "_storage" if c in load_cols or c in res_cols else c)
@@ -1103,13 +1331,15 @@ def main(argv=None):
     profile_order = load_cols + res_cols + [stor_name[c] for c in stor_cols]
     values = {c: [float(x) for x in columns[c]] for c in profile_order}
 
-    # --- loads, injections, PVs, scheduled storage
-    bus = lambda r: g.bus_of[g.merge.find(r.text("node"))]
+    # --- loads, injections, PVs, scheduled storage; *_copy: the grid (--code) of each entry
+    bus = lambda r: g.element_bus[r]
+    copy = lambda r: g.element_copy[r]
     loads = [{"bus": bus(r), "p_mw": r.number("pLoad"), "q_mvar": r.number("qLoad"),
               "p_column": r.text("profile") + "_pload", "q_column": r.text("profile") + "_qload"}
              for r in g.load_rows]
+    load_copy = [copy(r) for r in g.load_rows]
     n_simbench_loads = len(loads)
-    injections, pv_groups = [], {}
+    injections, inj_copy, pv_groups = [], [], {}
     for r in g.res_rows:
         if r.text("type").upper().startswith("PV"):
             key = (bus(r), r.text("profile"))
@@ -1117,9 +1347,14 @@ def main(argv=None):
         else:
             injections.append({"bus": bus(r), "p_mw": r.number("pRES"),
                                "q_mvar": r.number("qRES"), "column": r.text("profile")})
+            inj_copy.append(copy(r))
     n_res_injections = len(injections)
     pvs = [{"bus": b, "s_max_mva": round(sum(r.number("pRES") for r in rows), 6),
             "profile_column": p} for (b, p), rows in sorted(pv_groups.items())]
+    # Each PV's plants by grid (plants of two grids meet only at the common slack bus 1).
+    pv_parts = [{kk: round(sum(r.number("pRES") for r in rows if copy(r) == kk), 6)
+                 for kk in sorted({copy(r) for r in rows})}
+                for _, rows in sorted(pv_groups.items())]
     n_pv_plants = sum(len(v) for v in pv_groups.values())
     storage_batteries, n_scheduled = [], 0
     for r in g.stor_rows:
@@ -1132,52 +1367,78 @@ def main(argv=None):
             if p <= 0:
                 injections.append({"bus": bus(r), "p_mw": 0.0 - p, "q_mvar": 0.0 - q,
                                    "column": col})
+                inj_copy.append(copy(r))
             else:
                 loads.append({"bus": bus(r), "p_mw": p, "q_mvar": q, "p_column": col,
                               "q_column": col})
+                load_copy.append(copy(r))
         else:
             storage_batteries.append(r)
 
-    # --- peak load, the placement steps
+    # --- peak load, the placement steps, each grid (copy) by itself: with an ideal slack
+    # the grids do not see each other, so a grid's step and voltages are those it has alone.
     n = STEPS_2016
-    total_load = [0.0] * n
-    for e in loads[:n_simbench_loads]:
-        col = values[e["p_column"]]
-        for t in range(n):
-            total_load[t] += e["p_mw"] * col[t]
-    net_load = list(total_load)
-    for e in loads[n_simbench_loads:]:
-        col = values[e["p_column"]]
-        for t in range(n):
-            net_load[t] += e["p_mw"] * col[t]
-    for e in injections:
-        col = values[e["column"]]
-        for t in range(n):
-            net_load[t] -= e["p_mw"] * col[t]
-    for e in pvs:
-        col = values[e["profile_column"]]
-        for t in range(n):
-            net_load[t] -= e["s_max_mva"] * col[t]
-    peak_step = max(range(n), key=lambda t: total_load[t])
-    peak_mw = total_load[peak_step]
-    surplus_step = min(range(n), key=lambda t: net_load[t])
-    k = peak_mw / IEEE33_PEAK_MW
 
-    def consumption(t):
-        """Each bus's demand at step t (MW + j MVAr), the PVs at their availability."""
+    def load_series(kk):
+        total_load = [0.0] * n
+        for e, ec in zip(loads[:n_simbench_loads], load_copy):
+            if ec != kk:
+                continue
+            col = values[e["p_column"]]
+            for t in range(n):
+                total_load[t] += e["p_mw"] * col[t]
+        net_load = list(total_load)
+        for e, ec in zip(loads[n_simbench_loads:], load_copy[n_simbench_loads:]):
+            if ec != kk:
+                continue
+            col = values[e["p_column"]]
+            for t in range(n):
+                net_load[t] += e["p_mw"] * col[t]
+        for e, ec in zip(injections, inj_copy):
+            if ec != kk:
+                continue
+            col = values[e["column"]]
+            for t in range(n):
+                net_load[t] -= e["p_mw"] * col[t]
+        for e, parts in zip(pvs, pv_parts):
+            if kk not in parts:
+                continue
+            col = values[e["profile_column"]]
+            s_kk = parts[kk]
+            for t in range(n):
+                net_load[t] -= s_kk * col[t]
+        return total_load, net_load
+
+    series = [load_series(kk) for kk in range(n_copy)]
+    peak_steps = [max(range(n), key=lambda t: tl[t]) for tl, _ in series]
+    peaks = [tl[t] for (tl, _), t in zip(series, peak_steps)]
+    surplus_steps = [min(range(n), key=lambda t: nl[t]) for _, nl in series]
+    factors = [p / IEEE33_PEAK_MW for p in peaks]
+    if stacked:
+        total_all = [sum(tl[t] for tl, _ in series) for t in range(n)]
+        peak_step = max(range(n), key=lambda t: total_all[t])
+        peak_mw = total_all[peak_step]
+    else:
+        peak_step, peak_mw, k = peak_steps[0], peaks[0], factors[0]
+
+    def consumption(kk, t):
+        """Grid kk's demand at step t by bus (MW + j MVAr), the PVs at their availability."""
         s = {}
 
         def add(b, z):
             c = g.order[b - 1]
             s[c] = s.get(c, 0j) + z
-        for e in loads:
-            add(e["bus"], complex(e["p_mw"] * values[e["p_column"]][t],
-                                  e["q_mvar"] * values[e["q_column"]][t]))
-        for e in injections:
-            f = values[e["column"]][t]
-            add(e["bus"], -complex(e["p_mw"] * f, e["q_mvar"] * f))
-        for e in pvs:
-            add(e["bus"], -e["s_max_mva"] * values[e["profile_column"]][t])
+        for e, ec in zip(loads, load_copy):
+            if ec == kk:
+                add(e["bus"], complex(e["p_mw"] * values[e["p_column"]][t],
+                                      e["q_mvar"] * values[e["q_column"]][t]))
+        for e, ec in zip(injections, inj_copy):
+            if ec == kk:
+                f = values[e["column"]][t]
+                add(e["bus"], -complex(e["p_mw"] * f, e["q_mvar"] * f))
+        for e, parts in zip(pvs, pv_parts):
+            if kk in parts:
+                add(e["bus"], -parts[kk] * values[e["profile_column"]][t])
         return s
 
     n_bus = len(g.order)
@@ -1188,9 +1449,10 @@ def main(argv=None):
             top = g.parent[top]
         feeder[c] = top
 
-    def pick(volts, lowest, exclude):
-        ranked = sorted(g.order[1:], key=lambda c: (abs(volts[c]) if lowest else -abs(volts[c]),
-                                                     g.bus_of[c]))
+    def pick(volts, lowest, exclude, kk):
+        ranked = sorted((c for c in g.order[1:] if g.copy_of[c] == kk),
+                        key=lambda c: (abs(volts[c]) if lowest else -abs(volts[c]),
+                                       g.bus_of[c]))
         ranked = [c for c in ranked if g.bus_of[c] not in exclude]
         if not ranked:
             return []
@@ -1208,41 +1470,55 @@ def main(argv=None):
                 fail(f"{flag} {b}", "bus 1 is the slack")
         if len(set(buses)) != len(buses):
             fail(flag, f"a bus is given twice ({buses})")
+
+    def grid_label(kk):
+        return f"grid {kk + 1} ({codes[kk]}): " if stacked else ""
+
     placement = []
     if args.dg:
         dg_buses = list(args.dg)
         placement.append(f"DGs at buses {dg_buses} (--dg)")
     else:
-        v_peak = radial_pf_exact(g, consumption(peak_step))
-        dg_buses = pick(v_peak, True, set())
-        placement.append(
-            f"DGs at buses {dg_buses}: the lowest voltages ("
-            + ", ".join(f"{abs(v_peak[g.order[b - 1]]):.4f}" for b in dg_buses)
-            + f" pu) at the peak-load step {labels[peak_step]} ({peak_mw:.3f} MW), in two feeders")
+        dg_buses = []
+        for kk in range(n_copy):
+            v_peak = radial_pf_exact(g, consumption(kk, peak_steps[kk]))
+            chosen = pick(v_peak, True, set(), kk)
+            dg_buses += chosen
+            placement.append(
+                grid_label(kk) + f"DGs at buses {chosen}: the lowest voltages ("
+                + ", ".join(f"{abs(v_peak[g.order[b - 1]]):.4f}" for b in chosen)
+                + f" pu) at the peak-load step {labels[peak_steps[kk]]} ({peaks[kk]:.3f} MW)"
+                ", in two feeders")
     if args.battery:
         bat_buses = list(args.battery)
         placement.append(f"batteries at buses {bat_buses} (--battery)")
     else:
-        v_surplus = radial_pf_exact(g, consumption(surplus_step))
-        bat_buses = pick(v_surplus, False, set(dg_buses))
-        placement.append(
-            f"batteries at buses {bat_buses}: the highest voltages ("
-            + ", ".join(f"{abs(v_surplus[g.order[b - 1]]):.4f}" for b in bat_buses)
-            + f" pu) at the step of largest generation surplus {labels[surplus_step]} "
-            f"({-net_load[surplus_step]:.3f} MW), in two feeders")
+        bat_buses = []
+        for kk in range(n_copy):
+            v_surplus = radial_pf_exact(g, consumption(kk, surplus_steps[kk]))
+            chosen = pick(v_surplus, False, set(dg_buses), kk)
+            bat_buses += chosen
+            placement.append(
+                grid_label(kk) + f"batteries at buses {chosen}: the highest voltages ("
+                + ", ".join(f"{abs(v_surplus[g.order[b - 1]]):.4f}" for b in chosen)
+                + f" pu) at the step of largest generation surplus "
+                f"{labels[surplus_steps[kk]]} ({-series[kk][1][surplus_steps[kk]]:.3f} MW), "
+                "in two feeders")
 
-    def scaled(base, keys):
-        return {key: (float(f"{val * k:.4g}") if key in keys else val)
+    def scaled(base, keys, b):
+        kb = factors[g.copy_of[g.order[b - 1]]]
+        return {key: (float(f"{val * kb:.4g}") if key in keys else val)
                 for key, val in base.items()}
 
-    dgs = [{"bus": b, **scaled(IEEE33_DG, SCALED_DG_KEYS)} for b in dg_buses]
-    batteries = [{"bus": b, **scaled(IEEE33_BATTERY, SCALED_BATTERY_KEYS)} for b in bat_buses]
+    dgs = [{"bus": b, **scaled(IEEE33_DG, SCALED_DG_KEYS, b)} for b in dg_buses]
+    batteries = [{"bus": b, **scaled(IEEE33_BATTERY, SCALED_BATTERY_KEYS, b)}
+                 for b in bat_buses]
     for r in storage_batteries:
         s = r.number("sR", positive=True)
         e = r.number("eStore", non_negative=True)
         eta = r.number("etaStore", positive=True)
         if e == 0:
-            placement.append(f"storage `{r.text('id')}` skipped: eStore 0")
+            placement.append(f"storage `{g.namers[copy(r)](r.text('id'))}` skipped: eStore 0")
             continue
         batteries.append({"bus": bus(r), "p_min_mw": -s, "p_max_mw": s, "energy_mwh": e,
                           "soc_min_frac": 0.1, "soc_max_frac": 0.9, "soc_initial_frac": 0.5,
@@ -1251,20 +1527,38 @@ def main(argv=None):
 
     s_max = min(g.branch_of[c]["rate_mva"] for c in g.order[1:])
     weakest = min(g.order[1:], key=lambda c: g.branch_of[c]["rate_mva"])
-    description = (
-        f"SimBench {args.code} ({g.subnet}, {n_bus} buses, {n_simbench_loads} loads, "
+    counts = (
+        f"{n_bus} buses, {n_simbench_loads} loads, "
         f"{n_res_injections} non-dispatchable RES, {n_pv_plants} PV plants as {len(pvs)} "
         f"controlled PVs"
         + (f", {n_scheduled} scheduled home storage units on their profiles" if n_scheduled
            else "")
         + (f", {len(storage_batteries)} storage units as batteries" if storage_batteries
-           else "")
-        + f") from simbench {source_version(source) or ''}'s {dataset}, imported by "
-        f"tools/simbench_import.py; devices placed by the importer: "
-        + "; ".join(placement)
-        + f"; ratings ieee33's x {k:.3f} (coincident peak load {peak_mw:.3f} MW / 3.715 MW); "
+           else ""))
+    weakest_text = (
         f"s_max_mva = the weakest line's thermal rating ({g.branch_of[weakest]['row'].text('type')}"
         f", sqrt(3) x {fmt(g.kv[weakest])} kV x {fmt(g.branch_of[weakest]['i_max_a'])} A)")
+    if not stacked:
+        description = (
+            f"SimBench {args.code[0]} ({g.subnet}, {counts}) from simbench "
+            f"{source_version(source) or ''}'s {dataset}, imported by "
+            f"tools/simbench_import.py; devices placed by the importer: "
+            + "; ".join(placement)
+            + f"; ratings ieee33's x {k:.3f} (coincident peak load {peak_mw:.3f} MW / 3.715 MW); "
+            + weakest_text)
+    else:
+        description = (
+            f"{n_copy} SimBench grids stacked behind one slack bus, their feeding busbars "
+            f"merged into bus 1 and their other buses following grid by grid: "
+            + ", ".join(f"{c} ({sn})" for c, (sn, _, _, _) in zip(codes, parsed))
+            + f" ({counts}; coincident peak load {peak_mw:.3f} MW at {labels[peak_step]}) "
+            f"from simbench {source_version(source) or ''}'s {dataset}, imported by "
+            f"tools/simbench_import.py; devices placed by the importer: "
+            + "; ".join(placement)
+            + "; ratings ieee33's x the coincident peak load of the grid the device is in / "
+            "3.715 MW (" + ", ".join(f"grid {kk + 1} x {f:.3f} ({p:.3f} MW)"
+                                     for kk, (f, p) in enumerate(zip(factors, peaks)))
+            + "); " + weakest_text)
     scenario = {
         "name": name,
         "description": description,
@@ -1303,7 +1597,8 @@ def main(argv=None):
         version = source_version(source)
         source_desc = (f"simbench {version} ({os.path.basename(source.path)})" if version
                        else f"as in {os.path.basename(source.path)}")
-        write_case(os.path.join(tmp, "case.m"), g, name, args.code, dataset, source_desc, level)
+        write_case(os.path.join(tmp, "case.m"), g, name, code_label, dataset, source_desc,
+                   level)
         with open(os.path.join(tmp, "profiles.csv"), "w", encoding="utf-8", newline="") as f:
             f.write("time," + ",".join(profile_order) + "\n")
             cols = [columns[c] for c in profile_order]
@@ -1314,7 +1609,7 @@ def main(argv=None):
         write_csv(os.path.join(tmp, "bus-names.csv"), ["bus", "node", "vn_kv", "subnet",
                                                        "merged_nodes"],
                   [[g.bus_of[c], g.rep[c], fmt(g.kv[c]),
-                    g.node_rows[g.rep[c]].text("subnet", null_ok=True) or "",
+                    g.node_row[c].text("subnet", null_ok=True) or "",
                     "|".join(g.members[c])] for c in g.order])
         if g.reference is not None:
             write_csv(os.path.join(tmp, "reference-pf.csv"), ["bus", "node", "vm_pu", "va_deg"],
@@ -1322,7 +1617,9 @@ def main(argv=None):
                         fmt(round(g.reference[c][1], 10), 10)] for c in g.order])
         with open(os.path.join(tmp, "NOTICE"), "w", encoding="utf-8") as f:
             f.write(wrap_paragraphs(NOTICE_TEXT.format(
-                code=args.code, dataset=dataset, source=source_desc,
+                grids=(f"grid {codes[0]}" if not stacked else
+                       f"grids {', '.join(codes)} (stacked behind one slack bus)"),
+                dataset=dataset, source=source_desc,
                 pf_source=(g.pf_source + (f" ({args.pf_result_note})" if args.pf_result_note
                                           and args.pf_result else "")
                            + "; vm in pu, va in degrees relative to the slack busbar, by "
@@ -1346,19 +1643,20 @@ def main(argv=None):
         if os.path.exists(tmp):
             shutil.rmtree(tmp, ignore_errors=True)
 
-    print(f"{out}: {args.code}: {n_bus} buses, {len(g.order) - 1} lines "
+    print(f"{out}: {code_label}: {n_bus} buses, {len(g.order) - 1} lines "
           f"({len(g.open_lines)} open lines dropped), {len(loads)} loads, {len(injections)} "
           f"injections, {len(pvs)} PVs ({n_pv_plants} plants), {len(batteries)} batteries, "
           f"{len(dgs)} DGs, {len(profile_order)} profile columns; peak load {peak_mw:.3f} MW "
           f"at {labels[peak_step]}; slack {fmt(g.slack_vm)} pu")
+    if g.merged_feeding:
+        print(f"  feeding busbars merged into bus 1: {', '.join(g.merged_feeding)}")
     for p in placement:
         print("  " + p)
     if check is not None:
         print(f"  static state vs NodePFResult (this script's radial power flow): max |dV| = "
               f"{check:.2e} pu")
     else:
-        print("  no NodePFResult: slack voltage from Node.vmSetp, no reference-pf.csv",
-              file=sys.stderr)
+        print("  " + g.no_reference_note, file=sys.stderr)
     return 0
 
 

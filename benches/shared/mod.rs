@@ -1,4 +1,6 @@
 //! What several benches build the same way: a shipped scenario's environment.
+// Each bench binary compiles this module and uses a part of it.
+#![allow(dead_code)]
 
 use std::path::Path;
 use std::sync::Arc;

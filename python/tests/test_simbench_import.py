@@ -315,3 +315,87 @@ def test_help_documents_the_command():
     assert result.returncode == 0
     assert "--code 1-MV-rural--0-sw --out cases/simbench-mv-rural" in result.stdout
     assert "pip download simbench==1.6.3" in result.stdout
+
+
+def case_branches(case_m):
+    """(from, to, name) of each branch row, the name from its trailing comment."""
+    text = Path(case_m).read_text()
+    block = text.split("mpc.branch = [")[1].split("];")[0]
+    out = []
+    for line in block.strip().splitlines():
+        data, name = line.split("%", 1)
+        cells = data.strip().rstrip(";").split()
+        out.append((int(cells[0]), int(cells[1]), name.strip()))
+    return out
+
+
+def test_two_copies_stacked_behind_one_slack(tmp_path, imported):
+    single, _ = imported
+    out = tmp_path / "two"
+    result = run("--from", FIXTURE, "--code", CODE, "--code", CODE, "--out", out)
+    assert result.returncode == 0, result.stderr
+    n = len(case_buses(single / "case.m"))
+    buses = case_buses(out / "case.m")
+    assert len(buses) == 2 * (n - 1) + 1
+    assert [b[0] for b in buses] == list(range(1, 2 * (n - 1) + 2))
+    assert [b[1] for b in buses].count(3) == 1 and buses[0][1] == 3
+    # The per-copy buses carry the single grid's loads: copy k's bus b is b + k (n - 1).
+    one = {int(b[0]): b for b in case_buses(single / "case.m")}
+    two = {int(b[0]): b for b in buses}
+    for k in (0, 1):
+        for b in range(2, n + 1):
+            assert two[b + k * (n - 1)][2:4] == one[b][2:4], (k, b)
+    assert two[1][2:4] == [2 * one[1][2], 2 * one[1][3]]
+    s1 = json.loads((single / "scenario.json").read_text())
+    s2 = json.loads((out / "scenario.json").read_text())
+    shift = lambda e, k: {**e, "bus": e["bus"] + k * (n - 1) if e["bus"] > 1 else 1}
+    for key in ("loads", "injections"):
+        assert sorted(map(json.dumps, s2[key])) == sorted(
+            json.dumps(shift(e, k)) for k in (0, 1) for e in s1[key]), key
+    assert sorted((p["bus"], p["s_max_mva"]) for p in s2["pvs"]) == sorted(
+        (shift(p, k)["bus"], p["s_max_mva"]) for k in (0, 1) for p in s1["pvs"])
+    # Default devices: the single grid's placement in each copy, its ratings.
+    assert [d["bus"] for d in s2["dgs"]] == [d["bus"] + k * (n - 1) for k in (0, 1)
+                                            for d in s1["dgs"]]
+    assert s2["dgs"][0] == s1["dgs"][0] and s2["batteries"][0] == s1["batteries"][0]
+    assert len(s2["batteries"]) == 2 * len(s1["batteries"])
+    # One slack; every name written out unique; the profile columns once each.
+    names = list(csv.DictReader(open(out / "bus-names.csv")))
+    assert len(names) == len(buses)
+    nodes = [m for r in names for m in r["merged_nodes"].split("|")]
+    assert len(nodes) == len(set(nodes)) == 2 * sum(
+        len(r["merged_nodes"].split("|")) for r in csv.DictReader(open(single / "bus-names.csv")))
+    assert len({r["node"] for r in names}) == len(names)
+    assert names[0]["node"] == "LV1.101 Bus 4 #1"
+    assert "LV1.101 Bus 4 #2" in names[0]["merged_nodes"].split("|")
+    branches = case_branches(out / "case.m")
+    assert len(branches) == 2 * (n - 1)
+    assert len({name for _, _, name in branches}) == len(branches)
+    assert sum(1 for f, _, _ in branches if f == 1) == 2 * sum(
+        1 for f, _, _ in case_branches(single / "case.m") if f == 1)
+    header = (out / "profiles.csv").read_text().split("\n", 1)[0].split(",")
+    assert header == ["time"] + PROFILE_COLUMNS
+    # Both copies at the same slack voltage: each copy's NodePFResult is the stack's.
+    ref = list(csv.DictReader(open(out / "reference-pf.csv")))
+    assert len(ref) == len(buses)
+    m = re.search(r"max \|dV\| = (\S+) pu", result.stdout)
+    assert m and float(m.group(1)) < 1e-5, result.stdout
+    # --dg takes the stacked numbers.
+    result = run("--from", FIXTURE, "--code", CODE, "--code", CODE, "--out", tmp_path / "d",
+                 "--dg", 2 * (n - 1) + 1)
+    assert result.returncode == 0, result.stderr
+    s3 = json.loads((tmp_path / "d" / "scenario.json").read_text())
+    assert [d["bus"] for d in s3["dgs"]] == [2 * (n - 1) + 1]
+    err = one_line_error(run("--from", FIXTURE, "--code", CODE, "--code", CODE, "--out",
+                             tmp_path / "e", "--dg", 2 * (n - 1) + 2))
+    assert f"buses 1-{2 * (n - 1) + 1}" in err
+
+
+def test_pf_result_with_two_codes_is_an_error(tmp_path):
+    out = tmp_path / "x"
+    pf = REPO / "tests" / "fixtures" / "simbench" / "NodePFResult-1-MV-rural--0-sw.csv"
+    err = one_line_error(run("--from", FIXTURE, "--code", CODE, "--code", CODE, "--out", out,
+                             "--pf-result", pf))
+    assert "--pf-result" in err and "one --code" in err, err
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
