@@ -88,7 +88,9 @@ impl Preset {
     /// 12.54 k at 150 episodes, seeds 1–2, but Fin. through `rl2 reproduce`, 5 seeds ×
     /// 500 episodes: 17.68 ± 0.04 / 12.38 k against this preset's 17.65 ± 0.07 / 12.36 k,
     /// results/paper/bc-mean), a BC weight of 3 or 10 (on the deterministic action, 3:
-    /// 17.85 / 12.46 k), α 4e-5 (17.78 / 12.50 k), 90 %
+    /// 17.85 / 12.46 k), α 4e-5 (17.78 / 12.50 k), acting with a Polyak average of the
+    /// actor's weights (`policy_average_tau` 1e-3 or 5e-3: 17.79 / 12.54 k, 17.77 /
+    /// 12.55 k, against 17.77 / 12.54 k in the same sitting; `demo10`), 90 %
     /// demonstrations (17.59 / 12.32 k at 500 episodes, the same validation cost), two
     /// updates per step, a batch of 512, γ 0.995, a tightened demonstrator band, the
     /// season and the weekend in the observation (`calendar`: 17.79 / 12.49 k).
