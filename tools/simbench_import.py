@@ -21,19 +21,20 @@ cases/simbench-mv-rural was made by exactly
 from simbench 1.6.3 by tests/fixtures/simbench/make_node_pf_result.py"
 
 `--code` given several times (repeats allowed) stacks the grids behind one slack bus (see
-"Several grids" below). The radial feeder of 889 buses (888 branches) for the scaling
-table, 1-MV-rural, 1-MV-semiurb, 1-MV-urban and 1-MV-comm each twice behind one
-substation, not shipped (profiles.csv 22 MB), is made by exactly
+"Several grids" below). The radial feeder of 925 buses (924 branches) of the README's
+scaling table, the three 20 kV MV grids 1-MV-rural, 1-MV-semiurb and 1-MV-comm each three
+times behind one substation, not shipped (profiles.csv 22 MB), is made by exactly
 
     python3 tools/simbench_import.py \\
         --from /tmp/simbench/simbench-1.6.3-py3-none-any.whl \\
-        --code 1-MV-rural--0-sw --code 1-MV-semiurb--0-sw \\
-        --code 1-MV-urban--0-sw --code 1-MV-comm--0-sw \\
-        --code 1-MV-rural--0-sw --code 1-MV-semiurb--0-sw \\
-        --code 1-MV-urban--0-sw --code 1-MV-comm--0-sw \\
-        --out /tmp/simbench-mv-889
+        --code 1-MV-rural--0-sw --code 1-MV-semiurb--0-sw --code 1-MV-comm--0-sw \\
+        --code 1-MV-rural--0-sw --code 1-MV-semiurb--0-sw --code 1-MV-comm--0-sw \\
+        --code 1-MV-rural--0-sw --code 1-MV-semiurb--0-sw --code 1-MV-comm--0-sw \\
+        --out /tmp/simbench-mv-925
 
-(1 + 2 x (93 + 113 + 136 + 102) = 889 buses: bus 1 and each grid's buses but its slack.)
+(1 + 3 x (93 + 113 + 102) = 925 buses: bus 1 and each grid's buses but its slack.) The
+10 kV 1-MV-urban (136 buses but its slack) stacks too, as through an ideal transformer:
+the four MV grids twice are 889 buses.
 
 Python's standard library only. `--from` is the simbench wheel (or any zip) read in place,
 or a folder: an unpacked wheel, a `1-complete_data-mixed-all-<s>-sw` folder or a per-grid
