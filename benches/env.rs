@@ -12,7 +12,7 @@ use rand::SeedableRng;
 use rl2::env::{DayChoice, Policy, RulePolicy};
 
 mod shared;
-use shared::env_for;
+use shared::{env_for, replayed_step, rule_day_actions};
 
 fn bench_env(c: &mut Criterion) {
     for (name, dir) in [("ieee33", "cases/ieee33"), ("ieee69", "cases/ieee69")] {
@@ -20,26 +20,10 @@ fn bench_env(c: &mut Criterion) {
         let mut rng = StdRng::seed_from_u64(1);
         let mut policy = RulePolicy::new();
         let mut action = vec![0.0; env.action_dim()];
-        // Actions of a whole rule-policy day, replayed so that only `step` is timed.
-        env.reset(DayChoice::Training, &mut rng);
-        let mut day_actions = Vec::new();
-        while !env.is_done() {
-            policy.act(&env, &mut action);
-            day_actions.push(action.clone());
-            env.step(&action);
-        }
-        env.reset(DayChoice::Training, &mut rng);
+        let day_actions = rule_day_actions(&mut env, &mut rng);
         let mut k = 0;
         c.bench_function(&format!("env/step/{name}"), |b| {
-            b.iter(|| {
-                if env.is_done() {
-                    env.reset(DayChoice::Training, &mut rng);
-                    k = 0;
-                }
-                let r = env.step(black_box(&day_actions[k]));
-                k += 1;
-                black_box(r.final_reward)
-            })
+            b.iter(|| black_box(replayed_step(&mut env, &mut rng, &day_actions, &mut k)))
         });
         c.bench_function(&format!("env/day/{name}"), |b| {
             b.iter(|| {

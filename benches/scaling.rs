@@ -41,7 +41,7 @@ use rl2::mpc::{MpcConfig, MpcPolicy};
 use rl2::sac::{Batch, ReplayBuffer, SacAgent, SacConfig};
 
 mod shared;
-use shared::bench_penalty;
+use shared::{bench_penalty, replayed_step, rule_day_actions};
 
 fn scenario_dirs() -> Vec<PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -117,28 +117,12 @@ fn bench_scenario(c: &mut Criterion, dir: &Path) {
         b.iter(|| black_box(pf.solve(Start::Flat).unwrap()))
     });
 
-    // A rule-policy day's actions, replayed so that only `step` is timed.
     let mut rule = RulePolicy::new();
     let mut action = vec![0.0; env.action_dim()];
-    env.reset(DayChoice::Training, &mut rng);
-    let mut day_actions = Vec::new();
-    while !env.is_done() {
-        rule.act(&env, &mut action);
-        day_actions.push(action.clone());
-        env.step(&action);
-    }
-    env.reset(DayChoice::Training, &mut rng);
+    let day_actions = rule_day_actions(&mut env, &mut rng);
     let mut k = 0;
     quick(c, "scaling-env").bench_function(&name, |b| {
-        b.iter(|| {
-            if env.is_done() {
-                env.reset(DayChoice::Training, &mut rng);
-                k = 0;
-            }
-            let r = env.step(black_box(&day_actions[k]));
-            k += 1;
-            black_box(r.final_reward)
-        })
+        b.iter(|| black_box(replayed_step(&mut env, &mut rng, &day_actions, &mut k)))
     });
 
     let (obs_dim, act_dim) = (env.observation_dim(), env.action_dim());

@@ -5,7 +5,8 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use rl2::env::{AdnEnv, Scenario};
+use rand::rngs::StdRng;
+use rl2::env::{AdnEnv, DayChoice, Policy, RulePolicy, Scenario};
 use rl2::penalty::{CompiledDesign, PenaltyDesign, PenaltySpec};
 
 /// The environment of the shipped scenario `dir` (e.g. `cases/ieee33`) under a quadratic
@@ -28,4 +29,32 @@ pub fn bench_penalty(s: &Scenario) -> Arc<CompiledDesign> {
         branch_penalty: spec("10 * max(0, s - s_max) / s_max"),
     };
     Arc::new(CompiledDesign::compile(&design, &s.limits()).expect("formulas compile"))
+}
+
+/// The actions of one rule-policy training day on `env`, which benches replay so that
+/// only `step` is timed; `env` is left reset to a fresh training day.
+pub fn rule_day_actions(env: &mut AdnEnv, rng: &mut StdRng) -> Vec<Vec<f64>> {
+    let mut policy = RulePolicy::new();
+    let mut action = vec![0.0; env.action_dim()];
+    env.reset(DayChoice::Training, rng);
+    let mut day_actions = Vec::new();
+    while !env.is_done() {
+        policy.act(env, &mut action);
+        day_actions.push(action.clone());
+        env.step(&action);
+    }
+    env.reset(DayChoice::Training, rng);
+    day_actions
+}
+
+/// The next step of the replayed `day` (a fresh training day after the last step): what
+/// the step benches time. Returns the step's reward.
+pub fn replayed_step(env: &mut AdnEnv, rng: &mut StdRng, day: &[Vec<f64>], k: &mut usize) -> f64 {
+    if env.is_done() {
+        env.reset(DayChoice::Training, rng);
+        *k = 0;
+    }
+    let r = env.step(std::hint::black_box(&day[*k])).final_reward;
+    *k += 1;
+    r
 }
