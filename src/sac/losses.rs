@@ -181,7 +181,8 @@ pub(crate) fn actor_loss(
     }
     let mut g = actor_tape.record(store);
     let s = g.input(obs);
-    let (a, lp, mean) = if bc.on_mean && bc.weight > 0.0 {
+    let cloning = bc.weight > 0.0 && batch.demo.rows() == rows;
+    let (a, lp, mean) = if cloning && bc.on_mean {
         let (a, lp, mean) = actor.sample_with_mean(&mut g, s, actor_noise, true);
         (a, lp, Some(mean))
     } else {
@@ -212,7 +213,7 @@ pub(crate) fn actor_loss(
         None => 0.0,
     };
     let mut bc_sum = 0.0f64;
-    if bc.weight > 0.0 && batch.demo.rows() == rows {
+    if cloning {
         let coef = 2.0 * bc.weight / b;
         let (cloned, pull) = match mean {
             Some(m) => {
