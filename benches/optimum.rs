@@ -10,14 +10,16 @@
 use std::hint::black_box;
 use std::path::Path;
 use std::sync::Arc;
-use std::time::Duration;
 
-use criterion::{criterion_group, criterion_main, Criterion, SamplingMode};
+use criterion::{criterion_group, criterion_main, Criterion};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rl2::baseline::{build, solve_in_process, solve_with_scip};
 use rl2::env::{AdnEnv, DayChoice, NoPenalty, Policy, Scenario};
 use rl2::mpc::{MpcConfig, MpcPolicy};
+
+mod shared;
+use shared::seconds_group;
 
 fn scenario(dir: &str) -> Arc<Scenario> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -25,14 +27,7 @@ fn scenario(dir: &str) -> Arc<Scenario> {
 }
 
 fn bench_optimum(c: &mut Criterion) {
-    let mut g = c.benchmark_group("optimum");
-    // Seconds an iteration: flat sampling (the same iteration count in every sample)
-    // keeps the run to about ten iterations each, where criterion's linear sampling
-    // asks for 55.
-    g.sample_size(10)
-        .sampling_mode(SamplingMode::Flat)
-        .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(10));
+    let mut g = seconds_group(c, "optimum");
     for feeder in ["ieee33", "ieee69"] {
         let s = scenario(&format!("cases/{feeder}"));
         let day = s.test_day();

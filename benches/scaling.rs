@@ -30,7 +30,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
-use criterion::{criterion_group, criterion_main, BenchmarkGroup, Criterion, SamplingMode};
+use criterion::{criterion_group, criterion_main, BenchmarkGroup, Criterion};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rl2::baseline::{build, solve_in_process};
@@ -41,7 +41,7 @@ use rl2::mpc::{MpcConfig, MpcPolicy};
 use rl2::sac::{Batch, ReplayBuffer, SacAgent, SacConfig};
 
 mod shared;
-use shared::{bench_penalty, replayed_step, rule_day_actions};
+use shared::{bench_penalty, replayed_step, rule_day_actions, seconds_group};
 
 fn scenario_dirs() -> Vec<PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -71,19 +71,6 @@ fn quick<'a>(
     let mut g = c.benchmark_group(name);
     g.warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(2));
-    g
-}
-
-/// Seconds an iteration: ten iterations, flat sampling (see `benches/optimum.rs`).
-fn slow<'a>(
-    c: &'a mut Criterion,
-    name: &str,
-) -> BenchmarkGroup<'a, criterion::measurement::WallTime> {
-    let mut g = c.benchmark_group(name);
-    g.sample_size(10)
-        .sampling_mode(SamplingMode::Flat)
-        .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(10));
     g
 }
 
@@ -155,7 +142,7 @@ fn bench_scenario(c: &mut Criterion, dir: &Path) {
     }
 
     {
-        let mut g = slow(c, "scaling-episode");
+        let mut g = seconds_group(c, "scaling-episode");
         let mut act_a = vec![0.0f32; act_dim];
         g.bench_function(&name, |b| {
             b.iter(|| {
@@ -189,7 +176,7 @@ fn bench_scenario(c: &mut Criterion, dir: &Path) {
     if std::env::var("RL2_SCALING_SKIP_SLOW").as_deref() == Ok("1") {
         return;
     }
-    slow(c, "scaling-optimum").bench_function(&name, |b| {
+    seconds_group(c, "scaling-optimum").bench_function(&name, |b| {
         b.iter(|| {
             let model = build(&s, day).unwrap();
             black_box(solve_in_process(&model).unwrap().run.objective_k)
@@ -197,7 +184,7 @@ fn bench_scenario(c: &mut Criterion, dir: &Path) {
     });
     env.reset(DayChoice::Named(day), &mut StdRng::seed_from_u64(0));
     IdlePolicy.act(&env, &mut action);
-    slow(c, "scaling-mpc").bench_function(&name, |b| {
+    seconds_group(c, "scaling-mpc").bench_function(&name, |b| {
         b.iter(|| {
             let config = MpcConfig::parse("mpc:persistence", None).unwrap();
             let mut mpc = MpcPolicy::new(Arc::clone(&s), config);

@@ -1,9 +1,14 @@
-//! What several benches build the same way: a shipped scenario's environment.
+//! What several benches build the same way: a shipped scenario's environment, the
+//! replayed rule-policy day, the group settings of calls that take seconds.
 // Each bench binary compiles this module and uses a part of it.
 #![allow(dead_code)]
 
 use std::path::Path;
 use std::sync::Arc;
+use std::time::Duration;
+
+use criterion::measurement::WallTime;
+use criterion::{BenchmarkGroup, Criterion, SamplingMode};
 
 use rand::rngs::StdRng;
 use rl2::env::{AdnEnv, DayChoice, Policy, RulePolicy, Scenario};
@@ -57,4 +62,16 @@ pub fn replayed_step(env: &mut AdnEnv, rng: &mut StdRng, day: &[Vec<f64>], k: &m
     let r = env.step(std::hint::black_box(&day[*k])).final_reward;
     *k += 1;
     r
+}
+
+/// A group for calls of seconds (the optimum, an MPC step): flat sampling (the same
+/// iteration count in every sample) keeps the run to about ten iterations each, where
+/// criterion's linear sampling asks for 55.
+pub fn seconds_group<'a>(c: &'a mut Criterion, name: &str) -> BenchmarkGroup<'a, WallTime> {
+    let mut g = c.benchmark_group(name);
+    g.sample_size(10)
+        .sampling_mode(SamplingMode::Flat)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(10));
+    g
 }
