@@ -95,16 +95,24 @@ impl RadialPattern {
     /// Solves J x = r in place (`rhs` becomes x), J given by its blocks. `Err(())` on a
     /// singular (or non-finite) pivot block.
     pub fn factor_solve(&mut self, blocks: &[[f64; 4]], rhs: &mut [f64]) -> Result<(), ()> {
-        for &k in &self.order {
-            self.d[k] = blocks[self.diag[k]];
+        // Local slices, so that the compiler can keep the pointers in registers instead
+        // of reloading them from `self` after every store.
+        let (order, link, diag, d) = (
+            &self.order[..],
+            &self.link[..],
+            &self.diag[..],
+            &mut self.d[..],
+        );
+        for &k in order {
+            d[k] = blocks[diag[k]];
         }
-        for &k in &self.order {
-            let dinv = inv2(self.d[k]).ok_or(())?;
-            self.d[k] = dinv;
-            if let Some((p, kp, pk)) = self.link[k] {
+        for &k in order {
+            let dinv = inv2(d[k]).ok_or(())?;
+            d[k] = dinv;
+            if let Some((p, kp, pk)) = link[k] {
                 let l = mul2(blocks[pk], dinv);
                 let s = mul2(l, blocks[kp]);
-                let dp = &mut self.d[p];
+                let dp = &mut d[p];
                 for (a, b) in dp.iter_mut().zip(s) {
                     *a -= b;
                 }
@@ -115,15 +123,15 @@ impl RadialPattern {
         }
         rhs[2 * self.slack] = 0.0;
         rhs[2 * self.slack + 1] = 0.0;
-        for &k in self.order.iter().rev() {
+        for &k in order.iter().rev() {
             let (mut r0, mut r1) = (rhs[2 * k], rhs[2 * k + 1]);
-            if let Some((p, kp, _)) = self.link[k] {
+            if let Some((p, kp, _)) = link[k] {
                 let u = blocks[kp];
                 let (x0, x1) = (rhs[2 * p], rhs[2 * p + 1]);
                 r0 -= u[0] * x0 + u[1] * x1;
                 r1 -= u[2] * x0 + u[3] * x1;
             }
-            let di = self.d[k];
+            let di = d[k];
             rhs[2 * k] = di[0] * r0 + di[1] * r1;
             rhs[2 * k + 1] = di[2] * r0 + di[3] * r1;
         }
