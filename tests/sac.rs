@@ -277,6 +277,65 @@ fn resume_continues_exactly_like_an_uninterrupted_run() {
 }
 
 #[test]
+fn n_step_training_resumes_exactly_and_differs_from_one_step() {
+    // 20-step episodes, 5-step returns: the window holds steps across updates but is
+    // empty at every checkpoint (between episodes), and the horizons go with the replay.
+    let n_step = SacConfig {
+        n_step: 5,
+        ..tiny_sac()
+    };
+    let full_cfg = TrainConfig {
+        episodes: 6,
+        seed: 11,
+        checkpoint_every: 0,
+        ..TrainConfig::default()
+    };
+    let full = train(&mut PointMass::new(), &n_step, &full_cfg).unwrap();
+    let one_step = train(&mut PointMass::new(), &tiny_sac(), &full_cfg).unwrap();
+    assert_ne!(
+        full.agent.params(),
+        one_step.agent.params(),
+        "n_step changed nothing"
+    );
+    assert_eq!(full.agent.updates(), one_step.agent.updates());
+
+    let dir = tempfile::tempdir().unwrap();
+    let part_cfg = TrainConfig {
+        out_dir: Some(dir.path().into()),
+        stop_after: Some(3),
+        ..full_cfg.clone()
+    };
+    train(&mut PointMass::new(), &n_step, &part_cfg).unwrap();
+    let rest_cfg = TrainConfig {
+        out_dir: Some(dir.path().into()),
+        ..full_cfg
+    };
+    let resumed = resume(
+        &mut PointMass::new(),
+        &dir.path().join(CHECKPOINT_FILE),
+        &rest_cfg,
+    )
+    .unwrap();
+    assert_eq!(
+        without_wall_time(&resumed.log),
+        without_wall_time(&full.log)
+    );
+    assert_eq!(resumed.agent.params(), full.agent.params());
+
+    // An n_step out of range is refused by name.
+    let e = train(
+        &mut PointMass::new(),
+        &SacConfig {
+            n_step: 0,
+            ..tiny_sac()
+        },
+        &TrainConfig::default(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("n_step"), "{e}");
+}
+
+#[test]
 fn agent_file_round_trip_and_bad_files() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = TrainConfig {

@@ -330,3 +330,46 @@ fn demonstrations_pull_the_policy_toward_the_demonstrator_and_resume_exactly() {
     .unwrap();
     assert_eq!(without_wall(&resumed.log), without_wall(&whole.log));
 }
+
+#[test]
+fn demonstrations_are_stored_with_the_learners_n_step_returns() {
+    use rand::SeedableRng;
+    use rl2::sac::Environment;
+    let mut env = l2_env();
+    let days: Vec<_> = env.scenario().training_days()[..2].to_vec();
+    let demos: Arc<[sac::adn::Demonstration]> = Arc::from(rule_demonstrations(&mut env, &days));
+    let buffer = |n_step: usize, env: &mut AdnEnv| {
+        let preset = rl2_with(|s| SacConfig { n_step, ..s });
+        sac::adn::AdnTask::for_preset(env, &preset)
+            .with_demonstrations(Arc::clone(&demos))
+            .demonstrations()
+            .expect("two days of demonstrations")
+    };
+    let (one, three) = (buffer(1, &mut env), buffer(3, &mut env));
+    assert_eq!(
+        (one.len(), three.len()),
+        (192, 192),
+        "every step stored once"
+    );
+    // The same draws from both: slot k is step k in both (steps are stored in order).
+    let (mut b1, mut b3) = (sac::Batch::default(), sac::Batch::default());
+    one.sample(&mut rand::rngs::StdRng::seed_from_u64(5), 2000, &mut b1);
+    three.sample(&mut rand::rngs::StdRng::seed_from_u64(5), 2000, &mut b3);
+    assert_eq!((&b1.obs, &b1.action), (&b3.obs, &b3.action));
+    let mut seen = [0usize; 4];
+    for i in 0..2000 {
+        let m = b3.horizon.get(i, 0) as usize;
+        seen[m] += 1;
+        assert_eq!(b1.horizon.get(i, 0), 1.0);
+        if m == 1 {
+            // A day's last step: nothing after it to sum.
+            assert_eq!(b3.reward.get(i, 0), b1.reward.get(i, 0));
+            assert_eq!(b3.next_obs.row(i), b1.next_obs.row(i));
+        } else {
+            assert_ne!(b3.next_obs.row(i), b1.next_obs.row(i), "row {i}: m = {m}");
+        }
+    }
+    // Two steps of each day end short of 3 (m = 2 and 1); the other 94 have m = 3.
+    assert!(seen[0] == 0 && seen[1] > 0 && seen[2] > 0, "{seen:?}");
+    assert!(seen[3] > 25 * (seen[1] + seen[2]), "{seen:?}");
+}

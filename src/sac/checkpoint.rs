@@ -6,14 +6,14 @@
 //!           targets, log α) · Adam ×4 (actor, critic 1, critic 2, α) · update count
 //!           · SAC-Lag only: Adam ×2 (cost critic 1, 2) · PID integral · PID last cost
 //! training  u8 flag, then: seed · episodes done · environment steps · planned episodes
-//!           · wall seconds · replay buffer · SAC-Lag only: replay costs · the episode
-//!           log so far
+//!           · wall seconds · replay buffer · SAC-Lag only: replay costs · n-step only
+//!           (`n_step` > 1): replay horizons · the episode log so far
 //! ```
 //!
 //! The SAC-Lag sections are there exactly when the recorded configuration has
 //! `lagrangian` (its tensors are then in the `ParamStore`, whose structure follows from
 //! the configuration); plain SAC files are byte for byte what they were before SAC-Lag,
-//! so no version change was needed.
+//! so no version change was needed. The same holds for the n-step horizons.
 //!
 //! The RNG state is `(seed, episodes done)`: every episode draws from its own stream
 //! derived from the two (see `train.rs`), and checkpoints are taken between episodes.
@@ -249,6 +249,9 @@ pub(crate) fn save_state(path: &Path, st: &TrainState) -> Result<(), SacError> {
     if st.agent.cost.is_some() {
         st.replay.write_costs_to(&mut w);
     }
+    if st.agent.config.n_step > 1 {
+        st.replay.write_horizons_to(&mut w);
+    }
     write_log(&mut w, &st.log);
     write_file(path, w.finish())
 }
@@ -270,6 +273,9 @@ pub(crate) fn load_state(path: &Path) -> Result<TrainState, SacError> {
     let mut replay = ReplayBuffer::read_from(&mut r)?;
     if agent.cost.is_some() {
         replay.read_costs_from(&mut r)?;
+    }
+    if agent.config.n_step > 1 {
+        replay.read_horizons_from(&mut r, agent.config.n_step)?;
     }
     let st = TrainState {
         agent,

@@ -212,6 +212,7 @@ fn batch_rows(batch: &Batch, rows: std::ops::Range<usize>) -> Batch {
         cost: rows_of(&batch.cost, rows.clone()),
         next_obs: rows_of(&batch.next_obs, rows.clone()),
         done: rows_of(&batch.done, rows.clone()),
+        horizon: rows_of(&batch.horizon, rows.clone()),
         demo: rows_of(&batch.demo, rows),
     }
 }
@@ -412,11 +413,14 @@ fn alpha_loss_gradient_matches_finite_differences() {
 }
 
 #[test]
-fn td_targets_bootstrap_unless_terminated() {
+fn td_targets_bootstrap_with_gamma_to_the_steps_unless_terminated() {
     let (agent, mut batch, mut rng) = small_agent(false);
     let rows = batch.obs.rows();
+    // Rows of 1, 2 and 3 steps (n-step returns): the discount is γ^m.
+    let steps = |i: usize| (i / 2 % 3 + 1) as i32;
     for i in 0..rows {
         batch.done.as_mut_slice()[i] = (i % 2) as f32;
+        batch.horizon.as_mut_slice()[i] = steps(i) as f32;
     }
     let mut w = Shard {
         batch: batch.clone(),
@@ -463,7 +467,7 @@ fn td_targets_bootstrap_unless_terminated() {
                 .iter()
                 .map(|t| t.q_batch(&agent.store, &sa, &mut work).as_slice()[0])
                 .collect();
-            let want = r + 0.99 * (q[0].min(q[1]) - 0.04 * lp.as_slice()[i]);
+            let want = r + 0.99f32.powi(steps(i)) * (q[0].min(q[1]) - 0.04 * lp.as_slice()[i]);
             assert!(
                 (y.as_slice()[i] - want).abs() < 1e-5,
                 "row {i}: {} vs {want}",

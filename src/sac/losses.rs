@@ -328,7 +328,8 @@ enum Signal {
     Cost,
 }
 
-/// `y = x + γ (1 − d) [pick_i Q'_i(s', a') − α log π(a'|s')]` on `shard.next_obs_action`
+/// `y = x + γ^m (1 − d) [pick_i Q'_i(s', a') − α log π(a'|s')]` on `shard.next_obs_action`
+/// (m the transition's steps, 1 but for n-step returns)
 /// for the reward (`x = r'`, min, into `y`) or the cost (`x = c`, max, α = 0, into
 /// `y_cost`).
 fn bootstrap(
@@ -353,6 +354,14 @@ fn bootstrap(
         let q = [q0[i], q1[i]][pick.index(q0[i], q1[i])];
         let soft_v = q - alpha * w.next_log_prob.as_slice()[i];
         let not_done = 1.0 - w.batch.done.as_slice()[i];
-        y.as_mut_slice()[i] = x.as_slice()[i] + gamma * not_done * soft_v;
+        // γ^m for a transition of m steps (n-step returns); exactly γ for one step.
+        // (A batch made by hand may have no horizons: one step each.)
+        let m = w.batch.horizon.as_slice().get(i).copied().unwrap_or(1.0);
+        let discount = if m == 1.0 {
+            gamma
+        } else {
+            gamma.powi(m as i32)
+        };
+        y.as_mut_slice()[i] = x.as_slice()[i] + discount * not_done * soft_v;
     }
 }

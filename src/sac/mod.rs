@@ -57,6 +57,7 @@ mod checkpoint;
 mod critic;
 pub mod lagrangian;
 mod losses;
+pub mod nstep;
 mod preset;
 mod replay;
 pub mod reward_shaping;
@@ -203,6 +204,15 @@ pub struct SacConfig {
     /// test-day cost shows late in a run; exploration keeps the live actor.
     #[serde(skip_serializing_if = "is_zero")]
     pub policy_average_tau: f64,
+    /// n of n-step returns ([`nstep`]): each stored transition sums the discounted
+    /// rewards of up to n steps and bootstraps from the state n steps on with γⁿ (the
+    /// demonstrations too, as in DQfD); 1 (the paper) = the one-step target of eq. (27).
+    #[serde(skip_serializing_if = "is_one")]
+    pub n_step: usize,
+}
+
+fn is_one(x: &usize) -> bool {
+    *x == 1
 }
 
 fn is_zero(x: &f64) -> bool {
@@ -240,6 +250,7 @@ impl Default for SacConfig {
             bc_weight: 0.0,
             bc_on_mean: false,
             policy_average_tau: 0.0,
+            n_step: 1,
         }
     }
 }
@@ -284,6 +295,15 @@ impl SacConfig {
         }
         if !(0.0..=1.0).contains(&self.policy_average_tau) {
             return bad("policy_average_tau", "must be in [0, 1] (0 = off)");
+        }
+        if !(1..=nstep::MAX_N_STEP).contains(&self.n_step) {
+            return bad(
+                "n_step",
+                &format!(
+                    "must be in [1, {}] (1 = one-step targets)",
+                    nstep::MAX_N_STEP
+                ),
+            );
         }
         if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less) {
             return bad("log_std_min", "must be below log_std_max");

@@ -83,7 +83,7 @@ impl Preset {
     ///   1e-3 with demonstrations: 18.03 k at VVR 1.5e-2 after 500 episodes): 17.66 k /
     ///   12.32 k at VVR 0 after 500 episodes (`d8-demo75-lr1e-5-500`, seed 1).
     ///
-    /// What did not help (results/study/demo5–demo9): the behaviour-cloning term on the
+    /// What did not help (results/study/demo5–demo11): the behaviour-cloning term on the
     /// deterministic action `tanh μ(s)` (`bc_on_mean`; 17.75 / 12.45 k against 17.77 /
     /// 12.54 k at 150 episodes, seeds 1–2, but Fin. through `rl2 reproduce`, 5 seeds ×
     /// 500 episodes: 17.68 ± 0.04 / 12.38 k against this preset's 17.65 ± 0.07 / 12.36 k,
@@ -93,7 +93,10 @@ impl Preset {
     /// 12.55 k, against 17.77 / 12.54 k in the same sitting; `demo10`), 90 %
     /// demonstrations (17.59 / 12.32 k at 500 episodes, the same validation cost), two
     /// updates per step, a batch of 512, γ 0.995, a tightened demonstrator band, the
-    /// season and the weekend in the observation (`calendar`: 17.79 / 12.49 k).
+    /// season and the weekend in the observation (`calendar`: 17.79 / 12.49 k), n-step
+    /// returns (`n_step` 3, 5, 10: 17.78 / 12.41 k, 17.83 / 12.44 k, 17.76 / 12.54 k at 150
+    /// episodes against 17.77 / 12.54 k in the same sitting, but 3-step at 500 episodes,
+    /// seed 1: 17.64 / 12.34 k against this preset's 17.66 / 12.32 k; `demo11`).
     pub fn rl2() -> Preset {
         let base = Preset::rl2_no_demos();
         Preset {

@@ -1,5 +1,6 @@
-//! The replay buffer: a ring of the last `capacity` transitions `(s, a, r', c, s', d)`
-//! (`c` the constraint cost of SAC-Lag, 0 for plain SAC),
+//! The replay buffer: a ring of the last `capacity` transitions `(s, a, r', c, s', d, m)`
+//! (`c` the constraint cost of SAC-Lag, 0 for plain SAC; `m` the steps from `s` to `s'`,
+//! 1 unless the transition sums an n-step return, see [`super::nstep`]),
 //! sampled uniformly with replacement into a reusable [`Batch`].
 
 use rand::rngs::StdRng;
@@ -23,6 +24,8 @@ pub struct ReplayBuffer {
     next_obs: Vec<f32>,
     /// 1 when the transition ended the episode by termination (no bootstrap), else 0.
     done: Vec<f32>,
+    /// Steps from `s` to `s'` (the target bootstraps with γ^m).
+    horizon: Vec<f32>,
 }
 
 /// A sampled batch, one transition per row. Buffers are reused between samples.
@@ -37,6 +40,9 @@ pub struct Batch {
     pub next_obs: Matrix,
     /// `B × 1`: 1 = terminated.
     pub done: Matrix,
+    /// `B × 1`: the steps m from `s` to `s'` (1 but for n-step returns); the target's
+    /// discount is γ^m. A batch made by hand may leave it empty: every m is then 1.
+    pub horizon: Matrix,
     /// `B × 1`: 1 = a demonstration, whose action is the demonstrator's (the actor's
     /// behaviour-cloning term reads these rows; see `SacConfig::bc_weight`).
     pub demo: Matrix,
@@ -56,6 +62,7 @@ impl ReplayBuffer {
             cost: vec![0.0; capacity],
             next_obs: vec![0.0; capacity * obs_dim],
             done: vec![0.0; capacity],
+            horizon: vec![1.0; capacity],
         }
     }
 
@@ -90,6 +97,22 @@ impl ReplayBuffer {
         next_obs: &[f32],
         terminated: bool,
     ) {
+        self.push_with_horizon(obs, action, reward, cost, next_obs, terminated, 1);
+    }
+
+    /// [`push`](Self::push) of a transition whose `next_obs` is `horizon` steps after
+    /// `obs` (`reward` and `cost` the discounted sums over those steps).
+    #[allow(clippy::too_many_arguments)]
+    pub fn push_with_horizon(
+        &mut self,
+        obs: &[f32],
+        action: &[f32],
+        reward: f64,
+        cost: f64,
+        next_obs: &[f32],
+        terminated: bool,
+        horizon: usize,
+    ) {
         let (k, o, a) = (self.next, self.obs_dim, self.action_dim);
         self.obs[k * o..(k + 1) * o].copy_from_slice(obs);
         self.action[k * a..(k + 1) * a].copy_from_slice(action);
@@ -97,6 +120,7 @@ impl ReplayBuffer {
         self.cost[k] = cost as f32;
         self.next_obs[k * o..(k + 1) * o].copy_from_slice(next_obs);
         self.done[k] = if terminated { 1.0 } else { 0.0 };
+        self.horizon[k] = horizon as f32;
         self.next = (k + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
@@ -162,6 +186,7 @@ impl ReplayBuffer {
         batch.cost.resize(size, 1);
         batch.next_obs.resize(size, o);
         batch.done.resize(size, 1);
+        batch.horizon.resize(size, 1);
         batch.demo.resize(size, 1);
     }
 
@@ -183,6 +208,7 @@ impl ReplayBuffer {
             .row_mut(i)
             .copy_from_slice(&self.next_obs[k * o..(k + 1) * o]);
         batch.done.as_mut_slice()[i] = self.done[k];
+        batch.horizon.as_mut_slice()[i] = self.horizon[k];
         batch.demo.as_mut_slice()[i] = demo;
     }
 
@@ -214,6 +240,31 @@ impl ReplayBuffer {
     pub(crate) fn read_costs_from(&mut self, r: &mut BinReader) -> Result<(), NnError> {
         let n = self.len;
         self.cost[..n].copy_from_slice(&r.f32s(n, "replay costs")?);
+        Ok(())
+    }
+
+    /// The steps m of the filled slots: a section of n-step checkpoints only (one-step
+    /// files keep the layout they had before n-step returns).
+    pub(crate) fn write_horizons_to(&self, w: &mut BinWriter) {
+        w.f32s(&self.horizon[..self.len]);
+    }
+
+    pub(crate) fn read_horizons_from(
+        &mut self,
+        r: &mut BinReader,
+        max_n_step: usize,
+    ) -> Result<(), NnError> {
+        let n = self.len;
+        let h = r.f32s(n, "replay n-step horizons")?;
+        if let Some(bad) = h
+            .iter()
+            .find(|&&m| !(m >= 1.0 && m <= max_n_step as f32 && m.fract() == 0.0))
+        {
+            return Err(r.corrupt(format!(
+                "a replay transition spans {bad} steps (n_step is {max_n_step})"
+            )));
+        }
+        self.horizon[..n].copy_from_slice(&h);
         Ok(())
     }
 

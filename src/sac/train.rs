@@ -29,6 +29,7 @@ use crate::nn::ExpDecay;
 use super::agent::SacAgent;
 use super::checkpoint::{load_state, save_state, TrainState};
 use super::lagrangian::{COST_COLUMN, COST_CRITIC_LOSS_COLUMN, LAMBDA_COLUMN};
+use super::nstep::NStepWindow;
 use super::replay::{Batch, ReplayBuffer};
 use super::{Environment, SacConfig, SacError};
 
@@ -299,6 +300,8 @@ fn run<E: Environment>(
         None
     };
     let demo_rows = (sac.demo_fraction * sac.batch_size as f64).round() as usize;
+    // Empty between episodes, so a checkpoint (taken between episodes) needs none of it.
+    let mut window = NStepWindow::new(sac.n_step, sac.gamma);
     while st.episodes_done < end {
         let e = st.episodes_done;
         let mut rng = stream_rng(st.seed, e as u64);
@@ -333,13 +336,16 @@ fn run<E: Environment>(
             st.total_steps += 1;
             reward += out.reward;
             cost += out.cost;
-            st.replay.push(
+            let episode_over = out.terminated || out.truncated || steps >= cfg.max_episode_steps;
+            window.push(
+                &mut st.replay,
                 &obs,
                 &action,
                 out.reward,
                 out.cost,
                 &next_obs,
                 out.terminated,
+                episode_over,
             );
             let warmed = !warming || st.total_steps > sac.warmup_steps as u64;
             if warmed && st.replay.len() >= sac.batch_size {
@@ -365,7 +371,7 @@ fn run<E: Environment>(
                 }
             }
             std::mem::swap(&mut obs, &mut next_obs);
-            if out.terminated || out.truncated || steps >= cfg.max_episode_steps {
+            if episode_over {
                 break out.terminated;
             }
         };

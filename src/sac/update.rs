@@ -103,6 +103,13 @@ impl Shard {
         b.cost.copy_rows_from(&batch.cost, rows.clone());
         b.next_obs.copy_rows_from(&batch.next_obs, rows.clone());
         b.done.copy_rows_from(&batch.done, rows.clone());
+        if batch.horizon.rows() == batch.obs.rows() {
+            b.horizon.copy_rows_from(&batch.horizon, rows.clone());
+        } else {
+            // A batch made by hand, without horizons: every transition is one step.
+            b.horizon.resize(rows.len(), 1);
+            b.horizon.fill(1.0);
+        }
         if batch.demo.rows() == batch.obs.rows() {
             b.demo.copy_rows_from(&batch.demo, rows);
         } else {

@@ -1,7 +1,8 @@
 //! Demonstrations for the learner: a demonstrator's set-points on named days (rl2's
 //! use: the optimum of each training day, made by `paper`, which owns the optimiser),
 //! played through the task so that each transition carries the task's own observation,
-//! reward and discount, exactly as the agent's would.
+//! reward and discount, exactly as the agent's would (n-step returns too, with the
+//! learner's n).
 
 use rand::rngs::StdRng;
 use rand::SeedableRng;
@@ -9,6 +10,7 @@ use rand::SeedableRng;
 use crate::env::{Day, DayChoice, Setpoints};
 
 use super::{AdnTask, Environment, ReplayBuffer};
+use crate::sac::nstep::NStepWindow;
 
 /// One day as a demonstrator played it: the set-points of every step.
 #[derive(Clone, Debug, PartialEq)]
@@ -29,6 +31,7 @@ pub(super) fn play(task: &mut AdnTask<'_>, demos: &[Demonstration]) -> ReplayBuf
     let mut buffer = ReplayBuffer::new(capacity, o, a);
     let (mut obs, mut next_obs) = (vec![0f32; o], vec![0f32; o]);
     let (mut action, mut action_f32) = (vec![0f64; a], vec![0f32; a]);
+    let mut window = NStepWindow::new(task.n_step, task.gamma);
     for demo in demos {
         // A named day has no noise: the generator is never drawn from.
         task.start(
@@ -36,7 +39,7 @@ pub(super) fn play(task: &mut AdnTask<'_>, demos: &[Demonstration]) -> ReplayBuf
             &mut StdRng::seed_from_u64(0),
             &mut obs,
         );
-        for sp in &demo.setpoints {
+        for (k, sp) in demo.setpoints.iter().enumerate() {
             task.env
                 .scenario()
                 .devices
@@ -45,16 +48,20 @@ pub(super) fn play(task: &mut AdnTask<'_>, demos: &[Demonstration]) -> ReplayBuf
                 *x = *v as f32;
             }
             let out = task.step(&action_f32, &mut next_obs);
-            buffer.push(
+            let last = k + 1 == demo.setpoints.len();
+            let over = out.terminated || out.truncated || last;
+            window.push(
+                &mut buffer,
                 &obs,
                 &action_f32,
                 out.reward,
                 out.cost,
                 &next_obs,
                 out.terminated,
+                over,
             );
             std::mem::swap(&mut obs, &mut next_obs);
-            if out.terminated || out.truncated {
+            if over {
                 break;
             }
         }

@@ -37,6 +37,8 @@ pub struct AdnTask<'a> {
     /// scenario's failure value (which has no penalty term).
     penalised: bool,
     gamma: f64,
+    /// The learner's n-step returns: the demonstrations are stored with the same n.
+    n_step: usize,
     /// φ of the state before the next step (0 unless `storage_potential`).
     potential_k: f64,
     action: Vec<f64>,
@@ -65,6 +67,7 @@ impl<'a> AdnTask<'a> {
             shaping,
             penalised: true,
             gamma,
+            n_step: 1,
             potential_k: 0.0,
             voltage_penalty_sum: 0.0,
             branch_penalty_sum: 0.0,
@@ -101,6 +104,7 @@ impl<'a> AdnTask<'a> {
     pub fn for_preset(env: &'a mut AdnEnv, preset: &Preset) -> Self {
         AdnTask {
             penalised: preset.sac.lagrangian.is_none(),
+            n_step: preset.sac.n_step,
             ..Self::with_shaping(env, preset.reward.clone(), preset.sac.gamma)
         }
     }
