@@ -137,6 +137,7 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
     table.push_str(&versus::markdown(
         &against,
         scenario.validation_days().len(),
+        reference.income_days(),
     ));
     write_atomic(&cfg.out_dir.join("table3.md"), table.as_bytes())?;
     write_atomic(

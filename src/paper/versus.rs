@@ -40,17 +40,27 @@ pub struct Optima<'a> {
 }
 
 impl Optima<'_> {
+    /// `cost / optimum`; none where the optimum is a net income (≤ 0 k): a ratio of
+    /// costs of different signs measures nothing (−5 k against an optimum of −6 k is
+    /// 0.83 ×, dearer than the optimum but "below" it).
     fn test_ratio(&self, cost_k: f64) -> Option<f64> {
-        self.test_k.map(|o| cost_k / o)
+        self.test_k.filter(|&o| o > 0.0).map(|o| cost_k / o)
     }
 
-    /// Mean over days of `cost[d] / optimum[d]`.
+    /// Mean over days of `cost[d] / optimum[d]`; none when a day's optimum is a net
+    /// income (see [`Optima::test_ratio`]).
     fn validation_ratio(&self, costs: &[f64]) -> Option<f64> {
         let opt = self.validation?;
-        if opt.days.len() != costs.len() {
+        if opt.days.len() != costs.len() || self.income_days() > 0 {
             return None;
         }
         mean(costs.iter().zip(&opt.days).map(|(c, o)| c / o.ac_cost_k))
+    }
+
+    /// The validation days whose optimum earns rather than costs (≤ 0 k).
+    pub fn income_days(&self) -> usize {
+        self.validation
+            .map_or(0, |o| o.days.iter().filter(|d| d.ac_cost_k <= 0.0).count())
     }
 }
 
@@ -186,8 +196,9 @@ fn sci(x: Option<f64>) -> String {
     })
 }
 
-/// The comparison as a Markdown section (appended to table3.md).
-pub fn markdown(rows: &[VersusRow], days: usize) -> String {
+/// The comparison as a Markdown section (appended to table3.md); `income_days` of the
+/// `days` validation days have an optimum that earns (their ratios are left out).
+pub fn markdown(rows: &[VersusRow], days: usize, income_days: usize) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
@@ -216,6 +227,14 @@ pub fn markdown(rows: &[VersusRow], days: usize) -> String {
          with the AC power flow; MPC re-solves the same model every step from the measured \
          state with a forecast of the steps ahead; learned rows average their seeds.\n",
     );
+    if income_days > 0 {
+        let _ = writeln!(
+            out,
+            "\nOn {income_days} of the {days} validation days the optimum earns (a cost of \
+             0 k or less): a ratio of costs says nothing there, so the ratio column is `-` \
+             and the mean costs compare the rows (lower is better)."
+        );
+    }
     out
 }
 
@@ -239,4 +258,57 @@ pub fn csv(rows: &[VersusRow]) -> String {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::paper::comparators::DayOptimum;
+
+    fn optima(costs: &[f64]) -> OptimaSummary {
+        OptimaSummary {
+            solver: "test".into(),
+            days: costs
+                .iter()
+                .enumerate()
+                .map(|(k, &c)| DayOptimum {
+                    day: format!("day {k}"),
+                    objective_k: c,
+                    ac_cost_k: c,
+                    vvr_mean: 0.0,
+                    exact: true,
+                    finding: None,
+                    solve_time_s: 0.0,
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn ratios_to_the_optimum_only_where_every_optimum_is_a_cost() {
+        let dear = optima(&[10.0, 20.0]);
+        let o = Optima {
+            test_k: Some(8.0),
+            validation: Some(&dear),
+        };
+        assert_eq!(o.test_ratio(10.0), Some(1.25));
+        assert_eq!(o.validation_ratio(&[11.0, 30.0]), Some((1.1 + 1.5) / 2.0));
+        assert_eq!(o.income_days(), 0);
+
+        // A day on which the optimum earns: −5 k against −6 k would read 0.83 ×.
+        let earning = optima(&[10.0, -6.0]);
+        let o = Optima {
+            test_k: Some(-1.0),
+            validation: Some(&earning),
+        };
+        assert_eq!(o.test_ratio(2.0), None);
+        assert_eq!(o.validation_ratio(&[11.0, -5.0]), None);
+        assert_eq!(o.income_days(), 1);
+        let table = markdown(&[], 2, o.income_days());
+        assert!(
+            table.contains("On 1 of the 2 validation days the optimum earns"),
+            "{table}"
+        );
+        assert!(!markdown(&[], 2, 0).contains("earns"));
+    }
 }
