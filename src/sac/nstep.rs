@@ -33,6 +33,8 @@ pub struct NStepWindow {
     n: usize,
     gamma: f64,
     pending: VecDeque<Pending>,
+    /// Stored steps' buffers, reused so that a warmed-up training allocates nothing.
+    spare: Vec<Pending>,
 }
 
 impl NStepWindow {
@@ -42,6 +44,7 @@ impl NStepWindow {
             n: n.max(1),
             gamma,
             pending: VecDeque::with_capacity(n.max(1)),
+            spare: Vec::new(),
         }
     }
 
@@ -64,12 +67,18 @@ impl NStepWindow {
             replay.push(obs, action, reward, cost, next_obs, terminated);
             return;
         }
-        self.pending.push_back(Pending {
-            obs: obs.to_vec(),
-            action: action.to_vec(),
-            reward,
-            cost,
+        let mut step = self.spare.pop().unwrap_or_else(|| Pending {
+            obs: Vec::new(),
+            action: Vec::new(),
+            reward: 0.0,
+            cost: 0.0,
         });
+        step.obs.clear();
+        step.obs.extend_from_slice(obs);
+        step.action.clear();
+        step.action.extend_from_slice(action);
+        (step.reward, step.cost) = (reward, cost);
+        self.pending.push_back(step);
         if episode_over || terminated {
             while !self.pending.is_empty() {
                 self.store_oldest(replay, next_obs, terminated);
@@ -99,6 +108,7 @@ impl NStepWindow {
                 terminated,
                 m,
             );
+            self.spare.push(first);
         }
     }
 
