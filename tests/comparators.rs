@@ -89,6 +89,20 @@ fn reports_from_a_copy(feeder: &str) {
         mpc["test"]["metrics"]["cost_k"].as_f64().unwrap() / optimum["ac_cost_k"].as_f64().unwrap();
     let p = row("MPC (persistence)");
     assert!((p[1] - ratio).abs() < 1e-12, "{} vs {ratio}", p[1]);
+    // results.json carries the same rows by the same names.
+    let results = read("results.json");
+    let against = results["against_optimum"]
+        .as_array()
+        .expect("against_optimum");
+    let mpc_row = against
+        .iter()
+        .find(|r| r["name"] == "MPC (persistence)")
+        .unwrap_or_else(|| panic!("no MPC (persistence) in results.json: {against:?}"));
+    assert_eq!(
+        mpc_row["test_cost_k"].as_f64(),
+        mpc["test"]["metrics"]["cost_k"].as_f64()
+    );
+    assert!((mpc_row["test_ratio"].as_f64().unwrap() - ratio).abs() < 1e-12);
     for name in ["Fin.", "MPC (persistence)", "MPC (profile)", "rule policy"] {
         let r = row(name);
         assert!(

@@ -186,6 +186,7 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
         rule,
         optima,
         mpc,
+        against_optimum: against,
     };
     let results = plan
         .jobs

@@ -87,6 +87,11 @@ pub struct ReproduceOutcome {
     pub optima: Option<comparators::OptimaSummary>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub mpc: Vec<comparators::MpcRun>,
+    /// Every row of table3.md's "Against the optimum" (the learned rows, the MPC rows,
+    /// the rule and the optimum) with its test-day and validation-day figures: the rows
+    /// a reader compares, without walking `mpc`'s per-day records.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub against_optimum: Vec<versus::VersusRow>,
 }
 
 /// The rounds used as Init., Mid. and Fin.: the first, the middle and the last round

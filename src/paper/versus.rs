@@ -5,13 +5,16 @@
 
 use std::fmt::Write as _;
 
+use serde::{Deserialize, Serialize};
+
 use crate::env::DayMetrics;
 
 use super::comparators::{MpcRun, OptimaSummary};
 use super::jobs::DesignRuns;
 
-/// One line of the comparison.
-#[derive(Clone, Debug, PartialEq)]
+/// One line of the comparison (also `results.json`'s `against_optimum`, named as the
+/// tables name the rows).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct VersusRow {
     pub name: String,
     pub test_cost_k: f64,
