@@ -467,6 +467,77 @@ fn calendar_observation_reads_the_season_and_the_weekend() {
     assert_eq!(a[..], b[..a.len()]);
 }
 
+/// The storage observation: the tariff set plus each battery's spread powers, worked by
+/// hand from the ieee33 scenario (2 MWh, SOC band 0.1–0.9, η 0.95, ±0.5 MW; the day's
+/// cheapest price 0.30 from 00:00 to 08:00 and from 22:00, dearer from 08:00 to 22:00:
+/// 56 steps).
+#[test]
+fn storage_observation_spreads_the_stored_energy_over_the_dear_steps() {
+    let s = ieee33();
+    let mut env =
+        AdnEnv::with_observation(s.clone(), Arc::new(NoPenalty), ObservationSet::Storage).unwrap();
+    let names = env.observation_names();
+    assert_eq!(names.len(), env.observation_dim());
+    assert_eq!(env.observation_dim(), 3 * 33 + 12 + 2 + 8 + 4);
+    assert_eq!(
+        &names[names.len() - 4..],
+        [
+            "bess1_discharge_spread",
+            "bess1_charge_spread",
+            "bess2_discharge_spread",
+            "bess2_charge_spread"
+        ]
+    );
+    let obs = env
+        .reset(
+            DayChoice::Named(s.test_day()),
+            &mut StdRng::seed_from_u64(0),
+        )
+        .to_vec();
+    let tail = &obs[obs.len() - 4..];
+    // SOC 0.5 at 00:00: 0.4 · 0.95 · 2 MWh over 56 dear steps of 0.25 h, / 0.5 MW; the
+    // room 0.4 · 2 / 0.95 MWh over the 32 cheap steps before 08:00, / 0.5 MW.
+    let discharge = 0.4 * 0.95 * 2.0 / (56.0 * 0.25) / 0.5;
+    let charge = 0.4 * 2.0 / 0.95 / (32.0 * 0.25) / 0.5;
+    for k in 0..2 {
+        assert!(close(tail[2 * k], discharge, 1e-12), "{tail:?}");
+        assert!(close(tail[2 * k + 1], charge, 1e-12), "{tail:?}");
+    }
+    // At 12:00, idle all morning: 40 dear steps left; the next cheap run is 22:00–24:00.
+    let mut idle = [0.0; 8];
+    idle[0] = -1.0;
+    idle[1] = -1.0;
+    while env.step_index() < 48 {
+        env.step(&idle);
+    }
+    let soc = env.soc_frac()[0];
+    let obs = env.observation().to_vec();
+    let tail = &obs[obs.len() - 4..];
+    assert!(close(
+        tail[0],
+        (soc - 0.1) * 0.95 * 2.0 / (40.0 * 0.25) / 0.5,
+        1e-12
+    ));
+    assert!(close(
+        tail[1],
+        (0.9 - soc) * 2.0 / 0.95 / (8.0 * 0.25) / 0.5,
+        1e-12
+    ));
+    // The tariff entries are the default set's, unchanged.
+    let mut tariff = AdnEnv::new(s.clone(), Arc::new(NoPenalty)).unwrap();
+    let a = tariff
+        .reset(
+            DayChoice::Named(s.test_day()),
+            &mut StdRng::seed_from_u64(0),
+        )
+        .to_vec();
+    let b = env.reset(
+        DayChoice::Named(s.test_day()),
+        &mut StdRng::seed_from_u64(0),
+    );
+    assert_eq!(a[..], b[..a.len()]);
+}
+
 /// The exogenous cost is what the net load would cost at the step's price: under the
 /// idle policy the substation buys exactly the net load plus the losses.
 #[test]

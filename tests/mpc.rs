@@ -386,3 +386,50 @@ fn rl2_train_makes_and_caches_the_demonstrations_of_every_training_day() {
     // The same demonstrations and seed: the same training.
     assert_eq!(second["test"], first["test"]);
 }
+
+/// MPC as a demonstrator (`"demonstrator": {"mpc_persistence": ...}` in a preset): a
+/// training day run through the controller, its applied set-points cached per day;
+/// replayed through the environment they cost what the controller's own run costs, and
+/// a second call reads them from the cache instead of running the day again.
+#[test]
+fn mpc_demonstrations_replay_the_controllers_day_and_are_cached() {
+    use rl2::env::DayChoice;
+    use rl2::paper::demonstrations::day_mpc_runs;
+    let dir = tempfile::tempdir().unwrap();
+    let s = write_scenario(dir.path(), &profile_path(), 1.0);
+    let day = s.training_days()[10];
+    let cache = dir.path().join("cache");
+    let set = day_mpc_runs(&s, &[day], &cache, Some(8), false).unwrap();
+    assert_eq!(
+        (set.demonstrations.len(), set.solved, set.left_out),
+        (1, 1, 0)
+    );
+    let demo = &set.demonstrations[0];
+    assert_eq!((demo.day, demo.setpoints.len()), (day, 96));
+    assert!(cache
+        .join("mpc-persistence-fine8")
+        .join(format!("{day}.json"))
+        .is_file());
+
+    let mut env = AdnEnv::new(Arc::clone(&s), Arc::new(NoPenalty)).unwrap();
+    let config = MpcConfig::parse_with("persistence", None, Some(8)).unwrap();
+    let mut controller = MpcPolicy::new(Arc::clone(&s), config);
+    let (own, _) = run_day(&mut env, &mut controller, day).unwrap();
+    env.reset(
+        DayChoice::Named(day),
+        &mut <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(0),
+    );
+    for sp in &demo.setpoints {
+        env.step_setpoints(sp);
+    }
+    let replayed = env.day_metrics().cost_k;
+    assert!(
+        (replayed - own.cost_k).abs() < 1e-9,
+        "{replayed} against {}",
+        own.cost_k
+    );
+
+    let again = day_mpc_runs(&s, &[day], &cache, Some(8), false).unwrap();
+    assert_eq!(again.solved, 0, "read from the cache");
+    assert_eq!(again.demonstrations[0], *demo);
+}

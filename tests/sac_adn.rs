@@ -373,3 +373,104 @@ fn demonstrations_are_stored_with_the_learners_n_step_returns() {
     assert!(seen[0] == 0 && seen[1] > 0 && seen[2] > 0, "{seen:?}");
     assert!(seen[3] > 25 * (seen[1] + seen[2]), "{seen:?}");
 }
+
+/// The balance map (`sac.action_map` = `balance`, `rl2::env::balance`) from the
+/// demonstrations to the agent's file: a demonstrator's set-points are stored as the
+/// learner's own actions under the map (not as eq. 22's), and an agent trained with it
+/// keeps the map in its checkpoint, so the deterministic test acts through it.
+#[test]
+fn balance_map_reaches_the_replay_buffer_and_the_agent_file() {
+    use rand::SeedableRng;
+    use rl2::env::{ActionMap, DayChoice};
+    use rl2::sac::Environment;
+    let mut env = l2_env();
+    let day = env.scenario().training_days()[3];
+    // DGs held at 0.3 MW: in the balance map that is a different action at every step.
+    let mut sp = env.scenario().devices.zero_setpoints();
+    sp.dg_p_mw.fill(0.3);
+    let steps = env.scenario().steps;
+    let demos: Arc<[sac::adn::Demonstration]> = Arc::from(vec![sac::adn::Demonstration {
+        day,
+        setpoints: vec![sp.clone(); steps],
+    }]);
+    // What each step's learner action must be, beside the step's observation.
+    let mut want: Vec<(Vec<f32>, Vec<f32>)> = Vec::new();
+    env.reset(
+        DayChoice::Named(day),
+        &mut rand::rngs::StdRng::seed_from_u64(0),
+    );
+    let (mut a, mut raw) = (vec![0.0; 8], vec![0.0; 8]);
+    let mut differ = 0;
+    while !env.is_done() {
+        let obs: Vec<f32> = env.observation().iter().map(|&x| x as f32).collect();
+        env.scenario().devices.setpoints_to_action(&sp, &mut a);
+        env.learner_action(ActionMap::Balance, &a, &mut raw);
+        differ += usize::from((raw[1] - a[1]).abs() > 0.05); // DG 2 swings
+        want.push((obs, raw.iter().map(|&x| x as f32).collect()));
+        env.step_setpoints(&sp);
+    }
+    assert!(
+        differ > steps / 2,
+        "only {differ} steps where the maps differ"
+    );
+    let preset = rl2_with(|s| SacConfig {
+        action_map: ActionMap::Balance,
+        ..small(s)
+    });
+    let buffer = sac::adn::AdnTask::for_preset(&mut env, &preset)
+        .with_demonstrations(Arc::clone(&demos))
+        .demonstrations()
+        .expect("a day of demonstrations");
+    let mut batch = sac::Batch::default();
+    buffer.sample(&mut rand::rngs::StdRng::seed_from_u64(2), 500, &mut batch);
+    // The task replays the learner's action through the map, so its states agree with
+    // the hand-made ones to rounding, not to the bit: each sampled row is matched to the
+    // nearest step of the day.
+    let gap = |x: &[f32], y: &[f32]| {
+        x.iter()
+            .zip(y)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0f32, f32::max)
+    };
+    for i in 0..500 {
+        let (obs, expect) = want
+            .iter()
+            .min_by(|p, q| gap(&p.0, batch.obs.row(i)).total_cmp(&gap(&q.0, batch.obs.row(i))))
+            .unwrap();
+        assert!(gap(obs, batch.obs.row(i)) < 1e-4, "row {i}: no such step");
+        assert!(
+            gap(expect, batch.action.row(i)) < 1e-4,
+            "row {i}: {:?} against {expect:?}",
+            batch.action.row(i)
+        );
+    }
+
+    // Trained with the map, saved and read back: the file has it, and the test day runs
+    // through it (the same actor read as eq. 22's set-points gives another day).
+    let tmp = tempfile::tempdir().unwrap();
+    let out = sac::adn::train(&mut env, &preset, &run_in(tmp.path(), 3, 5, None)).unwrap();
+    let agent = sac::SacAgent::load(&tmp.path().join(CHECKPOINT_FILE)).unwrap();
+    assert_eq!(agent.config().action_map, ActionMap::Balance);
+    let test = env.scenario().test_day();
+    let reported = sac::adn::test_day(&agent, &mut env, test);
+    assert_eq!(reported, sac::adn::test_day(&out.agent, &mut env, test));
+    let by_hand = |env: &mut AdnEnv, map: ActionMap| {
+        env.reset(
+            DayChoice::Named(test),
+            &mut rand::rngs::StdRng::seed_from_u64(0),
+        );
+        let (mut act, mut raw, mut set) = (vec![0f32; 8], vec![0.0; 8], vec![0.0; 8]);
+        while !env.is_done() {
+            let obs: Vec<f32> = env.observation().iter().map(|&x| x as f32).collect();
+            agent.act_deterministic(&obs, &mut act);
+            for (r, x) in raw.iter_mut().zip(&act) {
+                *r = f64::from(*x);
+            }
+            env.setpoint_action(map, &raw, &mut set);
+            env.step(&set);
+        }
+        env.day_metrics().cost_k
+    };
+    assert_eq!(reported.cost_k, by_hand(&mut env, ActionMap::Balance));
+    assert_ne!(reported.cost_k, by_hand(&mut env, ActionMap::Setpoints));
+}

@@ -24,10 +24,11 @@ pub struct DemonstrationsRecord {
     pub wall_s: f64,
 }
 
-/// The optimum of every training day, for a preset that learns from demonstrations.
+/// The demonstrations of a preset that learns from them (the optimum of every training
+/// day, unless the preset names another demonstrator or a day stride).
 pub(super) fn make_demonstrations(
     scenario: &Arc<Scenario>,
-    margin_pu: f64,
+    preset: &sac::Preset,
     cache: Option<&Path>,
     fallback: &Path,
     quiet: bool,
@@ -36,15 +37,28 @@ pub(super) fn make_demonstrations(
         .map(Path::to_path_buf)
         .or_else(|| demonstrations::default_cache_dir(scenario))
         .unwrap_or_else(|| fallback.join("demonstrations"));
+    let source = match preset.demonstrator {
+        sac::Demonstrator::Optimum => {
+            "in-process optimum of each training day (perfect foresight)".to_string()
+        }
+        sac::Demonstrator::MpcPersistence { fine_steps } => format!(
+            "MPC with a persistence forecast run through each training day{}",
+            fine_steps
+                .map(|n| format!(" ({n} fine steps, then hours)"))
+                .unwrap_or_default()
+        ),
+    };
+    let stride = preset.demo_day_stride.max(1);
+    let n_days = scenario.training_days().len().div_ceil(stride);
     if !quiet {
         eprintln!(
-            "demonstrations: the optimum of each of the {} training days (cache {})",
+            "demonstrations: {source}, {n_days} of the {} training days (cache {})",
             scenario.training_days().len(),
             dir.display()
         );
     }
     let set =
-        demonstrations::training_day_optima(scenario, &dir, margin_pu, !quiet).map_err(flat)?;
+        demonstrations::preset_demonstrations(preset, scenario, &dir, !quiet).map_err(flat)?;
     if !quiet {
         eprintln!(
             "demonstrations: {} days ({} solved now, {} left out{}) in {:.1} s",
@@ -59,7 +73,7 @@ pub(super) fn make_demonstrations(
         );
     }
     let record = DemonstrationsRecord {
-        source: "in-process optimum of each training day (perfect foresight)".into(),
+        source,
         days: set.demonstrations.len(),
         left_out: set.left_out,
         solved_now: set.solved,

@@ -75,7 +75,9 @@ pub struct Args {
     /// `rl2-no-demos` (the same without demonstrations: no optimiser in the training),
     /// `paper` (Table II exactly, plain r'), or a JSON file overlaying one of them
     /// (`{"base": "paper", "name": "...", "sac": {...}, "reward": {...}, "observation":
-    /// "paper"|"tariff"|"calendar"}`). Not with --resume: the recorded one is used.
+    /// "paper"|"tariff"|"calendar"|"storage"}`; `"sac": {"action_map": "balance"}` reads the
+    /// swing DG relative to the feeder's balance point). Not with --resume: the recorded one
+    /// is used.
     #[arg(long, value_name = "NAME|FILE", conflicts_with = "resume")]
     pub preset: Option<String>,
     /// SAC hyperparameters as JSON (every field of `SacConfig`; missing ones keep the
@@ -353,7 +355,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let (demos, demo_record) = if preset.sac.demo_fraction > 0.0 {
         let (d, r) = make_demonstrations(
             &scenario,
-            preset.demo_voltage_margin_pu,
+            &preset,
             args.demo_cache.as_deref(),
             &args.out,
             args.quiet,

@@ -205,8 +205,10 @@ impl AdnEnv {
         self.set_injections_from_last();
         let ok = self.pf.solve(Start::Flat).is_ok();
         self.vm_pu.fill(1.0);
+        self.result.loss_mw = 0.0;
         if ok {
             self.vm_pu.copy_from_slice(self.pf.vm_pu());
+            self.result.loss_mw = self.pf.losses().0;
         }
         self.result.setpoints.copy_from(&self.last);
         self.result.soc_frac.copy_from_slice(&self.soc);
@@ -335,6 +337,12 @@ impl AdnEnv {
     /// Set-points applied at the previous step (the initial state after reset).
     pub fn last_setpoints(&self) -> &Setpoints {
         &self.last
+    }
+
+    /// The active losses of the last power flow (the last step's, or before the first
+    /// step the initial state's), MW; 0 after a failed one.
+    pub fn last_loss_mw(&self) -> f64 {
+        self.result.loss_mw
     }
 
     /// Available PV power of the next step.

@@ -11,7 +11,8 @@
 //! - **Action** (eq. 22): `a ∈ [−1, 1]^8` = (DG P ×2, DG Q ×2, BESS P ×2, PV Q ×2), mapped
 //!   affinely onto the device ratings, then clipped to the equipment constraints (eqs.
 //!   9–15): DG ramp window, BESS SOC band with η, PV inverter circle
-//!   ([`mapping`], [`devices`]).
+//!   ([`mapping`], [`devices`]). A learner may read its DG components relative to the
+//!   feeder's balance point instead ([`balance`]).
 //! - **Power flow** (eqs. 1–4): injections `P_i = P_DG + P_PV + P_BESS − P_L`,
 //!   `Q_i = Q_DG + Q_PV − Q_L` solved by [`grid::PowerFlow`](crate::grid::PowerFlow).
 //! - **Cost and reward** (eqs. 6–8, 23): `r = −(ΣC_DG + ΣC_BESS + C_0)` in k, with `P_0`
@@ -28,6 +29,7 @@
 //! safety layer that corrects an action with the step's AC power flow in [`shield`].
 
 pub mod adn;
+pub mod balance;
 pub mod cost;
 pub mod days;
 pub mod demand;
@@ -45,6 +47,7 @@ pub mod shield;
 pub mod trace;
 
 pub use adn::{AdnEnv, DayChoice, StepResult};
+pub use balance::ActionMap;
 pub use cost::StepCost;
 pub use days::Day;
 pub use demand::BusDemand;

@@ -35,6 +35,15 @@
 //! | `year_sin`, `year_cos` | sin and cos of 2π · (day of the year − 1)/(days in the year) |
 //! | `weekend` | 1 on Saturdays and Sundays, else 0 |
 //!
+//! [`ObservationSet::Storage`] adds two entries per battery to `Tariff`'s, from its SOC
+//! and the day's published tariff (what a dispatcher spreading the stored energy would
+//! compute; never future loads):
+//!
+//! | entry | value |
+//! | --- | --- |
+//! | `bess{k}_discharge_spread` | the power that spreads the usable energy `(SOC − SOC_min)·η·E` evenly over the steps still to come priced above the day's cheapest price, / P_max (0 when none are left; at most 4) |
+//! | `bess{k}_charge_spread` | the power that fills the room `(SOC_max − SOC)·E/η` evenly over the next run of steps at the day's cheapest price (from now on), / |P_min| (0 when none is left; at most 4) |
+//!
 //! [`ObservationSet::Paper`] stops after `price_buy` (eq. 21 plus time and price; the
 //! observation of rl2 before version 0.2, which `--preset paper` keeps).
 //!
@@ -45,6 +54,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::devices::BessSpec;
 use super::scenario::Scenario;
 
 /// Which entries the observation has (see the module doc).
@@ -58,13 +68,16 @@ pub enum ObservationSet {
     Tariff,
     /// `Tariff` plus the season and the kind of day.
     Calendar,
+    /// `Tariff` plus each battery's spread powers.
+    Storage,
 }
 
 impl ObservationSet {
-    pub const ALL: [ObservationSet; 3] = [
+    pub const ALL: [ObservationSet; 4] = [
         ObservationSet::Paper,
         ObservationSet::Tariff,
         ObservationSet::Calendar,
+        ObservationSet::Storage,
     ];
 
     /// The name used in files and on the command line.
@@ -73,17 +86,22 @@ impl ObservationSet {
             ObservationSet::Paper => "paper",
             ObservationSet::Tariff => "tariff",
             ObservationSet::Calendar => "calendar",
+            ObservationSet::Storage => "storage",
         }
     }
 
     fn has_tariff(self) -> bool {
-        matches!(self, ObservationSet::Tariff | ObservationSet::Calendar)
+        !matches!(self, ObservationSet::Paper)
     }
 }
 
 /// Steps ahead of the `price_buy_in_*` entries (1, 2, 4 and 8 hours at 15 min).
 const PRICE_LEAD_STEPS: [usize; 4] = [4, 8, 16, 32];
 const CALENDAR_NAMES: [&str; 3] = ["year_sin", "year_cos", "weekend"];
+/// The `Storage` entries per battery (`bess{k}_` + these).
+const STORAGE_NAMES: [&str; 2] = ["discharge_spread", "charge_spread"];
+/// Upper clip of a spread power, in units of the battery's rating.
+const SPREAD_MAX: f64 = 4.0;
 const TARIFF_NAMES: [&str; 8] = [
     "time_sin",
     "time_cos",
@@ -117,6 +135,9 @@ pub(crate) struct ObservationLayout {
     pv_scale: Vec<f64>,
     bess_scale: Vec<f64>,
     price_scale: f64,
+    /// The batteries and Δt (`Storage` only).
+    batteries: Vec<BessSpec>,
+    dt_h: f64,
 }
 
 /// The physical quantities an observation is built from.
@@ -163,6 +184,8 @@ impl ObservationLayout {
                 .map(|b| nonzero(b.p_min_mw.abs().max(b.p_max_mw.abs())))
                 .collect(),
             price_scale: nonzero(s.buy_price_per_kwh.iter().copied().fold(0.0, f64::max)),
+            batteries: dev.batteries.clone(),
+            dt_h: s.dt_h,
         }
     }
 
@@ -176,6 +199,9 @@ impl ObservationLayout {
                 ObservationSet::Paper => 0,
                 ObservationSet::Tariff => TARIFF_NAMES.len(),
                 ObservationSet::Calendar => TARIFF_NAMES.len() + CALENDAR_NAMES.len(),
+                ObservationSet::Storage => {
+                    TARIFF_NAMES.len() + STORAGE_NAMES.len() * self.bess_scale.len()
+                }
             }
     }
 
@@ -221,6 +247,11 @@ impl ObservationLayout {
         }
         if set == ObservationSet::Calendar {
             names.extend(CALENDAR_NAMES.iter().map(|n| n.to_string()));
+        }
+        if set == ObservationSet::Storage {
+            for (k, _) in dev.batteries.iter().enumerate() {
+                names.extend(STORAGE_NAMES.iter().map(|n| format!("bess{}_{n}", k + 1)));
+            }
         }
         names
     }
@@ -283,5 +314,36 @@ impl ObservationLayout {
             put(angle.cos());
             put(if x.day.is_weekend() { 1.0 } else { 0.0 });
         }
+        if self.set == ObservationSet::Storage {
+            let (n_dear, n_cheap) = spread_steps(x.buy_prices, x.step);
+            let spread = |mwh: f64, n: usize, rating: f64| {
+                if n == 0 {
+                    0.0
+                } else {
+                    (mwh / (n as f64 * self.dt_h) / rating).clamp(0.0, SPREAD_MAX)
+                }
+            };
+            for (b, &soc) in self.batteries.iter().zip(x.soc_frac) {
+                let usable = (soc - b.soc_min_frac).max(0.0) * b.efficiency * b.energy_mwh;
+                let room = (b.soc_max_frac - soc).max(0.0) * b.energy_mwh / b.efficiency;
+                put(spread(usable, n_dear, nonzero(b.p_max_mw)));
+                put(spread(room, n_cheap, nonzero(-b.p_min_mw)));
+            }
+        }
     }
+}
+
+/// From step `t` on: the steps priced above the day's cheapest price, and the steps of
+/// the next run at the cheapest price (the one under way at `t`, else the next).
+fn spread_steps(prices: &[f64], t: usize) -> (usize, usize) {
+    let cheapest = prices.iter().copied().fold(f64::INFINITY, f64::min);
+    let ahead = prices.get(t..).unwrap_or(&[]);
+    let is_cheap = |p: f64| p <= cheapest;
+    let n_dear = ahead.iter().filter(|&&p| !is_cheap(p)).count();
+    let n_cheap = ahead
+        .iter()
+        .skip_while(|&&p| !is_cheap(p))
+        .take_while(|&&p| is_cheap(p))
+        .count();
+    (n_dear, n_cheap)
 }

@@ -1,10 +1,14 @@
 //! Demonstrations for the agent: the in-process optimum of every training day (the
-//! DistFlow relaxation through Clarabel, [`crate::baseline::solve_in_process`]), its
-//! set-points handed to `sac` as [`Demonstration`]s. This module owns both ends (the
-//! optimiser and the trainer's input) so that `sac` never imports `baseline`.
+//! DistFlow relaxation through Clarabel, [`crate::baseline::solve_in_process`]), or a
+//! preset's other demonstrator (MPC with a persistence forecast run through the day,
+//! [`crate::mpc`]), its set-points handed to `sac` as [`Demonstration`]s. This module
+//! owns both ends (the optimiser and the trainer's input) so that `sac` never imports
+//! `baseline` or `mpc`.
 //!
 //! The optimum of a day uses that day's whole profile: a demonstration is perfect
-//! foresight. The agent that learns from it still acts from its observation alone; a
+//! foresight. MPC's uses only what the agent observes (its action at a step is a
+//! function of the agent's observation), at about 12 s a day on ieee33 with 8 fine
+//! steps. The agent that learns from either still acts from its observation alone; a
 //! preset with demonstrations says so in its name and doc.
 //!
 //! Each day is cached as `<cache>/<date>.json` with a fingerprint of the model's input
@@ -180,13 +184,102 @@ pub fn day_optima(
     margin_pu: f64,
     progress: bool,
 ) -> Result<DemonstrationSet, RefineError> {
+    cached_days(
+        scenario,
+        days,
+        &margin_dir(cache_dir, margin_pu),
+        margin_pu,
+        ("training-day optima", "an exact optimum"),
+        progress,
+        solve_day,
+    )
+}
+
+/// MPC with a persistence forecast run through each of `days` (noise-free, as named
+/// days are), its applied set-points as demonstrations: a demonstrator with no
+/// foresight, whose actions are a function of the agent's own observation. Cached in
+/// `cache_dir/mpc-persistence[-fine<N>]` like the optima.
+pub fn day_mpc_runs(
+    scenario: &Arc<Scenario>,
+    days: &[Day],
+    cache_dir: &Path,
+    fine_steps: Option<usize>,
+    progress: bool,
+) -> Result<DemonstrationSet, RefineError> {
+    let dir = match fine_steps {
+        Some(n) => cache_dir.join(format!("mpc-persistence-fine{n}")),
+        None => cache_dir.join("mpc-persistence"),
+    };
+    let run = |day: Day, _data: DayData, input: String| mpc_day(scenario, day, fine_steps, input);
+    cached_days(
+        scenario,
+        days,
+        &dir,
+        0.0,
+        ("training-day MPC runs", "an MPC run"),
+        progress,
+        run,
+    )
+}
+
+fn mpc_day(
+    scenario: &Arc<Scenario>,
+    day: Day,
+    fine_steps: Option<usize>,
+    input: String,
+) -> Result<CachedDay, RefineError> {
+    use crate::env::{AdnEnv, DayChoice, NoPenalty, Policy};
+    use crate::mpc::{MpcConfig, MpcPolicy};
+    use rand::SeedableRng;
     let started = std::time::Instant::now();
-    let cache_dir = &margin_dir(cache_dir, margin_pu);
+    let campaign = |e: String| RefineError::Campaign(format!("MPC on training day {day}: {e}"));
+    let config = MpcConfig::parse_with("persistence", None, fine_steps)
+        .map_err(|e| campaign(e.to_string()))?;
+    let mut mpc = MpcPolicy::new(Arc::clone(scenario), config);
+    let mut env = AdnEnv::new(Arc::clone(scenario), Arc::new(NoPenalty))
+        .map_err(|e| campaign(e.to_string()))?;
+    env.reset(
+        DayChoice::Named(day),
+        &mut rand::rngs::StdRng::seed_from_u64(0),
+    );
+    let mut action = vec![0.0; env.action_dim()];
+    let mut setpoints = Vec::with_capacity(scenario.steps);
+    while !env.is_done() {
+        mpc.act(&env, &mut action);
+        env.step(&action);
+        setpoints.push(env.last_setpoints().clone());
+    }
+    Ok(CachedDay {
+        rl2_version: crate::VERSION.into(),
+        day: day.to_string(),
+        input_fingerprint: input,
+        exact: true,
+        objective_k: Some(env.day_metrics().cost_k),
+        solve_time_s: started.elapsed().as_secs_f64(),
+        setpoints,
+        finding: None,
+    })
+}
+
+/// Each of `days` from `cache_dir` where cached there for the same input, else made by
+/// `make` (on rayon's pool, a day per task) and cached. `what` names the days in the
+/// progress bar and in the error when none is usable.
+fn cached_days(
+    scenario: &Arc<Scenario>,
+    days: &[Day],
+    cache_dir: &Path,
+    margin_pu: f64,
+    what: (&str, &str),
+    progress: bool,
+    make: impl Fn(Day, DayData, String) -> Result<CachedDay, RefineError> + Sync,
+) -> Result<DemonstrationSet, RefineError> {
+    let started = std::time::Instant::now();
     let bar = if progress {
         let pb = ProgressBar::new(days.len() as u64);
-        let style = ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:25}] {pos}/{len} training-day optima (demonstrations)",
-        )
+        let style = ProgressStyle::with_template(&format!(
+            "{{elapsed_precise}} [{{bar:25}}] {{pos}}/{{len}} {} (demonstrations)",
+            what.0
+        ))
         .unwrap_or_else(|_| ProgressStyle::default_bar());
         pb.set_style(style.progress_chars("=> "));
         pb
@@ -206,7 +299,7 @@ pub fn day_optima(
             let entry = match cached {
                 Some(c) => c,
                 None => {
-                    let c = solve_day(day, data, input)?;
+                    let c = make(day, data, input)?;
                     write_json(&file, &c)?;
                     solved.fetch_add(1, Ordering::Relaxed);
                     c
@@ -236,8 +329,9 @@ pub fn day_optima(
     }
     if demonstrations.is_empty() {
         return Err(RefineError::Campaign(format!(
-            "no training day of {} has an exact optimum to learn from ({})",
+            "no training day of {} has {} to learn from ({})",
             scenario.name,
+            what.1,
             first_left_out.unwrap_or_default()
         )));
     }
@@ -248,6 +342,35 @@ pub fn day_optima(
         first_left_out,
         wall_s: started.elapsed().as_secs_f64(),
     })
+}
+
+/// The demonstrations `preset` asks for (its demonstrator, on every
+/// `demo_day_stride`-th training day), from `cache_dir` or made and cached there.
+pub fn preset_demonstrations(
+    preset: &crate::sac::Preset,
+    scenario: &Arc<Scenario>,
+    cache_dir: &Path,
+    progress: bool,
+) -> Result<DemonstrationSet, RefineError> {
+    use crate::sac::Demonstrator;
+    let days: Vec<Day> = scenario
+        .training_days()
+        .iter()
+        .step_by(preset.demo_day_stride.max(1))
+        .copied()
+        .collect();
+    match preset.demonstrator {
+        Demonstrator::Optimum => day_optima(
+            scenario,
+            &days,
+            cache_dir,
+            preset.demo_voltage_margin_pu,
+            progress,
+        ),
+        Demonstrator::MpcPersistence { fine_steps } => {
+            day_mpc_runs(scenario, &days, cache_dir, fine_steps, progress)
+        }
+    }
 }
 
 /// The demonstrations a training with `preset` learns from: none unless its
@@ -262,7 +385,7 @@ pub fn for_preset(
 ) -> Result<Option<Arc<[Demonstration]>>, RefineError> {
     use std::collections::HashMap;
     use std::sync::{Mutex, OnceLock};
-    static MADE: OnceLock<Mutex<HashMap<PathBuf, Arc<[Demonstration]>>>> = OnceLock::new();
+    static MADE: OnceLock<Mutex<HashMap<String, Arc<[Demonstration]>>>> = OnceLock::new();
     if preset.sac.demo_fraction <= 0.0 {
         return Ok(None);
     }
@@ -277,12 +400,17 @@ pub fn for_preset(
         .get_or_init(|| Mutex::new(HashMap::new()))
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
-    let margin = preset.demo_voltage_margin_pu;
-    let key = margin_dir(&dir, margin);
+    let key = format!(
+        "{} {:?} {} {}",
+        dir.display(),
+        preset.demonstrator,
+        preset.demo_voltage_margin_pu,
+        preset.demo_day_stride
+    );
     if let Some(d) = made.get(&key) {
         return Ok(Some(Arc::clone(d)));
     }
-    let set = training_day_optima(scenario, &dir, margin, progress)?;
+    let set = preset_demonstrations(preset, scenario, &dir, progress)?;
     made.insert(key, Arc::clone(&set.demonstrations));
     Ok(Some(set.demonstrations))
 }

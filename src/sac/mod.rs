@@ -70,13 +70,14 @@ use std::path::PathBuf;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 
+use crate::env::ActionMap;
 use crate::nn::{AdamConfig, NnError};
 
 pub use actor::{squashed_gaussian, Actor};
 pub use agent::SacAgent;
 pub use critic::Critic;
 pub use lagrangian::{LagrangianConfig, MultiplierRule};
-pub use preset::Preset;
+pub use preset::{Demonstrator, Preset};
 pub use replay::{Batch, ReplayBuffer};
 pub use reward_shaping::RewardShaping;
 pub use train::{
@@ -209,6 +210,12 @@ pub struct SacConfig {
     /// demonstrations too, as in DQfD); 1 (the paper) = the one-step target of eq. (27).
     #[serde(skip_serializing_if = "is_one")]
     pub n_step: usize,
+    /// What the actor's components mean on the ADN task ([`crate::env::balance`]):
+    /// `setpoints` (the paper, eq. 22) or `balance` (each DG's P relative to the point
+    /// where the feeder buys nothing). Part of the agent: `rl2 test` acts with the map
+    /// the agent was trained with.
+    #[serde(skip_serializing_if = "ActionMap::is_setpoints")]
+    pub action_map: ActionMap,
 }
 
 fn is_one(x: &usize) -> bool {
@@ -251,6 +258,7 @@ impl Default for SacConfig {
             bc_on_mean: false,
             policy_average_tau: 0.0,
             n_step: 1,
+            action_map: ActionMap::Setpoints,
         }
     }
 }

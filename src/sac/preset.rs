@@ -35,10 +35,44 @@ pub struct Preset {
     /// the scenario's own band.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub demo_voltage_margin_pu: f64,
+    /// Who demonstrates (a preset with `sac.demo_fraction` above 0): the optimum of each
+    /// training day (perfect foresight, the default) or MPC with a persistence forecast
+    /// (no foresight: the controller the agent is measured against).
+    #[serde(default, skip_serializing_if = "Demonstrator::is_optimum")]
+    pub demonstrator: Demonstrator,
+    /// Every this many-th training day is demonstrated (1 = every one).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub demo_day_stride: usize,
+}
+
+/// Who demonstrates the training days (see [`Preset::demonstrator`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Demonstrator {
+    /// The in-process optimum of the day (the DistFlow relaxation, whole-day profiles).
+    #[default]
+    Optimum,
+    /// Rolling-horizon MPC with a persistence forecast, run through the day; the steps
+    /// after the first `fine_steps` merged into hours (`None`: every step modelled).
+    MpcPersistence { fine_steps: Option<usize> },
+}
+
+impl Demonstrator {
+    pub fn is_optimum(&self) -> bool {
+        *self == Demonstrator::Optimum
+    }
 }
 
 fn is_zero(x: &f64) -> bool {
     *x == 0.0
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(x: &usize) -> bool {
+    *x == 1
 }
 
 fn paper_observation() -> ObservationSet {
@@ -63,6 +97,8 @@ impl Preset {
             reward: RewardShaping::default(),
             observation: ObservationSet::Paper,
             demo_voltage_margin_pu: 0.0,
+            demonstrator: Demonstrator::Optimum,
+            demo_day_stride: 1,
         }
     }
 
@@ -96,7 +132,14 @@ impl Preset {
     /// season and the weekend in the observation (`calendar`: 17.79 / 12.49 k), n-step
     /// returns (`n_step` 3, 5, 10: 17.78 / 12.41 k, 17.83 / 12.44 k, 17.76 / 12.54 k at 150
     /// episodes against 17.77 / 12.54 k in the same sitting, but 3-step at 500 episodes,
-    /// seed 1: 17.64 / 12.34 k against this preset's 17.66 / 12.32 k; `demo11`).
+    /// seed 1: 17.64 / 12.34 k against this preset's 17.66 / 12.32 k; `demo11`), and at
+    /// 500 episodes, seed 1 (`demo12`): the swing DG read relative to the feeder's
+    /// balance point (`sac.action_map` `balance`: 17.74 / 12.37 k; its first form, every
+    /// DG by its share, 17.62 / 12.28 k), the same with exact ends and dead zones
+    /// (`balance_deadband`: 17.80 / 12.29 k), each battery's spread powers in the
+    /// observation (`storage`: 17.58 / 12.39 k), and MPC with a persistence forecast as
+    /// the demonstrator (`demonstrator` `mpc_persistence`, every 4th training day:
+    /// 18.02 / 12.43 k).
     pub fn rl2() -> Preset {
         let base = Preset::rl2_no_demos();
         Preset {
@@ -161,6 +204,8 @@ impl Preset {
             },
             observation: ObservationSet::Tariff,
             demo_voltage_margin_pu: 0.0,
+            demonstrator: Demonstrator::Optimum,
+            demo_day_stride: 1,
         }
     }
 
@@ -205,6 +250,19 @@ impl Preset {
         if !(0.0..=0.02).contains(&self.demo_voltage_margin_pu) {
             return Err(SacError::Config(
                 "Preset.demo_voltage_margin_pu: must be in [0, 0.02] pu".into(),
+            ));
+        }
+        if self.demo_day_stride == 0 {
+            return Err(SacError::Config(
+                "Preset.demo_day_stride: must be at least 1 (1 = every training day)".into(),
+            ));
+        }
+        if let Demonstrator::MpcPersistence {
+            fine_steps: Some(0),
+        } = self.demonstrator
+        {
+            return Err(SacError::Config(
+                "Preset.demonstrator.mpc_persistence.fine_steps: must be at least 1".into(),
             ));
         }
         self.sac.validate()?;
@@ -264,6 +322,27 @@ mod tests {
         assert_eq!(p.observation, ObservationSet::Paper);
         let d = Preset::from_overlay_json("{}", "d.json").unwrap();
         assert_eq!(d, Preset::rl2());
+        // The study's levers of the demonstrator, the action map and the observation.
+        let m = Preset::from_overlay_json(
+            r#"{"demonstrator": {"mpc_persistence": {"fine_steps": 8}}, "demo_day_stride": 4,
+                "sac": {"action_map": "balance_deadband"}, "observation": "storage"}"#,
+            "m.json",
+        )
+        .unwrap();
+        assert_eq!(
+            m.demonstrator,
+            Demonstrator::MpcPersistence {
+                fine_steps: Some(8)
+            }
+        );
+        assert_eq!(m.demo_day_stride, 4);
+        assert_eq!(m.sac.action_map, crate::env::ActionMap::BalanceDeadband);
+        assert_eq!(m.observation, ObservationSet::Storage);
+        // The defaults are left out of a written preset, so that older files read the same.
+        let text = serde_json::to_string(&Preset::rl2()).unwrap();
+        for key in ["demonstrator", "demo_day_stride", "action_map"] {
+            assert!(!text.contains(key), "{key} in {text}");
+        }
     }
 
     #[test]
@@ -274,6 +353,13 @@ mod tests {
             (r#"{"reward": {"scale": -1}}"#, "RewardShaping.scale"),
             (r#"{"sac": {"gamma": 2}}"#, "SacConfig.gamma"),
             (r#"{"observation": "all"}"#, "unknown variant"),
+            (r#"{"demo_day_stride": 0}"#, "Preset.demo_day_stride"),
+            (
+                r#"{"demonstrator": {"mpc_persistence": {"fine_steps": 0}}}"#,
+                "fine_steps",
+            ),
+            (r#"{"demonstrator": "oracle"}"#, "unknown variant"),
+            (r#"{"sac": {"action_map": "swing"}}"#, "unknown variant"),
             ("[1]", "JSON object"),
             ("{", "not valid JSON"),
         ] {

@@ -31,6 +31,7 @@ pub(super) fn play(task: &mut AdnTask<'_>, demos: &[Demonstration]) -> ReplayBuf
     let mut buffer = ReplayBuffer::new(capacity, o, a);
     let (mut obs, mut next_obs) = (vec![0f32; o], vec![0f32; o]);
     let (mut action, mut action_f32) = (vec![0f64; a], vec![0f32; a]);
+    let mut raw = vec![0f64; a];
     let mut window = NStepWindow::new(task.n_step, task.gamma);
     for demo in demos {
         // A named day has no noise: the generator is never drawn from.
@@ -44,7 +45,10 @@ pub(super) fn play(task: &mut AdnTask<'_>, demos: &[Demonstration]) -> ReplayBuf
                 .scenario()
                 .devices
                 .setpoints_to_action(sp, &mut action);
-            for (x, v) in action_f32.iter_mut().zip(&action) {
+            // The learner's own action for it (its map, e.g. DG P relative to the balance
+            // point), so that cloning it and the critic's Q read it as the actor's.
+            task.env.learner_action(task.action_map, &action, &mut raw);
+            for (x, v) in action_f32.iter_mut().zip(&raw) {
                 *x = *v as f32;
             }
             let out = task.step(&action_f32, &mut next_obs);

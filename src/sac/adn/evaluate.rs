@@ -5,7 +5,8 @@
 use rand::rngs::StdRng;
 
 use crate::env::{
-    AdnEnv, Day, DayChoice, DayMetrics, DaysSummary, Shield, ShieldSummary, StepState, TraceRow,
+    ActionMap, AdnEnv, Day, DayChoice, DayMetrics, DaysSummary, Shield, ShieldSummary, StepState,
+    TraceRow,
 };
 
 use super::super::{SacAgent, SacError};
@@ -57,16 +58,24 @@ pub fn test_day_detail(
     shield: Option<&mut Shield>,
 ) -> Result<DayTest, SacError> {
     check_agent(agent, env)?;
-    Ok(run_deterministic(env, day, true, shield, &mut |o, a| {
-        agent.act_deterministic(o, a)
-    }))
+    let map = agent.config.action_map;
+    Ok(run_deterministic(
+        env,
+        day,
+        map,
+        true,
+        shield,
+        &mut |o, a| agent.act_deterministic(o, a),
+    ))
 }
 
-/// `policy` (observation → action in [−1, 1]) through `day`, noise-free; the per-step
-/// trace only with `keep_trace` (the evaluations and validation days need none).
+/// `policy` (observation → action in [−1, 1], read under `map`) through `day`,
+/// noise-free; the per-step trace only with `keep_trace` (the evaluations and validation
+/// days need none).
 pub(super) fn run_deterministic(
     env: &mut AdnEnv,
     day: Day,
+    map: ActionMap,
     keep_trace: bool,
     mut shield: Option<&mut Shield>,
     policy: &mut dyn FnMut(&[f32], &mut [f32]),
@@ -76,6 +85,7 @@ pub(super) fn run_deterministic(
     let mut rng = <StdRng as rand::SeedableRng>::seed_from_u64(0);
     let mut obs = vec![0f32; env.observation_dim()];
     let mut act32 = vec![0f32; env.action_dim()];
+    let mut raw = vec![0f64; env.action_dim()];
     let mut act = vec![0f64; env.action_dim()];
     let (mut final_reward, mut reward, mut voltage_penalty, mut branch_penalty) =
         (0.0, 0.0, 0.0, 0.0);
@@ -83,9 +93,10 @@ pub(super) fn run_deterministic(
     let mut trace = Vec::with_capacity(if keep_trace { env.scenario().steps } else { 0 });
     loop {
         policy(&obs, &mut act32);
-        for (a, x) in act.iter_mut().zip(&act32) {
+        for (a, x) in raw.iter_mut().zip(&act32) {
             *a = f64::from(*x);
         }
+        env.setpoint_action(map, &raw, &mut act);
         let decision = shield
             .as_deref_mut()
             .map(|shield| shield.apply(&StepState::of(env), &mut act));
@@ -130,7 +141,8 @@ pub fn test_day(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> DayMetrics {
     if let Err(e) = check_agent(agent, env) {
         panic!("test_day: {e}");
     }
-    run_deterministic(env, day, false, None, &mut |o, a| {
+    let map = agent.config.action_map;
+    run_deterministic(env, day, map, false, None, &mut |o, a| {
         agent.act_deterministic(o, a)
     })
     .metrics
@@ -147,8 +159,9 @@ pub fn validation_days(
     let days = env.scenario().validation_days().to_vec();
     let mut total: Option<ShieldSummary> = shield.is_some().then(ShieldSummary::default);
     let mut metrics = Vec::with_capacity(days.len());
+    let map = agent.config.action_map;
     for d in days {
-        let t = run_deterministic(env, d, false, shield.as_deref_mut(), &mut |o, a| {
+        let t = run_deterministic(env, d, map, false, shield.as_deref_mut(), &mut |o, a| {
             agent.act_deterministic(o, a)
         });
         if let (Some(total), Some(s)) = (total.as_mut(), &t.shield) {

@@ -15,7 +15,8 @@ use std::sync::Arc;
 use rand::rngs::StdRng;
 
 use crate::env::{
-    AdnEnv, DayChoice, ObservationSet, SafetyPenalty, Scenario, Shield, ShieldSummary, StepState,
+    ActionMap, AdnEnv, DayChoice, ObservationSet, SafetyPenalty, Scenario, Shield, ShieldSummary,
+    StepState,
 };
 
 use super::reward_shaping::storage_potential_k;
@@ -41,6 +42,10 @@ pub struct AdnTask<'a> {
     n_step: usize,
     /// φ of the state before the next step (0 unless `storage_potential`).
     potential_k: f64,
+    /// What the actor's components mean (the preset's `sac.action_map`).
+    action_map: ActionMap,
+    /// The learner's action, and the set-point action it maps to (eq. 22).
+    raw: Vec<f64>,
     action: Vec<f64>,
     voltage_penalty_sum: f64,
     branch_penalty_sum: f64,
@@ -62,6 +67,8 @@ impl<'a> AdnTask<'a> {
     /// potential term is `γ φ' − φ`).
     pub fn with_shaping(env: &'a mut AdnEnv, shaping: RewardShaping, gamma: f64) -> Self {
         AdnTask {
+            action_map: ActionMap::Setpoints,
+            raw: vec![0.0; env.action_dim()],
             action: vec![0.0; env.action_dim()],
             env,
             shaping,
@@ -105,6 +112,7 @@ impl<'a> AdnTask<'a> {
         AdnTask {
             penalised: preset.sac.lagrangian.is_none(),
             n_step: preset.sac.n_step,
+            action_map: preset.sac.action_map,
             ..Self::with_shaping(env, preset.reward.clone(), preset.sac.gamma)
         }
     }
@@ -151,21 +159,27 @@ impl Environment for AdnTask<'_> {
         let Some(shield) = self.shield.as_mut() else {
             return;
         };
-        for (a, x) in self.action.iter_mut().zip(action.iter()) {
+        for (a, x) in self.raw.iter_mut().zip(action.iter()) {
             *a = f64::from(*x);
         }
+        self.env
+            .setpoint_action(self.action_map, &self.raw, &mut self.action);
         let d = shield.apply(&StepState::of(self.env), &mut self.action);
         if d.intervened {
-            for (x, a) in action.iter_mut().zip(&self.action) {
+            self.env
+                .learner_action(self.action_map, &self.action, &mut self.raw);
+            for (x, a) in action.iter_mut().zip(&self.raw) {
                 *x = *a as f32;
             }
         }
         self.shield_summary.record(&d);
     }
     fn step(&mut self, action: &[f32], next_obs: &mut [f32]) -> StepOutcome {
-        for (a, x) in self.action.iter_mut().zip(action) {
+        for (a, x) in self.raw.iter_mut().zip(action) {
             *a = f64::from(*x);
         }
+        self.env
+            .setpoint_action(self.action_map, &self.raw, &mut self.action);
         let beta_r = self.env.scenario().beta_r;
         let r = self.env.step(&self.action);
         let sh = &self.shaping;
@@ -223,7 +237,8 @@ impl Environment for AdnTask<'_> {
     }
     fn evaluate(&mut self, policy: &mut dyn FnMut(&[f32], &mut [f32])) -> Vec<(&'static str, f64)> {
         let day = self.env.scenario().test_day();
-        let t = run_deterministic(self.env, day, false, self.shield.as_mut(), policy);
+        let map = self.action_map;
+        let t = run_deterministic(self.env, day, map, false, self.shield.as_mut(), policy);
         vec![
             ("test_cost_k", t.metrics.cost_k),
             ("test_vvr", t.metrics.vvr_mean),
