@@ -142,7 +142,9 @@ class AdnEnv(gym.Env):
         fails raises :class:`PenaltyVerificationError` whose message is the report.
     day : ``"YYYY-MM-DD"`` to run every episode on that day without noise; None (default)
         draws a training day with the scenario's load noise at each reset.
-    observation : ``"tariff"`` (rl2's default) or ``"paper"`` (eq. 21 plus time and price).
+    observation : ``"tariff"`` (rl2's default), ``"paper"`` (eq. 21 plus time and price),
+        ``"calendar"`` (tariff plus the season and the weekend) or ``"storage"`` (tariff
+        plus each battery's spread powers).
     shield : put rl2's AC power-flow safety shield in front of every action.
 
     Spaces: observations ``Box(-inf, inf, (d,), float32)`` with the entry names in
