@@ -139,7 +139,8 @@ impl Preset {
     /// (`balance_deadband`: 17.80 / 12.29 k), each battery's spread powers in the
     /// observation (`storage`: 17.58 / 12.39 k), and MPC with a persistence forecast as
     /// the demonstrator (`demonstrator` `mpc_persistence`, every 4th training day:
-    /// 18.02 / 12.43 k).
+    /// 18.02 / 12.43 k); nor, as diagnostics, two updates per step (17.64 / 12.43 k) or
+    /// 512 units per layer (17.63 / 12.38 k).
     pub fn rl2() -> Preset {
         let base = Preset::rl2_no_demos();
         Preset {
