@@ -7,7 +7,7 @@
 //!
 //! The optimum of a day uses that day's whole profile: a demonstration is perfect
 //! foresight. MPC's uses only what the agent observes (its action at a step is a
-//! function of the agent's observation), at about 12 s a day on ieee33 with 8 fine
+//! function of the agent's observation), at 12–14 s a day on ieee33 with 8 fine
 //! steps. The agent that learns from either still acts from its observation alone; a
 //! preset with demonstrations says so in its name and doc.
 //!
