@@ -81,14 +81,6 @@ fn unshape(x: f64, dead: bool) -> f64 {
 }
 
 impl ActionMap {
-    pub fn name(self) -> &'static str {
-        match self {
-            ActionMap::Setpoints => "setpoints",
-            ActionMap::Balance => "balance",
-            ActionMap::BalanceDeadband => "balance_deadband",
-        }
-    }
-
     pub fn is_setpoints(&self) -> bool {
         *self == ActionMap::Setpoints
     }
