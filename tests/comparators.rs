@@ -103,6 +103,17 @@ fn reports_from_a_copy(feeder: &str) {
         mpc["test"]["metrics"]["cost_k"].as_f64()
     );
     assert!((mpc_row["test_ratio"].as_f64().unwrap() - ratio).abs() < 1e-12);
+    // And Table III's own rows, as table3.csv has them.
+    let table3 = results["table3"].as_array().expect("table3");
+    let mpc_line = table3
+        .iter()
+        .find(|r| r["design"] == "MPC (persistence)")
+        .unwrap_or_else(|| panic!("no MPC (persistence) in results.json's table3: {table3:?}"));
+    assert_eq!(
+        mpc_line["cost_k"][0].as_f64(),
+        mpc["test"]["metrics"]["cost_k"].as_f64()
+    );
+    assert!(table3.iter().any(|r| r["design"] == "Fin."));
     for name in ["Fin.", "MPC (persistence)", "MPC (profile)", "rule policy"] {
         let r = row(name);
         assert!(

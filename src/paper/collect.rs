@@ -187,6 +187,7 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
         optima,
         mpc,
         against_optimum: against,
+        table3: rows,
     };
     let results = plan
         .jobs

@@ -92,6 +92,11 @@ pub struct ReproduceOutcome {
     /// a reader compares, without walking `mpc`'s per-day records.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub against_optimum: Vec<versus::VersusRow>,
+    /// Table III's rows as table3.md and table3.csv have them (Init. … Fin., SAC-Lag,
+    /// the shield, MISOCP, the MPC rows, idle, rule), each with its per-seed test-day
+    /// figures.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub table3: Vec<crate::report::TableRow>,
 }
 
 /// The rounds used as Init., Mid. and Fin.: the first, the middle and the last round

@@ -5,8 +5,9 @@ use std::fmt::Write as _;
 
 use super::stats::mean_std;
 
-/// One row: a design (or a baseline) and its test-day figures over seeds.
-#[derive(Clone, Debug, Default, PartialEq)]
+/// One row: a design (or a baseline) and its test-day figures over seeds (also
+/// `results.json`'s `table3`, per seed).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TableRow {
     /// Feeder, e.g. "33-bus".
     pub system: String,
