@@ -109,6 +109,14 @@ impl Actor {
         (action, log_prob, mean_action)
     }
 
+    /// The deterministic action `tanh μ(s)` alone, taped (`B × A`): what behaviour
+    /// cloning fits ([`crate::sac`]'s cloning phase).
+    pub fn taped_mean_action(&self, g: &mut Graph, obs: Var, trainable: bool) -> Var {
+        let out = self.net.forward(g, obs, trainable);
+        let mu = g.slice_cols(out, 0, self.action_dim);
+        g.tanh(mu)
+    }
+
     /// `(a, log π(a|s), μ)`: the mean's tanh is taped only where it is used.
     fn sample_parts(
         &self,

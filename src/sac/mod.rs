@@ -54,6 +54,7 @@ mod actor;
 pub mod adn;
 mod agent;
 mod checkpoint;
+mod cloning;
 mod critic;
 pub mod lagrangian;
 mod losses;
@@ -199,6 +200,12 @@ pub struct SacConfig {
     /// trained policy is tested with, rather than into the sampled `ã`; false = `ã`.
     #[serde(skip_serializing_if = "is_false")]
     pub bc_on_mean: bool,
+    /// Actor steps of behaviour cloning alone on the demonstrations before the first
+    /// episode ([`cloning`]: the deterministic action's squared error, the learning rate
+    /// decayed from `lr_start` to `lr_end` over them); 0 = none. Needs `demo_fraction`
+    /// above 0 (the demonstrations are the environment's).
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub bc_pretrain_updates: usize,
     /// Act, when deterministic, with a Polyak average of the actor's weights (after each
     /// actor step `θ̄ ← (1 − τ̄) θ̄ + τ̄ θ`) rather than with the last weights; this is τ̄,
     /// 0 = off. The average smooths the step-to-step wobble of the weights that the
@@ -211,8 +218,9 @@ pub struct SacConfig {
     #[serde(skip_serializing_if = "is_one")]
     pub n_step: usize,
     /// What the actor's components mean on the ADN task ([`crate::env::balance`]):
-    /// `setpoints` (the paper, eq. 22) or `balance` (each DG's P relative to the point
-    /// where the feeder buys nothing). Part of the agent: `rl2 test` acts with the map
+    /// `setpoints` (the paper, eq. 22), `setpoints_exact` (the same with the bounds at
+    /// |a| ≥ 0.95), `balance` (the swing DG's P relative to the point where the feeder
+    /// buys nothing) or `balance_deadband`. Part of the agent: `rl2 test` acts with the map
     /// the agent was trained with.
     #[serde(skip_serializing_if = "ActionMap::is_setpoints")]
     pub action_map: ActionMap,
@@ -224,6 +232,10 @@ fn is_one(x: &usize) -> bool {
 
 fn is_zero(x: &f64) -> bool {
     *x == 0.0
+}
+
+fn is_zero_usize(x: &usize) -> bool {
+    *x == 0
 }
 
 fn is_false(x: &bool) -> bool {
@@ -256,6 +268,7 @@ impl Default for SacConfig {
             demo_fraction: 0.0,
             bc_weight: 0.0,
             bc_on_mean: false,
+            bc_pretrain_updates: 0,
             policy_average_tau: 0.0,
             n_step: 1,
             action_map: ActionMap::Setpoints,
@@ -300,6 +313,12 @@ impl SacConfig {
         }
         if !(self.bc_weight >= 0.0 && self.bc_weight.is_finite()) {
             return bad("bc_weight", "must be 0 or positive");
+        }
+        if self.bc_pretrain_updates > 0 && self.demo_fraction <= 0.0 {
+            return bad(
+                "bc_pretrain_updates",
+                "clones the demonstrations, so demo_fraction must be above 0",
+            );
         }
         if !(0.0..=1.0).contains(&self.policy_average_tau) {
             return bad("policy_average_tau", "must be in [0, 1] (0 = off)");

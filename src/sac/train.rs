@@ -167,6 +167,11 @@ fn stream_rng(seed: u64, stream: u64) -> StdRng {
 }
 
 const INIT_STREAM: u64 = u64::MAX;
+/// The behaviour-cloning phase's batches (`SacConfig::bc_pretrain_updates`).
+const CLONING_STREAM: u64 = u64::MAX - 1;
+
+/// The log column of the cloning phase's final squared error (on episode 1's line).
+pub const CLONING_MSE_COLUMN: &str = "bc_pretrain_mse";
 
 fn validate(cfg: &TrainConfig) -> Result<(), SacError> {
     if cfg.episodes == 0 || cfg.max_episode_steps == 0 || cfg.stop_after == Some(0) {
@@ -300,6 +305,20 @@ fn run<E: Environment>(
         None
     };
     let demo_rows = (sac.demo_fraction * sac.batch_size as f64).round() as usize;
+    // A new run clones first (a checkpoint is taken after an episode, so a resumed run
+    // has done this already).
+    let mut cloning_mse = None;
+    if let (Some(d), 0, true) = (&demos, st.episodes_done, sac.bc_pretrain_updates > 0) {
+        pb.set_message(format!(
+            "cloning the demonstrations ({} actor steps)",
+            sac.bc_pretrain_updates
+        ));
+        let mut rng = stream_rng(st.seed, CLONING_STREAM);
+        cloning_mse = Some(
+            st.agent
+                .clone_demonstrations(d, sac.bc_pretrain_updates, &mut rng),
+        );
+    }
     // Empty between episodes, so a checkpoint (taken between episodes) needs none of it.
     let mut window = NStepWindow::new(sac.n_step, sac.gamma);
     while st.episodes_done < end {
@@ -395,6 +414,9 @@ fn run<E: Environment>(
                 (LAMBDA_COLUMN.to_string(), lambda),
                 (COST_CRITIC_LOSS_COLUMN.to_string(), cost_critic),
             ]);
+        }
+        if let Some(mse) = cloning_mse.take() {
+            summary.push((CLONING_MSE_COLUMN.to_string(), mse));
         }
         let every = cfg.evaluate_every;
         if every > 0 && (st.episodes_done.is_multiple_of(every) || st.episodes_done == cfg.episodes)

@@ -198,7 +198,7 @@ fn fill_normal(m: &mut Matrix, rows: usize, cols: usize, rng: &mut StdRng) {
 
 /// Run `f0` and `f1`, on two threads of rayon's pool when `parallel` (a fork-join on
 /// persistent threads: no spawn per call), else one after the other here.
-fn both<A: Send, B: Send>(
+pub(super) fn both<A: Send, B: Send>(
     parallel: bool,
     f0: impl FnOnce() -> A + Send,
     f1: impl FnOnce() -> B + Send,
@@ -212,7 +212,7 @@ fn both<A: Send, B: Send>(
 }
 
 /// The gradient of `p` on each shard's tape (`None` for no tape: an empty shard).
-fn shard_grads(tapes: [Option<&Tape>; 2], p: ParamId) -> [Option<&Matrix>; 2] {
+pub(super) fn shard_grads(tapes: [Option<&Tape>; 2], p: ParamId) -> [Option<&Matrix>; 2] {
     tapes.map(|t| t.and_then(|t| t.param_grad(p)))
 }
 
