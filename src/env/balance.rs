@@ -40,6 +40,13 @@ pub enum ActionMap {
     /// Eq. (22): every component a set-point on its device's range.
     #[default]
     Setpoints,
+    /// Eq. (22) with exact ends: every component stretched by 1/(1 − [`END_MARGIN`]),
+    /// so that |a| ≥ 0.95 is the bound itself. An optimum (or MPC) that holds a DG at
+    /// `P_max` for hours asks `tanh μ = 1` of the set-point map, where the squash's
+    /// gradient vanishes; here the bound is at `tanh μ = 0.95`. (In the study a clone's
+    /// DG stayed at 0.74–0.79 MW where MPC held 0.8 MW with this map too: the fit, not
+    /// the squash, was short; results/study, `demo13`.)
+    SetpointsExact,
     /// The swing DG's P relative to the feeder's balance point.
     Balance,
     /// `Balance` with exact ends and exact zeros: every component stretched by
@@ -145,6 +152,10 @@ impl AdnEnv {
         if map.is_setpoints() {
             return;
         }
+        if map == ActionMap::SetpointsExact {
+            out.iter_mut().for_each(|x| *x = shape(*x, false));
+            return;
+        }
         if map == ActionMap::BalanceDeadband {
             for (slot, x) in out.iter_mut().enumerate() {
                 *x = shape(*x, self.has_dead_zone(slot));
@@ -176,6 +187,10 @@ impl AdnEnv {
     pub fn learner_action(&self, map: ActionMap, action: &[f64], out: &mut [f64]) {
         out.copy_from_slice(action);
         if map.is_setpoints() {
+            return;
+        }
+        if map == ActionMap::SetpointsExact {
+            out.iter_mut().for_each(|x| *x = unshape(*x, false));
             return;
         }
         if let Some(w) = self.swing_window(action) {
@@ -353,6 +368,34 @@ mod tests {
             }
         }
         assert!(checked > 50, "{checked}");
+    }
+
+    /// `SetpointsExact`: |a| ≥ 0.95 is the bound, the middle is the affine map stretched
+    /// by 1/0.95, and the learner's action of a set-point action applies it again.
+    #[test]
+    fn exact_ends_reach_the_bounds_and_invert() {
+        let e = env();
+        let m = ActionMap::SetpointsExact;
+        let mut out = [0.0; 8];
+        e.setpoint_action(
+            m,
+            &[0.95, -0.96, 1.0, -1.0, 0.475, 0.0, -0.19, 0.9],
+            &mut out,
+        );
+        assert_eq!(&out[..4], &[1.0, -1.0, 1.0, -1.0]);
+        assert!((out[4] - 0.5).abs() < 1e-12 && out[5] == 0.0);
+        assert!((out[6] + 0.2).abs() < 1e-12 && (out[7] - 0.9 / 0.95).abs() < 1e-12);
+        let mut rng = StdRng::seed_from_u64(5);
+        for _ in 0..100 {
+            let sp: Vec<f64> = (0..8).map(|_| rng.random_range(-1.0..=1.0)).collect();
+            let (mut raw, mut again) = ([0.0; 8], [0.0; 8]);
+            e.learner_action(m, &sp, &mut raw);
+            assert!(raw.iter().all(|x| x.abs() <= 0.95 + 1e-12));
+            e.setpoint_action(m, &raw, &mut again);
+            for (x, y) in sp.iter().zip(&again) {
+                assert!((x - y).abs() < 1e-12, "{x} against {y}");
+            }
+        }
     }
 
     /// `BalanceDeadband`: the ends of every component and the zeros of the swing DG and
