@@ -391,6 +391,13 @@ fn rl2_train_makes_and_caches_the_demonstrations_of_every_training_day() {
 /// training day run through the controller, its applied set-points cached per day;
 /// replayed through the environment they cost what the controller's own run costs, and
 /// a second call reads them from the cache instead of running the day again.
+const FINE8: rl2::paper::demonstrations::MpcDemonstrator =
+    rl2::paper::demonstrations::MpcDemonstrator {
+        forecast: "persistence",
+        fine_steps: Some(8),
+        action_noise: 0.0,
+    };
+
 #[test]
 fn mpc_demonstrations_replay_the_controllers_day_and_are_cached() {
     use rl2::env::DayChoice;
@@ -399,7 +406,7 @@ fn mpc_demonstrations_replay_the_controllers_day_and_are_cached() {
     let s = write_scenario(dir.path(), &profile_path(), 1.0);
     let day = s.training_days()[10];
     let cache = dir.path().join("cache");
-    let set = day_mpc_runs(&s, &[day], &cache, Some(8), false).unwrap();
+    let set = day_mpc_runs(&s, &[day], &cache, FINE8, false).unwrap();
     assert_eq!(
         (set.demonstrations.len(), set.solved, set.left_out),
         (1, 1, 0)
@@ -429,7 +436,69 @@ fn mpc_demonstrations_replay_the_controllers_day_and_are_cached() {
         own.cost_k
     );
 
-    let again = day_mpc_runs(&s, &[day], &cache, Some(8), false).unwrap();
+    let again = day_mpc_runs(&s, &[day], &cache, FINE8, false).unwrap();
     assert_eq!(again.solved, 0, "read from the cache");
     assert_eq!(again.demonstrations[0], *demo);
+}
+
+/// DART's noise-driven MPC days (`action_noise` in a preset's MPC demonstrator): each
+/// step's label is the controller's own choice at the state the noisy day reached, and
+/// what was applied is that choice plus noise; the noisy days and the profile
+/// forecast's days have cache directories of their own.
+#[test]
+fn noisy_mpc_demonstrations_label_the_controllers_own_choice() {
+    use rl2::env::DayChoice;
+    use rl2::paper::demonstrations::{day_mpc_runs, MpcDemonstrator};
+    let dir = tempfile::tempdir().unwrap();
+    let s = write_scenario(dir.path(), &profile_path(), 1.0);
+    let day = s.training_days()[20];
+    let cache = dir.path().join("cache");
+    let how = MpcDemonstrator {
+        action_noise: 0.2,
+        ..FINE8
+    };
+    let set = day_mpc_runs(&s, &[day], &cache, how, false).unwrap();
+    let demo = &set.demonstrations[0];
+    let labels = demo.labels.as_ref().expect("a noisy day has labels");
+    assert_eq!((demo.setpoints.len(), labels.len()), (96, 96));
+    assert!(cache
+        .join("mpc-persistence-fine8-noise0.2")
+        .join(format!("{day}.json"))
+        .is_file());
+
+    let mut env = AdnEnv::new(Arc::clone(&s), Arc::new(NoPenalty)).unwrap();
+    let config = MpcConfig::parse_with("persistence", None, Some(8)).unwrap();
+    let mut controller = MpcPolicy::new(Arc::clone(&s), config);
+    env.reset(
+        DayChoice::Named(day),
+        &mut <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(0),
+    );
+    let mut action = vec![0.0; env.action_dim()];
+    let mut chosen = s.devices.zero_setpoints();
+    let mut off_path = 0;
+    for (applied, label) in demo.setpoints.iter().zip(labels) {
+        controller.act(&env, &mut action);
+        s.devices.action_to_setpoints(&action, &mut chosen);
+        for (x, y) in chosen.bess_p_mw.iter().zip(&label.bess_p_mw) {
+            assert!((x - y).abs() < 1e-9, "label {y} against the choice {x}");
+        }
+        for (x, y) in chosen.dg_p_mw.iter().zip(&label.dg_p_mw) {
+            assert!((x - y).abs() < 1e-9, "label {y} against the choice {x}");
+        }
+        off_path += usize::from((applied.bess_p_mw[0] - label.bess_p_mw[0]).abs() > 1e-4);
+        env.step_setpoints(applied);
+    }
+    assert!(off_path > 48, "only {off_path} steps off the MPC's choice");
+
+    let profile = MpcDemonstrator {
+        forecast: "profile",
+        ..FINE8
+    };
+    let set = day_mpc_runs(&s, &[day], &cache, profile, false).unwrap();
+    assert_eq!(set.demonstrations[0].setpoints.len(), 96);
+    assert!(set.demonstrations[0].labels.is_none());
+    assert!(cache
+        .join("mpc-profile-fine8")
+        .join(format!("{day}.json"))
+        .is_file());
 }

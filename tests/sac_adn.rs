@@ -239,7 +239,11 @@ fn rule_demonstrations(env: &mut AdnEnv, days: &[rl2::env::Day]) -> Vec<sac::adn
             env.step(&action);
             setpoints.push(env.last_setpoints().clone());
         }
-        out.push(sac::adn::Demonstration { day, setpoints });
+        out.push(sac::adn::Demonstration {
+            day,
+            setpoints,
+            labels: None,
+        });
     }
     out
 }
@@ -392,6 +396,7 @@ fn balance_map_reaches_the_replay_buffer_and_the_agent_file() {
     let demos: Arc<[sac::adn::Demonstration]> = Arc::from(vec![sac::adn::Demonstration {
         day,
         setpoints: vec![sp.clone(); steps],
+        labels: None,
     }]);
     // What each step's learner action must be, beside the step's observation.
     let mut want: Vec<(Vec<f32>, Vec<f32>)> = Vec::new();
@@ -473,4 +478,55 @@ fn balance_map_reaches_the_replay_buffer_and_the_agent_file() {
     };
     assert_eq!(reported.cost_k, by_hand(&mut env, ActionMap::Balance));
     assert_ne!(reported.cost_k, by_hand(&mut env, ActionMap::Setpoints));
+}
+
+/// DART's demonstrations (`demonstrator.mpc_persistence.action_noise`): a day driven by
+/// one set of set-points and labelled with another is stored with the labels as the
+/// actions and everything else (observations, rewards, next states) as the applied
+/// set-points made it.
+#[test]
+fn labelled_demonstrations_store_the_label_and_the_applied_path() {
+    use rand::SeedableRng;
+    use rl2::sac::Environment;
+    let mut env = l2_env();
+    let day = env.scenario().training_days()[5];
+    let steps = env.scenario().steps;
+    let mut applied = env.scenario().devices.zero_setpoints();
+    applied.dg_p_mw.fill(0.3);
+    let mut label = applied.clone();
+    label.dg_p_mw.fill(0.6);
+    label.bess_p_mw.fill(0.05);
+    let preset = rl2_with(small);
+    let buffer_of = |env: &mut AdnEnv, labels: Option<Vec<rl2::env::Setpoints>>| {
+        let demos: Arc<[sac::adn::Demonstration]> = Arc::from(vec![sac::adn::Demonstration {
+            day,
+            setpoints: vec![applied.clone(); steps],
+            labels,
+        }]);
+        sac::adn::AdnTask::for_preset(env, &preset)
+            .with_demonstrations(demos)
+            .demonstrations()
+            .expect("a day of demonstrations")
+    };
+    let plain = buffer_of(&mut env, None);
+    let labelled = buffer_of(&mut env, Some(vec![label.clone(); steps]));
+    let mut want = vec![0.0; 8];
+    env.scenario()
+        .devices
+        .setpoints_to_action(&label, &mut want);
+    let (mut a, mut b) = (sac::Batch::default(), sac::Batch::default());
+    plain.sample(&mut rand::rngs::StdRng::seed_from_u64(4), 200, &mut a);
+    labelled.sample(&mut rand::rngs::StdRng::seed_from_u64(4), 200, &mut b);
+    assert_eq!(a.obs.as_slice(), b.obs.as_slice());
+    assert_eq!(a.next_obs.as_slice(), b.next_obs.as_slice());
+    assert_eq!(a.reward.as_slice(), b.reward.as_slice());
+    for i in 0..200 {
+        for (x, y) in b.action.row(i).iter().zip(&want) {
+            assert!((f64::from(*x) - y).abs() < 1e-6, "row {i}: {x} against {y}");
+        }
+        assert!(
+            a.action.row(i) != b.action.row(i),
+            "row {i}: the applied action"
+        );
+    }
 }

@@ -41,12 +41,26 @@ pub(super) fn make_demonstrations(
         sac::Demonstrator::Optimum => {
             "in-process optimum of each training day (perfect foresight)".to_string()
         }
-        sac::Demonstrator::MpcPersistence { fine_steps } => format!(
-            "MPC with a persistence forecast run through each training day{}",
-            fine_steps
-                .map(|n| format!(" ({n} fine steps, then hours)"))
-                .unwrap_or_default()
-        ),
+        sac::Demonstrator::MpcPersistence { .. } | sac::Demonstrator::MpcProfile { .. } => {
+            let (forecast, fine_steps, action_noise) =
+                preset
+                    .demonstrator
+                    .mpc()
+                    .unwrap_or(("persistence", None, 0.0));
+            format!(
+                "MPC with a {forecast} forecast run through each training day{}{}",
+                fine_steps
+                    .map(|n| format!(" ({n} fine steps, then hours)"))
+                    .unwrap_or_default(),
+                if action_noise > 0.0 {
+                    format!(
+                        ", driven with action noise σ {action_noise} and labelled with its own choice"
+                    )
+                } else {
+                    String::new()
+                }
+            )
+        }
     };
     let stride = preset.demo_day_stride.max(1);
     let n_days = scenario.training_days().len().div_ceil(stride);

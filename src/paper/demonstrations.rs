@@ -42,6 +42,10 @@ struct CachedDay {
     solve_time_s: f64,
     /// Empty where the day has no usable optimum (`finding` says why).
     setpoints: Vec<Setpoints>,
+    /// What the demonstrator chose at each step where that is not what was applied
+    /// (MPC driven with action noise); empty: the set-points are the labels.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    labels: Vec<Setpoints>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     finding: Option<String>,
 }
@@ -103,6 +107,7 @@ fn solve_day(day: Day, data: DayData, input: String) -> Result<CachedDay, Refine
                 objective_k: None,
                 solve_time_s: 0.0,
                 setpoints: Vec::new(),
+                labels: Vec::new(),
                 finding: Some(e.to_string()),
             })
         }
@@ -130,6 +135,7 @@ fn solve_day(day: Day, data: DayData, input: String) -> Result<CachedDay, Refine
         objective_k,
         solve_time_s: solved.run.solve_time_s,
         setpoints,
+        labels: Vec::new(),
         finding,
     })
 }
@@ -195,22 +201,38 @@ pub fn day_optima(
     )
 }
 
-/// MPC with a persistence forecast run through each of `days` (noise-free, as named
-/// days are), its applied set-points as demonstrations: a demonstrator with no
-/// foresight, whose actions are a function of the agent's own observation. Cached in
-/// `cache_dir/mpc-persistence[-fine<N>]` like the optima.
+/// How the MPC demonstrator runs a training day (see [`crate::sac::Demonstrator`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MpcDemonstrator {
+    /// The forecast: `persistence` or `profile` (see [`crate::mpc::Forecast`]).
+    pub forecast: &'static str,
+    /// Steps modelled one by one, the rest merged into hours (`None`: every step).
+    pub fine_steps: Option<usize>,
+    /// DART's noise on the applied action (action units; 0 = none).
+    pub action_noise: f64,
+}
+
+/// MPC (with `how.forecast`) run through each of `days` (noise-free, as named
+/// days are), its set-points as demonstrations: a demonstrator with no foresight,
+/// whose actions are a function of the agent's own observation. With action noise the
+/// day is driven off the MPC's path and each step labelled with the MPC's choice there.
+/// Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>]` like the optima.
 pub fn day_mpc_runs(
     scenario: &Arc<Scenario>,
     days: &[Day],
     cache_dir: &Path,
-    fine_steps: Option<usize>,
+    how: MpcDemonstrator,
     progress: bool,
 ) -> Result<DemonstrationSet, RefineError> {
-    let dir = match fine_steps {
-        Some(n) => cache_dir.join(format!("mpc-persistence-fine{n}")),
-        None => cache_dir.join("mpc-persistence"),
-    };
-    let run = |day: Day, _data: DayData, input: String| mpc_day(scenario, day, fine_steps, input);
+    let mut name = format!("mpc-{}", how.forecast);
+    if let Some(n) = how.fine_steps {
+        name.push_str(&format!("-fine{n}"));
+    }
+    if how.action_noise > 0.0 {
+        name.push_str(&format!("-noise{}", how.action_noise));
+    }
+    let dir = cache_dir.join(name);
+    let run = |day: Day, _data: DayData, input: String| mpc_day(scenario, day, how, input);
     cached_days(
         scenario,
         days,
@@ -225,16 +247,18 @@ pub fn day_mpc_runs(
 fn mpc_day(
     scenario: &Arc<Scenario>,
     day: Day,
-    fine_steps: Option<usize>,
+    how: MpcDemonstrator,
     input: String,
 ) -> Result<CachedDay, RefineError> {
     use crate::env::{AdnEnv, DayChoice, NoPenalty, Policy};
     use crate::mpc::{MpcConfig, MpcPolicy};
     use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
     let started = std::time::Instant::now();
     let campaign = |e: String| RefineError::Campaign(format!("MPC on training day {day}: {e}"));
-    let config = MpcConfig::parse_with("persistence", None, fine_steps)
+    let config = MpcConfig::parse_with(how.forecast, None, how.fine_steps)
         .map_err(|e| campaign(e.to_string()))?;
+    let noise = Normal::new(0.0, how.action_noise).map_err(|e| campaign(e.to_string()))?;
     let mut mpc = MpcPolicy::new(Arc::clone(scenario), config);
     let mut env = AdnEnv::new(Arc::clone(scenario), Arc::new(NoPenalty))
         .map_err(|e| campaign(e.to_string()))?;
@@ -242,10 +266,23 @@ fn mpc_day(
         DayChoice::Named(day),
         &mut rand::rngs::StdRng::seed_from_u64(0),
     );
+    // The noise of a day is fixed by the day (and so is its cache file).
+    let day_seed = u64::from_str_radix(&fnv1a(day.to_string().as_bytes()), 16).unwrap_or(0);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(day_seed);
+    let dev = &scenario.devices;
     let mut action = vec![0.0; env.action_dim()];
     let mut setpoints = Vec::with_capacity(scenario.steps);
+    let mut labels = Vec::new();
     while !env.is_done() {
         mpc.act(&env, &mut action);
+        if how.action_noise > 0.0 {
+            let mut label = dev.zero_setpoints();
+            dev.action_to_setpoints(&action, &mut label);
+            labels.push(label);
+            for x in action.iter_mut() {
+                *x = (*x + noise.sample(&mut rng)).clamp(-1.0, 1.0);
+            }
+        }
         env.step(&action);
         setpoints.push(env.last_setpoints().clone());
     }
@@ -257,6 +294,7 @@ fn mpc_day(
         objective_k: Some(env.day_metrics().cost_k),
         solve_time_s: started.elapsed().as_secs_f64(),
         setpoints,
+        labels,
         finding: None,
     })
 }
@@ -315,9 +353,11 @@ fn cached_days(
     for r in results {
         let (day, entry) = r?;
         if entry.setpoints.len() == scenario.steps {
+            let labels = (entry.labels.len() == scenario.steps).then_some(entry.labels);
             demonstrations.push(Demonstration {
                 day,
                 setpoints: entry.setpoints,
+                labels,
             });
         } else {
             left_out += 1;
@@ -367,8 +407,23 @@ pub fn preset_demonstrations(
             preset.demo_voltage_margin_pu,
             progress,
         ),
-        Demonstrator::MpcPersistence { fine_steps } => {
-            day_mpc_runs(scenario, &days, cache_dir, fine_steps, progress)
+        Demonstrator::MpcPersistence { .. } | Demonstrator::MpcProfile { .. } => {
+            let (forecast, fine_steps, action_noise) =
+                preset
+                    .demonstrator
+                    .mpc()
+                    .unwrap_or(("persistence", None, 0.0));
+            day_mpc_runs(
+                scenario,
+                &days,
+                cache_dir,
+                MpcDemonstrator {
+                    forecast,
+                    fine_steps,
+                    action_noise,
+                },
+                progress,
+            )
         }
     }
 }

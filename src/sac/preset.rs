@@ -46,7 +46,7 @@ pub struct Preset {
 }
 
 /// Who demonstrates the training days (see [`Preset::demonstrator`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Demonstrator {
     /// The in-process optimum of the day (the DistFlow relaxation, whole-day profiles).
@@ -54,12 +54,46 @@ pub enum Demonstrator {
     Optimum,
     /// Rolling-horizon MPC with a persistence forecast, run through the day; the steps
     /// after the first `fine_steps` merged into hours (`None`: every step modelled).
-    MpcPersistence { fine_steps: Option<usize> },
+    MpcPersistence {
+        fine_steps: Option<usize>,
+        /// DART (Laskey et al., "DART: noise injection for robust imitation learning",
+        /// CoRL 2017): the day is driven by the MPC's set-point action plus Gaussian
+        /// noise of this standard deviation (action units, clipped to [−1, 1]), so that
+        /// it visits states off the MPC's own path, and each step is labelled with what
+        /// the MPC chose there, not with what was applied. 0 = the MPC's own day.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        action_noise: f64,
+    },
+    /// The same with the profile forecast (the mean of the training days of the same
+    /// month and kind of day): a function of the observation with the season and the
+    /// kind of day in it (the `calendar` observation set). On a training day the
+    /// profile includes that day itself, one of the twenty or so it averages.
+    MpcProfile {
+        fine_steps: Option<usize>,
+        #[serde(default, skip_serializing_if = "is_zero")]
+        action_noise: f64,
+    },
 }
 
 impl Demonstrator {
     pub fn is_optimum(&self) -> bool {
         *self == Demonstrator::Optimum
+    }
+
+    /// An MPC demonstrator's forecast (`persistence` or `profile`), fine steps and
+    /// action noise; `None` for the optimum.
+    pub fn mpc(&self) -> Option<(&'static str, Option<usize>, f64)> {
+        match *self {
+            Demonstrator::Optimum => None,
+            Demonstrator::MpcPersistence {
+                fine_steps,
+                action_noise,
+            } => Some(("persistence", fine_steps, action_noise)),
+            Demonstrator::MpcProfile {
+                fine_steps,
+                action_noise,
+            } => Some(("profile", fine_steps, action_noise)),
+        }
     }
 }
 
@@ -141,6 +175,18 @@ impl Preset {
     /// the demonstrator (`demonstrator` `mpc_persistence`, every 4th training day:
     /// 18.02 / 12.43 k); nor, as diagnostics, two updates per step (17.64 / 12.43 k) or
     /// 512 units per layer (17.63 / 12.38 k).
+    ///
+    /// `demo13` (cloning alone, seed 1): the clone of MPC was short of fitting inside
+    /// SAC's loop, and a cloning phase before the first episode (`bc_pretrain_updates`
+    /// 40,000: 17.89 / 12.25 k, within 0.01 k of the MPC on its own days) fits it; the
+    /// optimum is the worse teacher to clone (its foresight is not in the observation:
+    /// 18.14 / 12.37 k with the same phase), and MPC with the profile forecast, the
+    /// `calendar` observation and every training day the best (17.64 / 12.216 k, level
+    /// with MPC persistence's 17.78 / 12.217 k), a distilled MPC rather than
+    /// reinforcement learning, its teaching 12.4 s a day of MPC. Exact ends
+    /// (`setpoints_exact`), DART's noisy MPC days (`action_noise`) and SAC on top of a
+    /// close clone did not change it; this preset after the cloning phase, 500
+    /// episodes: 17.53 / 12.41 k, not kept.
     pub fn rl2() -> Preset {
         let base = Preset::rl2_no_demos();
         Preset {
@@ -258,13 +304,19 @@ impl Preset {
                 "Preset.demo_day_stride: must be at least 1 (1 = every training day)".into(),
             ));
         }
-        if let Demonstrator::MpcPersistence {
-            fine_steps: Some(0),
-        } = self.demonstrator
-        {
-            return Err(SacError::Config(
-                "Preset.demonstrator.mpc_persistence.fine_steps: must be at least 1".into(),
-            ));
+        if let Some((_, fine_steps, action_noise)) = self.demonstrator.mpc() {
+            if fine_steps == Some(0) {
+                return Err(SacError::Config(
+                    "Preset.demonstrator: fine_steps must be at least 1".into(),
+                ));
+            }
+            if !(0.0..=1.0).contains(&action_noise) {
+                return Err(SacError::Config(
+                    "Preset.demonstrator: action_noise must be in [0, 1] \
+                     (a standard deviation in action units)"
+                        .into(),
+                ));
+            }
         }
         self.sac.validate()?;
         self.reward.validate()
@@ -333,15 +385,33 @@ mod tests {
         assert_eq!(
             m.demonstrator,
             Demonstrator::MpcPersistence {
-                fine_steps: Some(8)
+                fine_steps: Some(8),
+                action_noise: 0.0,
             }
         );
         assert_eq!(m.demo_day_stride, 4);
         assert_eq!(m.sac.action_map, crate::env::ActionMap::BalanceDeadband);
         assert_eq!(m.observation, ObservationSet::Storage);
+        // The MPC demonstrators of demo13: the profile forecast, DART's noise, cloning.
+        let p = Preset::from_overlay_json(
+            r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "action_noise": 0.1}},
+                "sac": {"bc_pretrain_updates": 40000, "action_map": "setpoints_exact"}}"#,
+            "p.json",
+        )
+        .unwrap();
+        assert_eq!(p.demonstrator.mpc(), Some(("profile", Some(4), 0.1)));
+        assert_eq!(Demonstrator::Optimum.mpc(), None);
+        assert_eq!(p.sac.bc_pretrain_updates, 40000);
+        assert_eq!(p.sac.action_map, crate::env::ActionMap::SetpointsExact);
         // The defaults are left out of a written preset, so that older files read the same.
         let text = serde_json::to_string(&Preset::rl2()).unwrap();
-        for key in ["demonstrator", "demo_day_stride", "action_map"] {
+        for key in [
+            "demonstrator",
+            "demo_day_stride",
+            "action_map",
+            "bc_pretrain_updates",
+            "action_noise",
+        ] {
             assert!(!text.contains(key), "{key} in {text}");
         }
     }
@@ -360,6 +430,14 @@ mod tests {
                 "fine_steps",
             ),
             (r#"{"demonstrator": "oracle"}"#, "unknown variant"),
+            (
+                r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "action_noise": 2}}}"#,
+                "action_noise",
+            ),
+            (
+                r#"{"base": "rl2-no-demos", "sac": {"bc_pretrain_updates": 10}}"#,
+                "SacConfig.bc_pretrain_updates",
+            ),
             (r#"{"sac": {"action_map": "swing"}}"#, "unknown variant"),
             ("[1]", "JSON object"),
             ("{", "not valid JSON"),

@@ -16,7 +16,13 @@ use crate::sac::nstep::NStepWindow;
 #[derive(Clone, Debug, PartialEq)]
 pub struct Demonstration {
     pub day: Day,
+    /// What was applied at each step (what drives the day).
     pub setpoints: Vec<Setpoints>,
+    /// What the demonstrator chose at each step, where that is not what was applied
+    /// (DART's noise-driven days); `None`: the applied set-points are the labels. The
+    /// stored transition carries the label as its action (for behaviour cloning) and
+    /// the applied action's reward and next state.
+    pub labels: Option<Vec<Setpoints>>,
 }
 
 /// The transitions of `demos` on `task` (its environment is left at the end of the last
@@ -32,6 +38,8 @@ pub(super) fn play(task: &mut AdnTask<'_>, demos: &[Demonstration]) -> ReplayBuf
     let (mut obs, mut next_obs) = (vec![0f32; o], vec![0f32; o]);
     let (mut action, mut action_f32) = (vec![0f64; a], vec![0f32; a]);
     let mut raw = vec![0f64; a];
+    let mut label_raw = vec![0f64; a];
+    let mut label_f32 = vec![0f32; a];
     let mut window = NStepWindow::new(task.n_step, task.gamma);
     for demo in demos {
         // A named day has no noise: the generator is never drawn from.
@@ -51,13 +59,28 @@ pub(super) fn play(task: &mut AdnTask<'_>, demos: &[Demonstration]) -> ReplayBuf
             for (x, v) in action_f32.iter_mut().zip(&raw) {
                 *x = *v as f32;
             }
+            let shown = match demo.labels.as_ref().and_then(|l| l.get(k)) {
+                Some(label) => {
+                    task.env
+                        .scenario()
+                        .devices
+                        .setpoints_to_action(label, &mut action);
+                    task.env
+                        .learner_action(task.action_map, &action, &mut label_raw);
+                    for (x, v) in label_f32.iter_mut().zip(&label_raw) {
+                        *x = *v as f32;
+                    }
+                    &label_f32
+                }
+                None => &action_f32,
+            };
             let out = task.step(&action_f32, &mut next_obs);
             let last = k + 1 == demo.setpoints.len();
             let over = out.terminated || out.truncated || last;
             window.push(
                 &mut buffer,
                 &obs,
-                &action_f32,
+                shown,
                 out.reward,
                 out.cost,
                 &next_obs,
