@@ -19,6 +19,9 @@ use super::agent::SacAgent;
 use super::replay::{Batch, ReplayBuffer};
 use super::update::{both, shard_grads};
 
+/// How often (in actor steps) the cloning phase reports its progress.
+pub const CLONING_PROGRESS_EVERY: usize = 1000;
+
 /// One half of a cloning batch, on its own tape (the halves run on two threads as the
 /// update's shards do, with the same bit-identity either way).
 #[derive(Debug, Default)]
@@ -98,13 +101,15 @@ impl SacAgent {
 
     /// `updates` cloning steps on batches of `batch_size` rows drawn from `demos` (with
     /// `rng`), the learning rate decayed from `lr_start` to `lr_end`; the policy average,
-    /// if any, starts from the cloned actor. Returns the mean squared error per row of
-    /// the last hundredth of the steps.
+    /// if any, starts from the cloned actor. `progress` hears the steps done (every
+    /// [`CLONING_PROGRESS_EVERY`] and at the end). Returns the mean squared error per
+    /// row of the last hundredth of the steps.
     pub fn clone_demonstrations(
         &mut self,
         demos: &ReplayBuffer,
         updates: usize,
         rng: &mut StdRng,
+        mut progress: impl FnMut(usize),
     ) -> f64 {
         if updates == 0 || demos.is_empty() {
             return f64::NAN;
@@ -122,6 +127,9 @@ impl SacAgent {
             let mse = self.clone_step(&batch, &mut work, schedule.at(k));
             if k + tail >= updates {
                 tail_sum += mse;
+            }
+            if (k + 1) % CLONING_PROGRESS_EVERY == 0 || k + 1 == updates {
+                progress(k + 1);
             }
         }
         if let Some(avg) = &self.policy_average {
@@ -169,8 +177,10 @@ mod tests {
         let mut batch = Batch::default();
         demos.sample(&mut rng, 500, &mut batch);
         let first = agent.clone_step(&batch, &mut CloningWork::default(), 0.0);
-        let last = agent.clone_demonstrations(&demos, 3000, &mut rng);
+        let mut heard = Vec::new();
+        let last = agent.clone_demonstrations(&demos, 2500, &mut rng, |k| heard.push(k));
         assert!(last < first / 50.0, "mse {first} → {last}");
+        assert_eq!(heard, [1000, 2000, 2500]);
         assert_eq!(values(&agent), before, "a critic moved");
         let mut out = [0f32; 2];
         agent.act_deterministic(&[0.5, 0.2, -0.4], &mut out);
@@ -196,7 +206,7 @@ mod tests {
                 let s: Vec<f32> = (0..4).map(|_| rng.random_range(-1.0..1.0)).collect();
                 demos.push(&s, &[s[0], -s[1], 0.5], 0.0, 0.0, &s, false);
             }
-            agent.clone_demonstrations(&demos, 50, &mut rng);
+            agent.clone_demonstrations(&demos, 50, &mut rng, |_| ());
             let mut out = [0f32; 3];
             agent.act_deterministic(&[0.1, 0.2, 0.3, 0.4], &mut out);
             out

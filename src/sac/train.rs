@@ -309,15 +309,12 @@ fn run<E: Environment>(
     // has done this already).
     let mut cloning_mse = None;
     if let (Some(d), 0, true) = (&demos, st.episodes_done, sac.bc_pretrain_updates > 0) {
-        pb.set_message(format!(
-            "cloning the demonstrations ({} actor steps)",
-            sac.bc_pretrain_updates
-        ));
+        let n = sac.bc_pretrain_updates;
+        pb.set_message(format!("cloning the demonstrations: 0/{n} actor steps"));
         let mut rng = stream_rng(st.seed, CLONING_STREAM);
-        cloning_mse = Some(
-            st.agent
-                .clone_demonstrations(d, sac.bc_pretrain_updates, &mut rng),
-        );
+        cloning_mse = Some(st.agent.clone_demonstrations(d, n, &mut rng, |k| {
+            pb.set_message(format!("cloning the demonstrations: {k}/{n} actor steps"))
+        }));
     }
     // Empty between episodes, so a checkpoint (taken between episodes) needs none of it.
     let mut window = NStepWindow::new(sac.n_step, sac.gamma);
