@@ -186,7 +186,12 @@ impl Preset {
     /// reinforcement learning, its teaching 12.4 s a day of MPC. Exact ends
     /// (`setpoints_exact`), DART's noisy MPC days (`action_noise`) and SAC on top of a
     /// close clone did not change it; this preset after the cloning phase, 500
-    /// episodes: 17.53 / 12.41 k, not kept.
+    /// episodes: 17.53 / 12.41 k, not kept. `demo14`: that clone over five seeds,
+    /// 17.64 ± 0.03 / 12.218 ± 0.009 k, ties MPC persistence over the validation days;
+    /// with 512 units (17.67 ± 0.03 / 12.207 ± 0.002 k) it is below MPC persistence on
+    /// both on every seed. It is not this preset: ieee69 is measured only from every 4th
+    /// day (18.28 / 12.67 k against MPC persistence's 18.43 / 12.64 k), and its teaching
+    /// is far beyond 1.5 × this preset's training time (the README's `mpc-clone.json`).
     pub fn rl2() -> Preset {
         let base = Preset::rl2_no_demos();
         Preset {
