@@ -106,15 +106,24 @@ fn bench_gemm(c: &mut Criterion) {
     g.finish();
 }
 
+/// The trained policy's step: the default actor (3 × 256) and the 512-unit one of the
+/// distilled MPC preset (README, "A policy distilled from MPC"), against an MPC step's
+/// tenths of a second.
 fn bench_inference(c: &mut Criterion) {
     let mut rng = StdRng::seed_from_u64(2);
     let (obs_dim, act_dim) = ieee33_sizes();
-    let agent = SacAgent::new(obs_dim, act_dim, &SacConfig::default(), &mut rng).unwrap();
-    let obs: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let mut out = vec![0.0f32; act_dim];
-    c.bench_function("act_deterministic", |b| {
-        b.iter(|| agent.act_deterministic(black_box(&obs), &mut out))
-    });
+    for (name, hidden_units) in [("act_deterministic", 256), ("act_deterministic_512", 512)] {
+        let config = SacConfig {
+            hidden_units,
+            ..SacConfig::default()
+        };
+        let agent = SacAgent::new(obs_dim, act_dim, &config, &mut rng).unwrap();
+        let obs: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let mut out = vec![0.0f32; act_dim];
+        c.bench_function(name, |b| {
+            b.iter(|| agent.act_deterministic(black_box(&obs), &mut out))
+        });
+    }
 }
 
 criterion_group!(benches, bench_update, bench_gemm, bench_inference);
