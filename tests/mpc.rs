@@ -387,10 +387,7 @@ fn rl2_train_makes_and_caches_the_demonstrations_of_every_training_day() {
     assert_eq!(second["test"], first["test"]);
 }
 
-/// MPC as a demonstrator (`"demonstrator": {"mpc_persistence": ...}` in a preset): a
-/// training day run through the controller, its applied set-points cached per day;
-/// replayed through the environment they cost what the controller's own run costs, and
-/// a second call reads them from the cache instead of running the day again.
+/// MPC persistence with 8 fine steps and no noise: the demonstrator of these tests.
 const FINE8: rl2::paper::demonstrations::MpcDemonstrator =
     rl2::paper::demonstrations::MpcDemonstrator {
         forecast: "persistence",
@@ -398,6 +395,10 @@ const FINE8: rl2::paper::demonstrations::MpcDemonstrator =
         action_noise: 0.0,
     };
 
+/// MPC as a demonstrator (`"demonstrator": {"mpc_persistence": ...}` in a preset): a
+/// training day run through the controller, its applied set-points cached per day;
+/// replayed through the environment they cost what the controller's own run costs, and
+/// a second call reads them from the cache instead of running the day again.
 #[test]
 fn mpc_demonstrations_replay_the_controllers_day_and_are_cached() {
     use rl2::env::DayChoice;

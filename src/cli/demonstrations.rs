@@ -37,16 +37,9 @@ pub(super) fn make_demonstrations(
         .map(Path::to_path_buf)
         .or_else(|| demonstrations::default_cache_dir(scenario))
         .unwrap_or_else(|| fallback.join("demonstrations"));
-    let source = match preset.demonstrator {
-        sac::Demonstrator::Optimum => {
-            "in-process optimum of each training day (perfect foresight)".to_string()
-        }
-        sac::Demonstrator::MpcPersistence { .. } | sac::Demonstrator::MpcProfile { .. } => {
-            let (forecast, fine_steps, action_noise) =
-                preset
-                    .demonstrator
-                    .mpc()
-                    .unwrap_or(("persistence", None, 0.0));
+    let source = match preset.demonstrator.mpc() {
+        None => "in-process optimum of each training day (perfect foresight)".to_string(),
+        Some((forecast, fine_steps, action_noise)) => {
             format!(
                 "MPC with a {forecast} forecast run through each training day{}{}",
                 fine_steps

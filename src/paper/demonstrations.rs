@@ -63,13 +63,13 @@ pub struct DemonstrationSet {
     pub wall_s: f64,
 }
 
-fn fnv1a(bytes: &[u8]) -> String {
+fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in bytes {
         h ^= u64::from(*b);
         h = h.wrapping_mul(0x0100_0000_01b3);
     }
-    format!("{h:016x}")
+    h
 }
 
 /// The model's input of `day`, with the band tightened by `margin_pu`.
@@ -85,7 +85,7 @@ fn day_data(scenario: &Scenario, day: Day, margin_pu: f64) -> Result<DayData, Re
 
 fn fingerprint(data: &DayData) -> Result<String, RefineError> {
     let text = serde_json::to_string(data).map_err(|e| RefineError::Campaign(e.to_string()))?;
-    Ok(fnv1a(text.as_bytes()))
+    Ok(format!("{:016x}", fnv1a(text.as_bytes())))
 }
 
 fn bad_day(day: Day, e: baseline::BaselineError) -> RefineError {
@@ -267,8 +267,7 @@ fn mpc_day(
         &mut rand::rngs::StdRng::seed_from_u64(0),
     );
     // The noise of a day is fixed by the day (and so is its cache file).
-    let day_seed = u64::from_str_radix(&fnv1a(day.to_string().as_bytes()), 16).unwrap_or(0);
-    let mut rng = rand::rngs::StdRng::seed_from_u64(day_seed);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(fnv1a(day.to_string().as_bytes()));
     let dev = &scenario.devices;
     let mut action = vec![0.0; env.action_dim()];
     let mut setpoints = Vec::with_capacity(scenario.steps);
@@ -392,39 +391,31 @@ pub fn preset_demonstrations(
     cache_dir: &Path,
     progress: bool,
 ) -> Result<DemonstrationSet, RefineError> {
-    use crate::sac::Demonstrator;
     let days: Vec<Day> = scenario
         .training_days()
         .iter()
         .step_by(preset.demo_day_stride.max(1))
         .copied()
         .collect();
-    match preset.demonstrator {
-        Demonstrator::Optimum => day_optima(
+    match preset.demonstrator.mpc() {
+        None => day_optima(
             scenario,
             &days,
             cache_dir,
             preset.demo_voltage_margin_pu,
             progress,
         ),
-        Demonstrator::MpcPersistence { .. } | Demonstrator::MpcProfile { .. } => {
-            let (forecast, fine_steps, action_noise) =
-                preset
-                    .demonstrator
-                    .mpc()
-                    .unwrap_or(("persistence", None, 0.0));
-            day_mpc_runs(
-                scenario,
-                &days,
-                cache_dir,
-                MpcDemonstrator {
-                    forecast,
-                    fine_steps,
-                    action_noise,
-                },
-                progress,
-            )
-        }
+        Some((forecast, fine_steps, action_noise)) => day_mpc_runs(
+            scenario,
+            &days,
+            cache_dir,
+            MpcDemonstrator {
+                forecast,
+                fine_steps,
+                action_noise,
+            },
+            progress,
+        ),
     }
 }
 

@@ -36,10 +36,20 @@ pub(super) fn play(task: &mut AdnTask<'_>, demos: &[Demonstration]) -> ReplayBuf
         .max(1);
     let mut buffer = ReplayBuffer::new(capacity, o, a);
     let (mut obs, mut next_obs) = (vec![0f32; o], vec![0f32; o]);
-    let (mut action, mut action_f32) = (vec![0f64; a], vec![0f32; a]);
-    let mut raw = vec![0f64; a];
-    let mut label_raw = vec![0f64; a];
-    let mut label_f32 = vec![0f32; a];
+    let (mut action, mut raw) = (vec![0f64; a], vec![0f64; a]);
+    let (mut action_f32, mut label_f32) = (vec![0f32; a], vec![0f32; a]);
+    // The learner's own action for a set-point (its map, e.g. DG P relative to the
+    // balance point), so that cloning it and the critic's Q read it as the actor's.
+    let mut learner_action = |task: &AdnTask<'_>, sp: &Setpoints, out: &mut [f32]| {
+        task.env
+            .scenario()
+            .devices
+            .setpoints_to_action(sp, &mut action);
+        task.env.learner_action(task.action_map, &action, &mut raw);
+        for (x, v) in out.iter_mut().zip(&raw) {
+            *x = *v as f32;
+        }
+    };
     let mut window = NStepWindow::new(task.n_step, task.gamma);
     for demo in demos {
         // A named day has no noise: the generator is never drawn from.
@@ -49,27 +59,10 @@ pub(super) fn play(task: &mut AdnTask<'_>, demos: &[Demonstration]) -> ReplayBuf
             &mut obs,
         );
         for (k, sp) in demo.setpoints.iter().enumerate() {
-            task.env
-                .scenario()
-                .devices
-                .setpoints_to_action(sp, &mut action);
-            // The learner's own action for it (its map, e.g. DG P relative to the balance
-            // point), so that cloning it and the critic's Q read it as the actor's.
-            task.env.learner_action(task.action_map, &action, &mut raw);
-            for (x, v) in action_f32.iter_mut().zip(&raw) {
-                *x = *v as f32;
-            }
+            learner_action(task, sp, &mut action_f32);
             let shown = match demo.labels.as_ref().and_then(|l| l.get(k)) {
                 Some(label) => {
-                    task.env
-                        .scenario()
-                        .devices
-                        .setpoints_to_action(label, &mut action);
-                    task.env
-                        .learner_action(task.action_map, &action, &mut label_raw);
-                    for (x, v) in label_f32.iter_mut().zip(&label_raw) {
-                        *x = *v as f32;
-                    }
+                    learner_action(task, label, &mut label_f32);
                     &label_f32
                 }
                 None => &action_f32,
