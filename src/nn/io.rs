@@ -71,7 +71,9 @@ impl std::error::Error for NnError {
     }
 }
 
-fn fnv1a(bytes: &[u8]) -> u64 {
+/// FNV-1a, 64 bits: a file's checksum here, a cache fingerprint and a day's noise seed
+/// in [`crate::paper::demonstrations`].
+pub(crate) fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for &b in bytes {
         h ^= b as u64;

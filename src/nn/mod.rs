@@ -31,6 +31,7 @@ mod simd;
 mod tape;
 
 pub use adam::{Adam, AdamConfig, ExpDecay};
+pub(crate) use io::fnv1a;
 pub use io::{
     load_params, save_params, BinReader, BinWriter, NnError, PARAMS_MAGIC, PARAMS_VERSION,
 };

@@ -26,6 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::baseline::{self, DayData};
 use crate::env::{Day, Scenario, Setpoints};
+use crate::nn::fnv1a;
 use crate::refine::persist::{read_json, write_json};
 use crate::refine::RefineError;
 use crate::sac::adn::Demonstration;
@@ -61,15 +62,6 @@ pub struct DemonstrationSet {
     pub first_left_out: Option<String>,
     /// Wall time of the whole call, s.
     pub wall_s: f64,
-}
-
-fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= u64::from(*b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
 }
 
 /// The model's input of `day`, with the band tightened by `margin_pu`.
