@@ -132,7 +132,10 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         shield_row.contains("interventions") && shield_row.contains("against Fin."),
         "{shield_row}"
     );
+    // A plain CSV, its header on line 1 (what pandas.read_csv or a spreadsheet takes),
+    // a row per design.
     let csv = fs::read_to_string(out.join("table3.csv")).unwrap();
+    assert!(csv.starts_with("system,design,seeds,cost_mean_k,"), "{csv}");
     assert!(csv.lines().count() >= 7, "{csv}");
 
     let training = fs::read_to_string(out.join("training.svg")).unwrap();

@@ -146,7 +146,7 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
     )?;
     write_atomic(
         &cfg.out_dir.join("table3.csv"),
-        report::csv(&rows, &plan.command).as_bytes(),
+        report::csv(&rows).as_bytes(),
     )?;
     let mut references = vec![(format!("rule policy {:.2} k", rule.cost_k), rule.cost_k)];
     if let Some(c) = misocp.as_ref().and_then(misocp_cost_k) {

@@ -99,10 +99,11 @@ pub fn markdown(title: &str, rows: &[TableRow], command: &str) -> String {
     out
 }
 
-/// Table III as CSV (full precision), with the command as a leading `#` comment line.
-pub fn csv(rows: &[TableRow], command: &str) -> String {
+/// Table III as CSV (full precision): the header on the first line, so that any CSV
+/// reader (pandas, R, a spreadsheet) takes it as is. The command that made it is in
+/// table3.md and results.json.
+pub fn csv(rows: &[TableRow]) -> String {
     let mut out = String::new();
-    let _ = writeln!(out, "# {command}");
     out.push_str(&HEADER[..12].join(","));
     out.push('\n');
     let full = |xs: &[f64], stat: Stat| match (mean_std(xs), stat) {
@@ -183,16 +184,19 @@ mod tests {
 
     #[test]
     fn csv_rows_parse_back() {
-        let text = csv(&rows(), "cmd");
+        let text = csv(&rows());
         let lines: Vec<&str> = text.lines().collect();
-        assert_eq!(lines[0], "# cmd");
-        assert_eq!(lines[1].split(',').count(), 12);
-        let fin: Vec<&str> = lines[2].split(',').collect();
+        assert!(
+            lines[0].starts_with("system,design,seeds,cost_mean_k,"),
+            "{text}"
+        );
+        assert_eq!(lines[0].split(',').count(), 12);
+        let fin: Vec<&str> = lines[1].split(',').collect();
         assert_eq!(fin[1], "Fin.");
         assert!((fin[3].parse::<f64>().unwrap() - 15.1).abs() < 1e-12);
         assert!(
-            lines[3].ends_with("AC re-check, gap 1e-6")
-                || lines[3].contains("\"AC re-check, gap 1e-6\"")
+            lines[2].ends_with("AC re-check, gap 1e-6")
+                || lines[2].contains("\"AC re-check, gap 1e-6\"")
         );
     }
 }
