@@ -117,6 +117,58 @@ fn oracle_mpc_lands_on_the_optimum_of_the_day() {
     assert!(a.cost_k >= m.cost_k - 1e-6, "{} < {}", a.cost_k, m.cost_k);
 }
 
+/// Re-planning every 4 steps: a quarter of the solves, the steps between applying the
+/// last plan's set-points for them. With the oracle's forecast the plan is the day's
+/// optimum from there on, so following it lands on the optimum as re-solving does.
+#[test]
+fn an_mpc_that_replans_every_four_steps_follows_its_plan_in_between() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = write_scenario(dir.path(), &profile_path(), 1.0);
+    let day = s.test_day();
+    let optimum = solve_in_process(&build(&s, day).unwrap()).unwrap();
+    let opt_k = optimum.schedule.as_ref().unwrap().objective_k;
+    let config = MpcConfig::parse("mpc:oracle", None)
+        .unwrap()
+        .replanning_every(4)
+        .unwrap();
+    let mut hourly = MpcPolicy::new(Arc::clone(&s), config);
+    let mut env = AdnEnv::new(Arc::clone(&s), Arc::new(NoPenalty)).unwrap();
+    let (m, _) = run_day(&mut env, &mut hourly, day).unwrap();
+    assert!(
+        ((m.cost_k - opt_k) / opt_k).abs() < 5e-3,
+        "oracle MPC every 4 steps {} k vs optimum {opt_k} k",
+        m.cost_k
+    );
+    let log = hourly.log();
+    assert_eq!(log.len(), 96);
+    for (t, step) in log.iter().enumerate() {
+        let want = (t % 4 != 0).then_some(t - t % 4);
+        assert_eq!(step.planned_at, want, "step {t}");
+        assert_eq!(step.fallback, None, "step {t}");
+    }
+    // The mean solve time is over the 24 solves, not diluted by the planned steps.
+    let sum = hourly.summary();
+    let solved: Vec<f64> = log
+        .iter()
+        .filter(|s| s.planned_at.is_none())
+        .map(|s| s.solve_time_s)
+        .collect();
+    assert_eq!(solved.len(), 24);
+    let mean = solved.iter().sum::<f64>() / 24.0;
+    assert!((sum.solve_time_mean_s - mean).abs() < 1e-12);
+    // Persistence that re-plans hourly sees each new measurement only on the hour: a
+    // different controller, not the every-step one.
+    let every = run_day(&mut env, &mut mpc(&s, "mpc:persistence"), day)
+        .unwrap()
+        .0;
+    let config = MpcConfig::parse("mpc:persistence", None)
+        .unwrap()
+        .replanning_every(4)
+        .unwrap();
+    let (sparse, _) = run_day(&mut env, &mut MpcPolicy::new(Arc::clone(&s), config), day).unwrap();
+    assert_ne!(sparse.cost_k, every.cost_k);
+}
+
 /// The profile file with every value of `day` after its first step multiplied by
 /// `factor` (loads and PV): the same present, another future.
 fn profile_with_other_future(dir: &Path, day: &str, factor: f64) -> PathBuf {
@@ -198,7 +250,7 @@ fn bad_mpc_input_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     write_scenario(dir.path(), &profile_path(), 1.0);
     let case = dir.path().to_str().unwrap();
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 7] = [
         (
             &["--policy", "mpc:perfect"],
             "unknown MPC forecast `perfect`",
@@ -207,9 +259,25 @@ fn bad_mpc_input_is_a_clear_error() {
             &["--policy", "mpc:persistence", "--horizon", "0"],
             "horizon",
         ),
+        (&["--policy", "rule", "--horizon", "4"], "are the MPC's"),
         (
-            &["--policy", "rule", "--horizon", "4"],
-            "--horizon is the MPC's",
+            &["--policy", "rule", "--replan-every", "2"],
+            "are the MPC's",
+        ),
+        (
+            &[
+                "--policy",
+                "mpc:persistence",
+                "--fine-steps",
+                "4",
+                "--replan-every",
+                "5",
+            ],
+            "re-plan at most every 4",
+        ),
+        (
+            &["--policy", "mpc:persistence", "--replan-every", "0"],
+            "0 steps between solves",
         ),
         (
             &["--policy", "mpc:oracle", "--day", "2017-05-01"],
@@ -393,6 +461,7 @@ const FINE8: rl2::paper::demonstrations::MpcDemonstrator =
         forecast: "persistence",
         fine_steps: Some(8),
         action_noise: 0.0,
+        replan_every: 1,
     };
 
 /// MPC as a demonstrator (`"demonstrator": {"mpc_persistence": ...}` in a preset): a

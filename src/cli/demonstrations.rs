@@ -39,15 +39,22 @@ pub(super) fn make_demonstrations(
         .unwrap_or_else(|| fallback.join("demonstrations"));
     let source = match preset.demonstrator.mpc() {
         None => "in-process optimum of each training day (perfect foresight)".to_string(),
-        Some((forecast, fine_steps, action_noise)) => {
+        Some(how) => {
             format!(
-                "MPC with a {forecast} forecast run through each training day{}{}",
-                fine_steps
+                "MPC with a {} forecast run through each training day{}{}{}",
+                how.forecast,
+                how.fine_steps
                     .map(|n| format!(" ({n} fine steps, then hours)"))
                     .unwrap_or_default(),
-                if action_noise > 0.0 {
+                if how.replan_every > 1 {
+                    format!(", solved every {} steps", how.replan_every)
+                } else {
+                    String::new()
+                },
+                if how.action_noise > 0.0 {
                     format!(
-                        ", driven with action noise σ {action_noise} and labelled with its own choice"
+                        ", driven with action noise σ {} and labelled with its own choice",
+                        how.action_noise
                     )
                 } else {
                     String::new()

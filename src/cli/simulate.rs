@@ -38,6 +38,11 @@ pub struct Args {
     /// about a quarter of the solve time). Default: every step on its own.
     #[arg(long, value_name = "N")]
     pub fine_steps: Option<usize>,
+    /// The MPC solves every K steps only and follows its plan in between (at most
+    /// --fine-steps): fewer solves for a controller that sees each measurement only when
+    /// it re-plans. Default 1: a solve at every step.
+    #[arg(long, value_name = "K", default_value_t = 1)]
+    pub replan_every: usize,
     /// Write the per-step trace (set-points, P0, cost, VVR, BVR, min/max V, SOC) here.
     #[arg(long)]
     pub csv: Option<PathBuf>,
@@ -66,17 +71,20 @@ pub(crate) fn parse_mpc(
     spec: &str,
     horizon: Option<usize>,
     fine_steps: Option<usize>,
+    replan_every: usize,
     scenario: &Arc<Scenario>,
 ) -> Result<Option<MpcPolicy>, CliError> {
     if !spec.starts_with("mpc:") {
-        if horizon.is_some() {
+        if horizon.is_some() || replan_every != 1 {
             return Err(CliError::Usage(
-                "--horizon is the MPC's: use it with --policy mpc:FORECAST".into(),
+                "--horizon and --replan-every are the MPC's: use them with --policy mpc:FORECAST"
+                    .into(),
             ));
         }
         return Ok(None);
     }
     let config = MpcConfig::parse_with(spec, horizon, fine_steps)
+        .and_then(|c| c.replanning_every(replan_every))
         .map_err(|e| CliError::Usage(e.to_string()))?;
     Ok(Some(MpcPolicy::new(Arc::clone(scenario), config)))
 }
@@ -102,7 +110,13 @@ pub(crate) fn run_mpc_day(
 
 pub fn run(args: &Args) -> Result<(), CliError> {
     let scenario = Arc::new(Scenario::load(&args.case)?);
-    let mpc = parse_mpc(&args.policy, args.horizon, args.fine_steps, &scenario)?;
+    let mpc = parse_mpc(
+        &args.policy,
+        args.horizon,
+        args.fine_steps,
+        args.replan_every,
+        &scenario,
+    )?;
     let day = match &args.day {
         Some(d) => scenario.day(d)?,
         None => scenario.test_day(),

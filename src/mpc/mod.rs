@@ -6,7 +6,11 @@
 //! steps from now to the end of the day (or `horizon` steps), from the environment's true
 //! state: the batteries' SOC, the DGs' last set-points (for the ramps), the step's
 //! measured loads and PV; the steps ahead come from a [`Forecast`]. It solves the
-//! relaxation in-process (Clarabel) and applies the first step's set-points.
+//! relaxation in-process (Clarabel) and applies the first step's set-points. With
+//! `replan_every` N > 1 it solves at every N-th step only and applies the plan's
+//! set-points of the steps in between (the steps modelled one by one): a quarter of the
+//! solves at N = 4, for a controller that sees each new measurement only when it
+//! re-plans.
 //!
 //! The voltage band is soft in the controller's model (a slack of `slack_cost` k per pu²
 //! of squared voltage), and so is each branch's capacity: a step whose hard band cannot be met from the measured state (a
@@ -47,6 +51,7 @@ const SLACK_REPORTED: f64 = 1e-6;
 pub enum MpcError {
     UnknownForecast(String),
     BadHorizon(String),
+    BadReplan(String),
     Baseline(BaselineError),
     Env(EnvError),
 }
@@ -60,6 +65,7 @@ impl fmt::Display for MpcError {
                  (SIGMA in [0, 1])"
             ),
             MpcError::BadHorizon(m) => write!(f, "MPC horizon: {m}"),
+            MpcError::BadReplan(m) => write!(f, "MPC re-planning: {m}"),
             MpcError::Baseline(e) => write!(f, "MPC: {e}"),
             MpcError::Env(e) => write!(f, "MPC: {e}"),
         }
@@ -90,6 +96,9 @@ pub struct MpcConfig {
     /// merged into hours (aligned to the clock). `None`: every step on its own. Merging
     /// keeps the horizon to the end of the day at a quarter of the model's size.
     pub fine_steps: Option<usize>,
+    /// Steps between solves (1: every step). The steps in between apply the last plan's
+    /// set-points, so at most `fine_steps` when the far steps are merged.
+    pub replan_every: usize,
 }
 
 impl MpcConfig {
@@ -116,6 +125,28 @@ impl MpcConfig {
             horizon,
             slack_cost: DEFAULT_SLACK_COST,
             fine_steps,
+            replan_every: 1,
+        })
+    }
+
+    /// The same controller solving every `n` steps only (see the module doc).
+    pub fn replanning_every(self, n: usize) -> Result<MpcConfig, MpcError> {
+        if n == 0 {
+            return Err(MpcError::BadReplan(
+                "0 steps between solves: use 1 to solve at every step".into(),
+            ));
+        }
+        if let Some(fine) = self.fine_steps {
+            if n > fine {
+                return Err(MpcError::BadReplan(format!(
+                    "{n} steps between solves with {fine} fine steps: the plan has set-points \
+                     step by step only for its fine steps, so re-plan at most every {fine}"
+                )));
+            }
+        }
+        Ok(MpcConfig {
+            replan_every: n,
+            ..self
         })
     }
 }
@@ -138,6 +169,10 @@ pub struct MpcStep {
     /// Why the last set-points were held instead, when the solve gave nothing.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fallback: Option<String>,
+    /// The step whose plan gave this step's set-points, when it did not solve itself
+    /// (`replan_every` > 1).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub planned_at: Option<usize>,
 }
 
 /// A day of the controller in figures.
@@ -165,6 +200,9 @@ pub struct MpcPolicy {
     base: Option<DayData>,
     ahead: DayAhead,
     log: Vec<MpcStep>,
+    /// The last solve's set-points of its fine steps, from step `plan_from` on.
+    plan: Vec<Setpoints>,
+    plan_from: usize,
 }
 
 impl MpcPolicy {
@@ -181,6 +219,8 @@ impl MpcPolicy {
             base: None,
             ahead: DayAhead::default(),
             log: Vec::new(),
+            plan: Vec::new(),
+            plan_from: 0,
         }
     }
 
@@ -191,11 +231,13 @@ impl MpcPolicy {
 
     pub fn summary(&self) -> MpcSummary {
         let n = self.log.len();
+        // The mean over the steps that solved (or tried to), not those that followed a plan.
+        let solving = self.log.iter().filter(|s| s.planned_at.is_none()).count();
         let times = self.log.iter().map(|s| s.solve_time_s);
         MpcSummary {
             forecast: self.config.forecast.name(),
             steps: n,
-            solve_time_mean_s: times.clone().sum::<f64>() / n.max(1) as f64,
+            solve_time_mean_s: times.clone().sum::<f64>() / solving.max(1) as f64,
             solve_time_max_s: times.fold(0.0, f64::max),
             day_time_s: self.log.iter().map(|s| s.wall_time_s).sum(),
             relaxed_steps: self
@@ -222,6 +264,7 @@ impl MpcPolicy {
         self.base = Some(base);
         self.day = Some(day);
         self.log.clear();
+        self.plan.clear();
         Ok(())
     }
 
@@ -286,13 +329,14 @@ impl MpcPolicy {
         d
     }
 
-    /// Solves the step's model: its first set-points and the step's record.
+    /// Solves the step's model: the set-points of its first `replan_every` steps (empty
+    /// when the solve gave none) and the step's record.
     fn plan(
         &self,
         env: &AdnEnv,
         base: &DayData,
         t: usize,
-    ) -> Result<(Option<Setpoints>, MpcStep), MpcError> {
+    ) -> Result<(Vec<Setpoints>, MpcStep), MpcError> {
         let start = Instant::now();
         let data = self.horizon_data(env, base, t);
         let horizon = (0..data.steps).map(|i| data.span(i)).sum();
@@ -321,9 +365,20 @@ impl MpcPolicy {
             band_slack_pu2,
             capacity_slack_mva2,
             fallback: None,
+            planned_at: None,
         };
-        let first = solved.schedule.and_then(|s| s.setpoints.into_iter().next());
-        if first.is_none() {
+        // The first steps of the plan are steps of the day one by one (merging starts
+        // after `fine_steps`, and `replan_every` is at most that).
+        let first: Vec<Setpoints> = solved
+            .schedule
+            .map(|s| {
+                s.setpoints
+                    .into_iter()
+                    .take(self.config.replan_every.max(1))
+                    .collect()
+            })
+            .unwrap_or_default();
+        if first.is_empty() {
             record.fallback = Some(format!("Clarabel: {}", solved.run.status));
             record.band_slack_pu2 = 0.0;
             record.capacity_slack_mva2 = 0.0;
@@ -349,12 +404,31 @@ impl Policy for MpcPolicy {
         let Some(base) = self.base.as_ref() else {
             return hold(action);
         };
+        let since = t.wrapping_sub(self.plan_from);
+        if since < self.plan.len() && since < self.config.replan_every && since > 0 {
+            dev.setpoints_to_action(&self.plan[since], action);
+            self.log.push(MpcStep {
+                step: t,
+                horizon: 0,
+                status: "planned".into(),
+                solve_time_s: 0.0,
+                wall_time_s: 0.0,
+                band_slack_pu2: 0.0,
+                capacity_slack_mva2: 0.0,
+                fallback: None,
+                planned_at: Some(self.plan_from),
+            });
+            return;
+        }
+        self.plan.clear();
         match self.plan(env, base, t) {
-            Ok((Some(sp), record)) => {
-                dev.setpoints_to_action(&sp, action);
+            Ok((plan, record)) if !plan.is_empty() => {
+                dev.setpoints_to_action(&plan[0], action);
+                self.plan = plan;
+                self.plan_from = t;
                 self.log.push(record);
             }
-            Ok((None, record)) => {
+            Ok((_, record)) => {
                 hold(action);
                 self.log.push(record);
             }
@@ -429,5 +503,6 @@ fn fallback_step(t: usize, why: String) -> MpcStep {
         band_slack_pu2: 0.0,
         capacity_slack_mva2: 0.0,
         fallback: Some(why),
+        planned_at: None,
     }
 }

@@ -193,22 +193,13 @@ pub fn day_optima(
     )
 }
 
-/// How the MPC demonstrator runs a training day (see [`crate::sac::Demonstrator`]).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct MpcDemonstrator {
-    /// The forecast: `persistence` or `profile` (see [`crate::mpc::Forecast`]).
-    pub forecast: &'static str,
-    /// Steps modelled one by one, the rest merged into hours (`None`: every step).
-    pub fine_steps: Option<usize>,
-    /// DART's noise on the applied action (action units; 0 = none).
-    pub action_noise: f64,
-}
+pub use crate::sac::MpcDemonstrator;
 
 /// MPC (with `how.forecast`) run through each of `days` (noise-free, as named
 /// days are), its set-points as demonstrations: a demonstrator with no foresight,
 /// whose actions are a function of the agent's own observation. With action noise the
 /// day is driven off the MPC's path and each step labelled with the MPC's choice there.
-/// Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>]` like the optima.
+/// Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>][-replan<K>]` like the optima.
 pub fn day_mpc_runs(
     scenario: &Arc<Scenario>,
     days: &[Day],
@@ -222,6 +213,9 @@ pub fn day_mpc_runs(
     }
     if how.action_noise > 0.0 {
         name.push_str(&format!("-noise{}", how.action_noise));
+    }
+    if how.replan_every > 1 {
+        name.push_str(&format!("-replan{}", how.replan_every));
     }
     let dir = cache_dir.join(name);
     let run = |day: Day, _data: DayData, input: String| mpc_day(scenario, day, how, input);
@@ -249,6 +243,7 @@ fn mpc_day(
     let started = std::time::Instant::now();
     let campaign = |e: String| RefineError::Campaign(format!("MPC on training day {day}: {e}"));
     let config = MpcConfig::parse_with(how.forecast, None, how.fine_steps)
+        .and_then(|c| c.replanning_every(how.replan_every))
         .map_err(|e| campaign(e.to_string()))?;
     let noise = Normal::new(0.0, how.action_noise).map_err(|e| campaign(e.to_string()))?;
     let mut mpc = MpcPolicy::new(Arc::clone(scenario), config);
@@ -397,17 +392,7 @@ pub fn preset_demonstrations(
             preset.demo_voltage_margin_pu,
             progress,
         ),
-        Some((forecast, fine_steps, action_noise)) => day_mpc_runs(
-            scenario,
-            &days,
-            cache_dir,
-            MpcDemonstrator {
-                forecast,
-                fine_steps,
-                action_noise,
-            },
-            progress,
-        ),
+        Some(how) => day_mpc_runs(scenario, &days, cache_dir, how, progress),
     }
 }
 

@@ -63,6 +63,10 @@ pub enum Demonstrator {
         /// the MPC chose there, not with what was applied. 0 = the MPC's own day.
         #[serde(default, skip_serializing_if = "is_zero")]
         action_noise: f64,
+        /// Steps between the MPC's solves (1: every step; at most `fine_steps`): the
+        /// steps in between apply its plan, for a quarter of the teaching time at 4.
+        #[serde(default = "one", skip_serializing_if = "is_one")]
+        replan_every: usize,
     },
     /// The same with the profile forecast (the mean of the training days of the same
     /// month and kind of day): a function of the observation with the season and the
@@ -72,7 +76,22 @@ pub enum Demonstrator {
         fine_steps: Option<usize>,
         #[serde(default, skip_serializing_if = "is_zero")]
         action_noise: f64,
+        #[serde(default = "one", skip_serializing_if = "is_one")]
+        replan_every: usize,
     },
+}
+
+/// How an MPC demonstrator runs a training day (see [`Demonstrator`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MpcDemonstrator {
+    /// The forecast: `persistence` or `profile` (see `mpc::Forecast`).
+    pub forecast: &'static str,
+    /// Steps modelled one by one, the rest merged into hours (`None`: every step).
+    pub fine_steps: Option<usize>,
+    /// DART's noise on the applied action (action units; 0 = none).
+    pub action_noise: f64,
+    /// Steps between solves (1: every step).
+    pub replan_every: usize,
 }
 
 impl Demonstrator {
@@ -80,20 +99,27 @@ impl Demonstrator {
         *self == Demonstrator::Optimum
     }
 
-    /// An MPC demonstrator's forecast (`persistence` or `profile`), fine steps and
-    /// action noise; `None` for the optimum.
-    pub fn mpc(&self) -> Option<(&'static str, Option<usize>, f64)> {
-        match *self {
-            Demonstrator::Optimum => None,
+    /// An MPC demonstrator's settings; `None` for the optimum.
+    pub fn mpc(&self) -> Option<MpcDemonstrator> {
+        let (forecast, fine_steps, action_noise, replan_every) = match *self {
+            Demonstrator::Optimum => return None,
             Demonstrator::MpcPersistence {
                 fine_steps,
                 action_noise,
-            } => Some(("persistence", fine_steps, action_noise)),
+                replan_every,
+            } => ("persistence", fine_steps, action_noise, replan_every),
             Demonstrator::MpcProfile {
                 fine_steps,
                 action_noise,
-            } => Some(("profile", fine_steps, action_noise)),
-        }
+                replan_every,
+            } => ("profile", fine_steps, action_noise, replan_every),
+        };
+        Some(MpcDemonstrator {
+            forecast,
+            fine_steps,
+            action_noise,
+            replan_every,
+        })
     }
 }
 
@@ -309,13 +335,21 @@ impl Preset {
                 "Preset.demo_day_stride: must be at least 1 (1 = every training day)".into(),
             ));
         }
-        if let Some((_, fine_steps, action_noise)) = self.demonstrator.mpc() {
-            if fine_steps == Some(0) {
+        if let Some(how) = self.demonstrator.mpc() {
+            if how.fine_steps == Some(0) {
                 return Err(SacError::Config(
                     "Preset.demonstrator: fine_steps must be at least 1".into(),
                 ));
             }
-            if !(0.0..=1.0).contains(&action_noise) {
+            let most = how.fine_steps.unwrap_or(usize::MAX);
+            if how.replan_every == 0 || how.replan_every > most {
+                return Err(SacError::Config(format!(
+                    "Preset.demonstrator: replan_every must be at least 1 and at most \
+                     fine_steps ({}): the steps between solves follow the plan's fine steps",
+                    how.fine_steps.map_or("unset".into(), |n| n.to_string())
+                )));
+            }
+            if !(0.0..=1.0).contains(&how.action_noise) {
                 return Err(SacError::Config(
                     "Preset.demonstrator: action_noise must be in [0, 1] \
                      (a standard deviation in action units)"
@@ -392,6 +426,7 @@ mod tests {
             Demonstrator::MpcPersistence {
                 fine_steps: Some(8),
                 action_noise: 0.0,
+                replan_every: 1,
             }
         );
         assert_eq!(m.demo_day_stride, 4);
@@ -404,7 +439,21 @@ mod tests {
             "p.json",
         )
         .unwrap();
-        assert_eq!(p.demonstrator.mpc(), Some(("profile", Some(4), 0.1)));
+        assert_eq!(
+            p.demonstrator.mpc(),
+            Some(MpcDemonstrator {
+                forecast: "profile",
+                fine_steps: Some(4),
+                action_noise: 0.1,
+                replan_every: 1,
+            })
+        );
+        let hourly = Preset::from_overlay_json(
+            r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "replan_every": 4}}}"#,
+            "h.json",
+        )
+        .unwrap();
+        assert_eq!(hourly.demonstrator.mpc().unwrap().replan_every, 4);
         assert_eq!(Demonstrator::Optimum.mpc(), None);
         assert_eq!(p.sac.bc_pretrain_updates, 40000);
         assert_eq!(p.sac.action_map, crate::env::ActionMap::SetpointsExact);
@@ -416,6 +465,7 @@ mod tests {
             "action_map",
             "bc_pretrain_updates",
             "action_noise",
+            "replan_every",
         ] {
             assert!(!text.contains(key), "{key} in {text}");
         }
@@ -435,6 +485,14 @@ mod tests {
                 "fine_steps",
             ),
             (r#"{"demonstrator": "oracle"}"#, "unknown variant"),
+            (
+                r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "replan_every": 5}}}"#,
+                "replan_every must be at least 1 and at most fine_steps (4)",
+            ),
+            (
+                r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "replan_every": 0}}}"#,
+                "replan_every",
+            ),
             (
                 r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "action_noise": 2}}}"#,
                 "action_noise",
