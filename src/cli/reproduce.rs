@@ -35,7 +35,8 @@ pub struct Args {
     pub episodes: Option<usize>,
     /// Training preset: rl2 (default; learns from the optimum of every training day as
     /// demonstrations), rl2-no-demos (no optimiser in the training), paper (Table II
-    /// exactly), or a preset file (see `rl2 train --help`).
+    /// exactly), mpc-clone (MPC distilled into the actor, for one episode: see `rl2
+    /// train --help`), or a preset file (see `rl2 train --help`).
     #[arg(long, value_name = "NAME|FILE")]
     pub preset: Option<String>,
     /// Rounds of the RL2 run made when --from is not given.

@@ -73,7 +73,9 @@ pub struct Args {
     /// configuration, which learns from the optimum of every training day as
     /// demonstrations, made once per scenario and cached, see --demo-cache),
     /// `rl2-no-demos` (the same without demonstrations: no optimiser in the training),
-    /// `paper` (Table II exactly, plain r'), or a JSON file overlaying one of them
+    /// `paper` (Table II exactly, plain r'), `mpc-clone` (not reinforcement learning:
+    /// MPC with the profile forecast run through every training day and cloned into a
+    /// 512-unit actor; train it with --episodes 1), or a JSON file overlaying one of them
     /// (`{"base": "paper", "name": "...", "sac": {...}, "reward": {...}, "observation":
     /// "paper"|"tariff"|"calendar"|"storage"}`; `"sac": {"action_map": "balance"}` reads the
     /// swing DG relative to the feeder's balance point). Not with --resume: the recorded one

@@ -147,7 +147,7 @@ impl Default for Preset {
 
 impl Preset {
     /// The names [`Preset::named`] knows.
-    pub const NAMES: [&'static str; 3] = ["rl2", "rl2-no-demos", "paper"];
+    pub const NAMES: [&'static str; 4] = ["rl2", "rl2-no-demos", "paper", "mpc-clone"];
 
     /// Table II, plain r', the paper's observation.
     pub fn paper() -> Preset {
@@ -217,7 +217,7 @@ impl Preset {
     /// with 512 units (17.67 ± 0.03 / 12.207 ± 0.002 k) it is below MPC persistence on
     /// both on every seed. It is not this preset: ieee69 is measured only from every 4th
     /// day (18.28 / 12.67 k against MPC persistence's 18.43 / 12.64 k), and its teaching
-    /// is far beyond 1.5 × this preset's training time (the README's `mpc-clone.json`).
+    /// is far beyond 1.5 × this preset's training time ([`Preset::mpc_clone`]).
     pub fn rl2() -> Preset {
         let base = Preset::rl2_no_demos();
         Preset {
@@ -227,6 +227,46 @@ impl Preset {
                 bc_weight: 1.0,
                 lr_end: 1e-5,
                 ..base.sac
+            },
+            ..base
+        }
+    }
+
+    /// MPC distilled into the actor (**not reinforcement learning, and the optimiser is
+    /// the teacher**): MPC with the month's profile forecast and 4 fine steps run
+    /// through every training day (`paper::demonstrations`, cached per scenario), its
+    /// set-points cloned into a 3 × 512 actor for 40,000 steps before the first episode,
+    /// SAC's own term held three orders of magnitude below the cloning's (99 % of every
+    /// batch from the demonstrations, BC weight 1000 on the deterministic action), the
+    /// season and the kind of day in the observation (`calendar`, which the profile
+    /// forecast reads). Train it for one episode (`rl2 train --preset mpc-clone
+    /// --episodes 1`): that episode is warm-up, so the agent is the clone itself; SAC
+    /// on top of a close clone did not improve it (`demo13`).
+    ///
+    /// `demo14`, ieee33, seeds 1–5: 17.67 ± 0.03 k on the test day and 12.207 ±
+    /// 0.002 k over the 30 validation days, every seed below MPC persistence's 17.78 /
+    /// 12.217 k, 0.03–0.04 k above MPC profile's (its teacher, 17.63 / 12.175 k), VVR 0;
+    /// about 370 s a seed once the 335 MPC days are cached (making them: 11.5 s a day
+    /// per thread on ieee33, 37 s on ieee69). With 256 units: 17.64 ± 0.03 / 12.218 ±
+    /// 0.009 k, a tie with MPC persistence, in 85 s.
+    pub fn mpc_clone() -> Preset {
+        let base = Preset::rl2();
+        Preset {
+            name: "mpc-clone".into(),
+            sac: SacConfig {
+                demo_fraction: 0.99,
+                bc_weight: 1000.0,
+                bc_on_mean: true,
+                action_map: crate::env::ActionMap::SetpointsExact,
+                bc_pretrain_updates: 40_000,
+                hidden_units: 512,
+                ..base.sac
+            },
+            observation: ObservationSet::Calendar,
+            demonstrator: Demonstrator::MpcProfile {
+                fine_steps: Some(4),
+                action_noise: 0.0,
+                replan_every: 1,
             },
             ..base
         }
@@ -293,6 +333,7 @@ impl Preset {
             "rl2" | "default" => Some(Preset::rl2()),
             "rl2-no-demos" => Some(Preset::rl2_no_demos()),
             "paper" => Some(Preset::paper()),
+            "mpc-clone" => Some(Preset::mpc_clone()),
             _ => None,
         }
     }
@@ -469,6 +510,21 @@ mod tests {
         ] {
             assert!(!text.contains(key), "{key} in {text}");
         }
+    }
+
+    /// The named `mpc-clone` is the preset file the study trained (demo14's
+    /// `d14-mpc-clone-wide`), so its figures are this preset's.
+    #[test]
+    fn the_named_mpc_clone_is_the_studys_file() {
+        let file = r#"{"base": "rl2", "name": "mpc-clone", "observation": "calendar",
+            "sac": {"demo_fraction": 0.99, "bc_weight": 1000, "bc_on_mean": true,
+                    "action_map": "setpoints_exact", "bc_pretrain_updates": 40000,
+                    "hidden_units": 512},
+            "demonstrator": {"mpc_profile": {"fine_steps": 4}}}"#;
+        let named = Preset::named("mpc-clone").unwrap();
+        assert_eq!(named, Preset::from_overlay_json(file, "f.json").unwrap());
+        named.validate().unwrap();
+        assert!(Preset::NAMES.contains(&"mpc-clone"));
     }
 
     #[test]
