@@ -215,9 +215,10 @@ impl Preset {
     /// episodes: 17.53 / 12.41 k, not kept. `demo14`: that clone over five seeds,
     /// 17.64 ± 0.03 / 12.218 ± 0.009 k, ties MPC persistence over the validation days;
     /// with 512 units (17.67 ± 0.03 / 12.207 ± 0.002 k) it is below MPC persistence on
-    /// both on every seed. It is not this preset: ieee69 is measured only from every 4th
-    /// day (18.28 / 12.67 k against MPC persistence's 18.43 / 12.64 k), and its teaching
-    /// is far beyond 1.5 × this preset's training time ([`Preset::mpc_clone`]).
+    /// both on every seed, and on ieee69 18.21 ± 0.05 / 12.636 ± 0.007 k against MPC
+    /// persistence's 18.43 / 12.644 k. It is not this preset: its teaching is far beyond
+    /// 1.5 × this preset's training time, and it learns nothing from the reward, so the
+    /// RL2 loop's penalty designs would not change it ([`Preset::mpc_clone`]).
     pub fn rl2() -> Preset {
         let base = Preset::rl2_no_demos();
         Preset {
@@ -247,8 +248,11 @@ impl Preset {
     /// 0.002 k over the 30 validation days, every seed below MPC persistence's 17.78 /
     /// 12.217 k, 0.03–0.04 k above MPC profile's (its teacher, 17.63 / 12.175 k), VVR 0;
     /// about 370 s a seed once the 335 MPC days are cached (making them: 11.5 s a day
-    /// per thread on ieee33, 37 s on ieee69). With 256 units: 17.64 ± 0.03 / 12.218 ±
-    /// 0.009 k, a tie with MPC persistence, in 85 s.
+    /// per thread on ieee33, about 40 s on ieee69). With 256 units: 17.64 ± 0.03 /
+    /// 12.218 ± 0.009 k, a tie with MPC persistence, in 85 s. ieee69, seeds 1–5: 18.21 ±
+    /// 0.05 / 12.636 ± 0.007 k against MPC persistence's 18.43 / 12.644 k (every seed
+    /// below it on the test day, four of five over the validation days), validation VVR
+    /// 5e-5; about 380 s a seed.
     pub fn mpc_clone() -> Preset {
         let base = Preset::rl2();
         Preset {
