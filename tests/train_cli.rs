@@ -595,7 +595,7 @@ fn presets_by_name_and_file() {
     assert!(err.contains("g95.json") && err.contains("scael"), "{err}");
     let err = train_with("fastest");
     assert!(
-        err.contains("fastest") && err.contains("rl2, rl2-no-demos, paper"),
+        err.contains("fastest") && err.contains("rl2, rl2-no-demos, paper, mpc-clone"),
         "{err}"
     );
 }
