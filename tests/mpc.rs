@@ -572,3 +572,49 @@ fn noisy_mpc_demonstrations_label_the_controllers_own_choice() {
         .join(format!("{day}.json"))
         .is_file());
 }
+
+/// An MPC demonstrator solving every 4th step (`replan_every` in a preset): the day is
+/// the re-planning controller's own (the same set-points as `MpcPolicy` with
+/// `replanning_every(4)`), and only its 24 solved steps are demonstrations, in a cache
+/// directory of their own.
+#[test]
+fn a_demonstrator_solving_every_fourth_step_demonstrates_its_solves_only() {
+    use rl2::paper::demonstrations::{day_mpc_runs, MpcDemonstrator};
+    let dir = tempfile::tempdir().unwrap();
+    let s = write_scenario(dir.path(), &profile_path(), 1.0);
+    let day = s.training_days()[30];
+    let cache = dir.path().join("cache");
+    let how = MpcDemonstrator {
+        replan_every: 4,
+        ..FINE8
+    };
+    let set = day_mpc_runs(&s, &[day], &cache, how, false).unwrap();
+    let demo = &set.demonstrations[0];
+    let labelled = demo.labelled.as_ref().expect("solved steps marked");
+    let solved: Vec<usize> = (0..96).filter(|&k| labelled[k]).collect();
+    assert_eq!(solved, (0..96).step_by(4).collect::<Vec<_>>());
+    assert!(cache
+        .join("mpc-persistence-fine8-solve-every4")
+        .join(format!("{day}.json"))
+        .is_file());
+
+    let mut env = AdnEnv::new(Arc::clone(&s), Arc::new(NoPenalty)).unwrap();
+    let config = MpcConfig::parse_with("persistence", None, Some(8))
+        .and_then(|c| c.replanning_every(4))
+        .unwrap();
+    let mut controller = MpcPolicy::new(Arc::clone(&s), config);
+    run_day(&mut env, &mut controller, day).unwrap();
+    let solves = controller
+        .log()
+        .iter()
+        .filter(|st| st.planned_at.is_none())
+        .count();
+    assert_eq!(solves, 24);
+
+    let again = day_mpc_runs(&s, &[day], &cache, how, false).unwrap();
+    assert_eq!(again.solved, 0, "read from the cache");
+    assert_eq!(again.demonstrations[0], *demo);
+    // Every step solved: no mask.
+    let every = day_mpc_runs(&s, &[day], &cache, FINE8, false).unwrap();
+    assert!(every.demonstrations[0].labelled.is_none());
+}

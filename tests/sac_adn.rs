@@ -243,6 +243,7 @@ fn rule_demonstrations(env: &mut AdnEnv, days: &[rl2::env::Day]) -> Vec<sac::adn
             day,
             setpoints,
             labels: None,
+            labelled: None,
         });
     }
     out
@@ -397,6 +398,7 @@ fn balance_map_reaches_the_replay_buffer_and_the_agent_file() {
         day,
         setpoints: vec![sp.clone(); steps],
         labels: None,
+        labelled: None,
     }]);
     // What each step's learner action must be, beside the step's observation.
     let mut want: Vec<(Vec<f32>, Vec<f32>)> = Vec::new();
@@ -502,6 +504,7 @@ fn labelled_demonstrations_store_the_label_and_the_applied_path() {
             day,
             setpoints: vec![applied.clone(); steps],
             labels,
+            labelled: None,
         }]);
         sac::adn::AdnTask::for_preset(env, &preset)
             .with_demonstrations(demos)
@@ -527,6 +530,63 @@ fn labelled_demonstrations_store_the_label_and_the_applied_path() {
         assert!(
             a.action.row(i) != b.action.row(i),
             "row {i}: the applied action"
+        );
+    }
+}
+
+/// An MPC demonstrator that solves every K-th step only: the steps that followed its
+/// plan drive the day but are not stored, so the buffer holds the solved steps' rows,
+/// each as the whole day's play made it.
+#[test]
+fn only_the_labelled_steps_of_a_demonstration_are_stored() {
+    use rand::SeedableRng;
+    use rl2::sac::Environment;
+    let mut env = l2_env();
+    let day = env.scenario().training_days()[3];
+    let steps = env.scenario().steps;
+    let mut sp = env.scenario().devices.zero_setpoints();
+    sp.dg_p_mw.fill(0.4);
+    let preset = rl2_with(small);
+    let buffer_of = |env: &mut AdnEnv, labelled: Option<Vec<bool>>| {
+        let demos: Arc<[sac::adn::Demonstration]> = Arc::from(vec![sac::adn::Demonstration {
+            day,
+            setpoints: vec![sp.clone(); steps],
+            labels: None,
+            labelled,
+        }]);
+        sac::adn::AdnTask::for_preset(env, &preset)
+            .with_demonstrations(demos)
+            .demonstrations()
+            .expect("a day of demonstrations")
+    };
+    let every = buffer_of(&mut env, None);
+    let solved: Vec<bool> = (0..steps).map(|k| k % 4 == 0).collect();
+    let fourth = buffer_of(&mut env, Some(solved));
+    assert_eq!(every.len(), steps);
+    assert_eq!(fourth.len(), steps.div_ceil(4));
+    let rows = |buf: &sac::ReplayBuffer| {
+        let mut batch = sac::Batch::default();
+        buf.sample(&mut rand::rngs::StdRng::seed_from_u64(9), 4000, &mut batch);
+        let mut out: Vec<(Vec<f32>, Vec<f32>, f32)> = (0..4000)
+            .map(|i| {
+                (
+                    batch.obs.row(i).to_vec(),
+                    batch.next_obs.row(i).to_vec(),
+                    batch.reward.get(i, 0),
+                )
+            })
+            .collect();
+        out.sort_by(|a, b| a.partial_cmp(b).expect("finite rows"));
+        out.dedup();
+        out
+    };
+    let (all, kept) = (rows(&every), rows(&fourth));
+    assert_eq!(all.len(), steps, "every step's row drawn at least once");
+    assert_eq!(kept.len(), steps.div_ceil(4));
+    for row in &kept {
+        assert!(
+            all.contains(row),
+            "a stored row the whole day's play did not make"
         );
     }
 }

@@ -47,7 +47,10 @@ pub(super) fn make_demonstrations(
                     .map(|n| format!(" ({n} fine steps, then hours)"))
                     .unwrap_or_default(),
                 if how.replan_every > 1 {
-                    format!(", solved every {} steps", how.replan_every)
+                    format!(
+                        ", solved every {} steps (the solved steps demonstrated)",
+                        how.replan_every
+                    )
                 } else {
                     String::new()
                 },

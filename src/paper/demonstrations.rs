@@ -47,6 +47,10 @@ struct CachedDay {
     /// (MPC driven with action noise); empty: the set-points are the labels.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     labels: Vec<Setpoints>,
+    /// The steps that followed an earlier solve's plan (an MPC solving every K-th step):
+    /// they drive the day but are not demonstrations. Empty: every step is one.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    planned_steps: Vec<usize>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     finding: Option<String>,
 }
@@ -100,6 +104,7 @@ fn solve_day(day: Day, data: DayData, input: String) -> Result<CachedDay, Refine
                 solve_time_s: 0.0,
                 setpoints: Vec::new(),
                 labels: Vec::new(),
+                planned_steps: Vec::new(),
                 finding: Some(e.to_string()),
             })
         }
@@ -128,6 +133,7 @@ fn solve_day(day: Day, data: DayData, input: String) -> Result<CachedDay, Refine
         solve_time_s: solved.run.solve_time_s,
         setpoints,
         labels: Vec::new(),
+        planned_steps: Vec::new(),
         finding,
     })
 }
@@ -199,7 +205,10 @@ pub use crate::sac::MpcDemonstrator;
 /// days are), its set-points as demonstrations: a demonstrator with no foresight,
 /// whose actions are a function of the agent's own observation. With action noise the
 /// day is driven off the MPC's path and each step labelled with the MPC's choice there.
-/// Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>][-replan<K>]` like the optima.
+/// Solving every K-th step only (`replan_every`), the steps in between follow the plan
+/// and are not demonstrations: every label is a solve's own choice, at a K-th of the
+/// solves. Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>][-solve-every<K>]`
+/// like the optima.
 pub fn day_mpc_runs(
     scenario: &Arc<Scenario>,
     days: &[Day],
@@ -215,7 +224,9 @@ pub fn day_mpc_runs(
         name.push_str(&format!("-noise{}", how.action_noise));
     }
     if how.replan_every > 1 {
-        name.push_str(&format!("-replan{}", how.replan_every));
+        // Not `-replan<K>`: those days (before the planned steps were recorded) would be
+        // read as demonstrated at every step.
+        name.push_str(&format!("-solve-every{}", how.replan_every));
     }
     let dir = cache_dir.join(name);
     let run = |day: Day, _data: DayData, input: String| mpc_day(scenario, day, how, input);
@@ -279,6 +290,12 @@ fn mpc_day(
         exact: true,
         objective_k: Some(env.day_metrics().cost_k),
         solve_time_s: started.elapsed().as_secs_f64(),
+        planned_steps: mpc
+            .log()
+            .iter()
+            .filter(|s| s.planned_at.is_some())
+            .map(|s| s.step)
+            .collect(),
         setpoints,
         labels,
         finding: None,
@@ -340,10 +357,20 @@ fn cached_days(
         let (day, entry) = r?;
         if entry.setpoints.len() == scenario.steps {
             let labels = (entry.labels.len() == scenario.steps).then_some(entry.labels);
+            let labelled = (!entry.planned_steps.is_empty()).then(|| {
+                let mut shown = vec![true; scenario.steps];
+                for &k in &entry.planned_steps {
+                    if let Some(x) = shown.get_mut(k) {
+                        *x = false;
+                    }
+                }
+                shown
+            });
             demonstrations.push(Demonstration {
                 day,
                 setpoints: entry.setpoints,
                 labels,
+                labelled,
             });
         } else {
             left_out += 1;

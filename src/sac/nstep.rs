@@ -24,6 +24,9 @@ struct Pending {
     action: Vec<f32>,
     reward: f64,
     cost: f64,
+    /// Whether the step's transition is stored when its return is complete (a step
+    /// without a label still adds its reward to the returns of the steps before it).
+    keep: bool,
 }
 
 /// The last n − 1 steps of the running episode, not yet stored (the steps whose m-step
@@ -63,8 +66,25 @@ impl NStepWindow {
         terminated: bool,
         episode_over: bool,
     ) {
+        let step = (obs, action, reward, cost, next_obs);
+        self.push_kept(replay, step, terminated, episode_over, true);
+    }
+
+    /// As [`push`](Self::push), storing the step's own transition only when `keep`
+    /// (a demonstrated step without a label: its reward still counts in the returns of
+    /// the n − 1 steps before it).
+    pub fn push_kept(
+        &mut self,
+        replay: &mut ReplayBuffer,
+        (obs, action, reward, cost, next_obs): (&[f32], &[f32], f64, f64, &[f32]),
+        terminated: bool,
+        episode_over: bool,
+        keep: bool,
+    ) {
         if self.n == 1 {
-            replay.push(obs, action, reward, cost, next_obs, terminated);
+            if keep {
+                replay.push(obs, action, reward, cost, next_obs, terminated);
+            }
             return;
         }
         let mut step = self.spare.pop().unwrap_or_else(|| Pending {
@@ -72,7 +92,9 @@ impl NStepWindow {
             action: Vec::new(),
             reward: 0.0,
             cost: 0.0,
+            keep: true,
         });
+        step.keep = keep;
         step.obs.clear();
         step.obs.extend_from_slice(obs);
         step.action.clear();
@@ -99,6 +121,10 @@ impl NStepWindow {
         }
         let m = self.pending.len();
         if let Some(first) = self.pending.pop_front() {
+            if !first.keep {
+                self.spare.push(first);
+                return;
+            }
             replay.push_with_horizon(
                 &first.obs,
                 &first.action,
@@ -211,5 +237,35 @@ mod tests {
             assert_eq!(w.pending(), 0);
         }
         assert_eq!(a, b);
+    }
+
+    #[test]
+    fn a_step_not_kept_is_not_stored_but_counts_in_the_returns_before_it() {
+        for n in [1, 3] {
+            let mut w = NStepWindow::new(n, 0.5);
+            let mut buf = ReplayBuffer::new(16, 1, 1);
+            // The same five steps as above; steps 1 and 3 carry no label.
+            for t in 0..5 {
+                let r = f64::from(1u32 << t);
+                let step = (
+                    &[t as f32][..],
+                    &[0.0f32][..],
+                    r,
+                    1.0,
+                    &[t as f32 + 1.0][..],
+                );
+                w.push_kept(&mut buf, step, false, t == 4, t % 2 == 0);
+            }
+            let states: Vec<f32> = stored(&buf).iter().map(|r| r.0).collect();
+            assert_eq!(states, [0.0, 2.0, 4.0], "n = {n}");
+            let returns: Vec<f32> = stored(&buf).iter().map(|r| r.1).collect();
+            // s0's 3-step return still takes steps 1 and 2: 1 + 0.5·2 + 0.25·4 = 3.
+            let want = if n == 1 {
+                [1.0, 4.0, 16.0]
+            } else {
+                [3.0, 12.0, 16.0]
+            };
+            assert_eq!(returns, want, "n = {n}");
+        }
     }
 }

@@ -64,7 +64,8 @@ pub enum Demonstrator {
         #[serde(default, skip_serializing_if = "is_zero")]
         action_noise: f64,
         /// Steps between the MPC's solves (1: every step; at most `fine_steps`): the
-        /// steps in between apply its plan, for a quarter of the teaching time at 4.
+        /// steps in between apply its plan and are not demonstrations (only a solve's
+        /// own choices are labels), for a quarter of the teaching time at 4.
         #[serde(default = "one", skip_serializing_if = "is_one")]
         replan_every: usize,
     },
@@ -90,7 +91,7 @@ pub struct MpcDemonstrator {
     pub fine_steps: Option<usize>,
     /// DART's noise on the applied action (action units; 0 = none).
     pub action_noise: f64,
-    /// Steps between solves (1: every step).
+    /// Steps between solves (1: every step); only the solved steps are demonstrated.
     pub replan_every: usize,
 }
 

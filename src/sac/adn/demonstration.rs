@@ -23,6 +23,10 @@ pub struct Demonstration {
     /// stored transition carries the label as its action (for behaviour cloning) and
     /// the applied action's reward and next state.
     pub labels: Option<Vec<Setpoints>>,
+    /// Which steps are demonstrated (an MPC that solves every K-th step only: its
+    /// solved steps); the others drive the day and add their rewards to the n-step
+    /// returns before them, but are not stored. `None`: every step.
+    pub labelled: Option<Vec<bool>>,
 }
 
 /// The transitions of `demos` on `task` (its environment is left at the end of the last
@@ -70,16 +74,12 @@ pub(super) fn play(task: &mut AdnTask<'_>, demos: &[Demonstration]) -> ReplayBuf
             let out = task.step(&action_f32, &mut next_obs);
             let last = k + 1 == demo.setpoints.len();
             let over = out.terminated || out.truncated || last;
-            window.push(
-                &mut buffer,
-                &obs,
-                shown,
-                out.reward,
-                out.cost,
-                &next_obs,
-                out.terminated,
-                over,
-            );
+            let keep = demo
+                .labelled
+                .as_ref()
+                .is_none_or(|l| l.get(k).copied().unwrap_or(true));
+            let step = (&obs[..], &shown[..], out.reward, out.cost, &next_obs[..]);
+            window.push_kept(&mut buffer, step, out.terminated, over, keep);
             std::mem::swap(&mut obs, &mut next_obs);
             if over {
                 break;
