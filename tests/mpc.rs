@@ -227,6 +227,25 @@ fn persistence_never_reads_a_future_load() {
     );
 }
 
+/// `mpc:blend:H`, the profile plus the measured deviation from it: like persistence, it
+/// never reads the test day's future; with a half-life far below a step it is the
+/// profile forecast; with 2 h it is neither the profile nor persistence.
+#[test]
+fn blend_reads_the_present_and_the_profile_only() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let other = profile_with_other_future(b.path(), "2016-02-04", 0.7);
+    let same = write_scenario(a.path(), &profile_path(), 1.0);
+    let changed = write_scenario(b.path(), &other, 1.0);
+    let blend = first_action(&same, "mpc:blend:2");
+    assert_eq!(blend, first_action(&changed, "mpc:blend:2"));
+    assert_eq!(
+        first_action(&same, "mpc:blend:0.000001"),
+        first_action(&same, "mpc:profile")
+    );
+    assert_ne!(blend, first_action(&same, "mpc:profile"));
+    assert_ne!(blend, first_action(&same, "mpc:persistence"));
+}
+
 fn rl2(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_rl2"))
         .args(args)

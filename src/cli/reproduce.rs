@@ -63,8 +63,8 @@ pub struct Args {
     /// SCIP's time limit for the MISOCP, in seconds.
     #[arg(long, default_value_t = 900.0)]
     pub misocp_time_limit: f64,
-    /// The MPC rows, one per forecast (comma-separated: persistence, profile, oracle,
-    /// noisy:SIGMA), each on the test day and every validation day; `none` for none.
+    /// The MPC rows, one per forecast (comma-separated: persistence, profile, blend:H,
+    /// oracle, noisy:SIGMA), each on the test day and every validation day; `none` for none.
     #[arg(long, default_value = "persistence,profile", value_name = "LIST")]
     pub mpc: String,
     /// Steps the MPC models one by one, the rest merged into hours (default: every step).

@@ -26,8 +26,9 @@ pub struct Args {
     /// `mpc:FORECAST`: rolling-horizon MPC on the DistFlow model, re-solved every step
     /// from the measured state, with FORECAST `persistence` (the step's load and PV held),
     /// `profile` (the mean of the training days of the same month and kind of day),
-    /// `oracle` (the day's true profiles) or `noisy:SIGMA` (the oracle with relative
-    /// error SIGMA).
+    /// `blend:H` (the profile plus the step's measured deviation from it, halving every H
+    /// hours ahead), `oracle` (the day's true profiles) or `noisy:SIGMA` (the oracle with
+    /// relative error SIGMA).
     #[arg(long, default_value = "idle")]
     pub policy: String,
     /// Steps in the MPC's model, the current one included (default: to the end of the

@@ -53,7 +53,7 @@ pub struct Args {
     /// the figure.
     #[arg(long, value_name = "RESULT_JSON", requires = "figure")]
     pub misocp: Option<PathBuf>,
-    /// Run the MPC with this forecast (persistence, profile, oracle, noisy:SIGMA) on the
+    /// Run the MPC with this forecast (persistence, profile, blend:H, oracle, noisy:SIGMA) on the
     /// same day: its schedule goes into --figure, and the day's cost is split by price
     /// window and device beside the agent's (what the agent pays more, and where).
     #[arg(long, value_name = "FORECAST")]

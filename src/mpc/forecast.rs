@@ -7,6 +7,10 @@
 //! - `profile`: the mean of the training days of the same month and the same kind of day
 //!   (working day Monday–Friday, or weekend), step by step; where the training data has
 //!   no such day, the same kind of day over all months, then every training day;
+//! - `blend:H`: the profile plus the current step's measured deviation from it (each bus
+//!   load, each PV site), the deviation halving every H hours ahead: persistence for the
+//!   next steps, the profile for the far ones (a cloudy morning stays cloudy for a while,
+//!   a day's weather is forgotten by the evening);
 //! - `noisy:SIGMA`: the oracle with every value ahead multiplied by `1 + σ·ε`, `ε ~ N(0, 1)`
 //!   (clipped at zero; one draw per step for all the bus loads, one per step and PV site),
 //!   drawn once per day from a generator seeded by the date.
@@ -24,7 +28,13 @@ pub enum Forecast {
     Oracle,
     Persistence,
     Profile,
-    Noisy { sigma: f64 },
+    /// The profile plus the measured deviation, halving every `half_life_h` hours.
+    Blend {
+        half_life_h: f64,
+    },
+    Noisy {
+        sigma: f64,
+    },
 }
 
 impl Forecast {
@@ -34,10 +44,22 @@ impl Forecast {
             "oracle" => Ok(Forecast::Oracle),
             "persistence" => Ok(Forecast::Persistence),
             "profile" => Ok(Forecast::Profile),
-            _ => match text.strip_prefix("noisy:").map(str::parse::<f64>) {
-                Some(Ok(sigma)) if (0.0..=1.0).contains(&sigma) => Ok(Forecast::Noisy { sigma }),
-                _ => Err(MpcError::UnknownForecast(text.to_string())),
-            },
+            _ => {
+                if let Some(h) = text.strip_prefix("blend:") {
+                    return match h.parse::<f64>() {
+                        Ok(half_life_h) if half_life_h > 0.0 && half_life_h.is_finite() => {
+                            Ok(Forecast::Blend { half_life_h })
+                        }
+                        _ => Err(MpcError::UnknownForecast(text.to_string())),
+                    };
+                }
+                match text.strip_prefix("noisy:").map(str::parse::<f64>) {
+                    Some(Ok(sigma)) if (0.0..=1.0).contains(&sigma) => {
+                        Ok(Forecast::Noisy { sigma })
+                    }
+                    _ => Err(MpcError::UnknownForecast(text.to_string())),
+                }
+            }
         }
     }
 
@@ -46,6 +68,7 @@ impl Forecast {
             Forecast::Oracle => "oracle".into(),
             Forecast::Persistence => "persistence".into(),
             Forecast::Profile => "profile".into(),
+            Forecast::Blend { half_life_h } => format!("blend:{half_life_h}"),
             Forecast::Noisy { sigma } => format!("noisy:{sigma}"),
         }
     }
@@ -159,10 +182,29 @@ mod tests {
 
     #[test]
     fn names_round_trip_and_bad_names_are_refused() {
-        for f in ["oracle", "persistence", "profile", "noisy:0.05"] {
+        for f in [
+            "oracle",
+            "persistence",
+            "profile",
+            "blend:2",
+            "blend:0.5",
+            "noisy:0.05",
+        ] {
             assert_eq!(Forecast::parse(f).unwrap().name(), f);
         }
-        for bad in ["", "perfect", "noisy:", "noisy:-1", "noisy:x", "noisy:2"] {
+        for bad in [
+            "",
+            "perfect",
+            "noisy:",
+            "noisy:-1",
+            "noisy:x",
+            "noisy:2",
+            "blend:",
+            "blend:0",
+            "blend:-1",
+            "blend:inf",
+            "blend:x",
+        ] {
             assert!(Forecast::parse(bad).is_err(), "{bad}");
         }
     }

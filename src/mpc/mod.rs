@@ -61,7 +61,8 @@ impl fmt::Display for MpcError {
         match self {
             MpcError::UnknownForecast(s) => write!(
                 f,
-                "unknown MPC forecast `{s}`: use oracle, persistence, profile or noisy:SIGMA \
+                "unknown MPC forecast `{s}`: use oracle, persistence, profile, blend:H (H > 0 hours) or \
+                 noisy:SIGMA \
                  (SIGMA in [0, 1])"
             ),
             MpcError::BadHorizon(m) => write!(f, "MPC horizon: {m}"),
@@ -255,7 +256,7 @@ impl MpcPolicy {
         self.scenario.check_day(day)?;
         let base = DayData::from_scenario(&self.scenario, day)?;
         self.ahead = match self.config.forecast {
-            Forecast::Profile => profile_forecast(&self.scenario, day),
+            Forecast::Profile | Forecast::Blend { .. } => profile_forecast(&self.scenario, day),
             Forecast::Noisy { sigma } => {
                 forecast::noisy_forecast(&self.scenario.day_profile(day), day, sigma)
             }
@@ -278,29 +279,59 @@ impl MpcPolicy {
         // The step's measured bus loads, then the forecast's.
         let (pd_now, qd_now) = env.loads_mw();
         let pv_now = env.pv_available_mw();
-        let ahead = |s: usize| -> (&[f64], &[f64]) {
+        // `blend`: the weight of the measured deviation from the profile `i` steps ahead.
+        let kept = |i: usize| match self.config.forecast {
+            Forecast::Blend { half_life_h } => 0.5f64.powf(i as f64 * base.dt_h / half_life_h),
+            _ => 0.0,
+        };
+        let blend = |profile: &[f64], profile_now: &[f64], now: &[f64], w: f64| -> Vec<f64> {
+            let deviation = now.iter().zip(profile_now).map(|(m, p)| m - p);
+            profile
+                .iter()
+                .zip(deviation)
+                .map(|(p, e)| p + w * e)
+                .collect()
+        };
+        let ahead = |s: usize| -> (Vec<f64>, Vec<f64>) {
             match self.config.forecast {
-                Forecast::Oracle => (&base.load_p_mw[s], &base.load_q_mvar[s]),
-                Forecast::Persistence => (pd_now, qd_now),
-                Forecast::Profile | Forecast::Noisy { .. } => {
-                    (&self.ahead.load_p_mw[s], &self.ahead.load_q_mvar[s])
+                Forecast::Oracle => (base.load_p_mw[s].clone(), base.load_q_mvar[s].clone()),
+                Forecast::Persistence => (pd_now.to_vec(), qd_now.to_vec()),
+                Forecast::Profile | Forecast::Noisy { .. } => (
+                    self.ahead.load_p_mw[s].clone(),
+                    self.ahead.load_q_mvar[s].clone(),
+                ),
+                Forecast::Blend { .. } => {
+                    let w = kept(s - t);
+                    (
+                        blend(
+                            &self.ahead.load_p_mw[s],
+                            &self.ahead.load_p_mw[t],
+                            pd_now,
+                            w,
+                        ),
+                        blend(
+                            &self.ahead.load_q_mvar[s],
+                            &self.ahead.load_q_mvar[t],
+                            qd_now,
+                            w,
+                        ),
+                    )
                 }
             }
         };
         let mut d = base.clone();
         d.day = format!("{}_t{t:03}", base.day);
         d.steps = h;
-        let rows: Vec<(&[f64], &[f64])> = (0..h)
+        let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..h)
             .map(|i| {
                 if i == 0 {
-                    (pd_now, qd_now)
+                    (pd_now.to_vec(), qd_now.to_vec())
                 } else {
                     ahead(t + i)
                 }
             })
             .collect();
-        d.load_p_mw = rows.iter().map(|r| r.0.to_vec()).collect();
-        d.load_q_mvar = rows.iter().map(|r| r.1.to_vec()).collect();
+        (d.load_p_mw, d.load_q_mvar) = rows.into_iter().unzip();
         for (k, pv) in d.pvs.iter_mut().enumerate() {
             let truth = &base.pvs[k].p_available_mw;
             let ahead_pv = |s: usize| match self.config.forecast {
@@ -308,6 +339,11 @@ impl MpcPolicy {
                 Forecast::Persistence => pv_now[k],
                 Forecast::Profile | Forecast::Noisy { .. } => {
                     self.ahead.pv_frac[k][s] * pv.s_max_mva
+                }
+                Forecast::Blend { .. } => {
+                    let profile = |x: usize| self.ahead.pv_frac[k][x] * pv.s_max_mva;
+                    let w = kept(s - t);
+                    (profile(s) + w * (pv_now[k] - profile(t))).clamp(0.0, pv.s_max_mva)
                 }
             };
             pv.p_available_mw = (0..h)
