@@ -593,9 +593,9 @@ fn noisy_mpc_demonstrations_label_the_controllers_own_choice() {
 }
 
 /// An MPC demonstrator solving every 4th step (`replan_every` in a preset): the day is
-/// the re-planning controller's own (the same set-points as `MpcPolicy` with
-/// `replanning_every(4)`), and only its 24 solved steps are demonstrations, in a cache
-/// directory of their own.
+/// the re-planning controller's own, its solves staggered by the day (day n since 1970
+/// at the steps ≡ n mod 4, and step 0), and only its solved steps are demonstrations,
+/// in a cache directory of their own; four consecutive days label every step.
 #[test]
 fn a_demonstrator_solving_every_fourth_step_demonstrates_its_solves_only() {
     use rl2::paper::demonstrations::{day_mpc_runs, MpcDemonstrator};
@@ -611,24 +611,61 @@ fn a_demonstrator_solving_every_fourth_step_demonstrates_its_solves_only() {
     let demo = &set.demonstrations[0];
     let labelled = demo.labelled.as_ref().expect("solved steps marked");
     let solved: Vec<usize> = (0..96).filter(|&k| labelled[k]).collect();
-    assert_eq!(solved, (0..96).step_by(4).collect::<Vec<_>>());
+    let offset = day.days_since(rl2::env::Day::EPOCH).rem_euclid(4) as usize;
+    let mut want: Vec<usize> = (offset..96).step_by(4).collect();
+    if offset > 0 {
+        want.insert(0, 0);
+    }
+    assert_eq!(solved, want, "day offset {offset}");
     assert!(cache
-        .join("mpc-persistence-fine8-solve-every4")
+        .join("mpc-persistence-fine8-staggered4")
         .join(format!("{day}.json"))
         .is_file());
 
+    // The controller itself with that offset: the same solves and the same day.
     let mut env = AdnEnv::new(Arc::clone(&s), Arc::new(NoPenalty)).unwrap();
     let config = MpcConfig::parse_with("persistence", None, Some(8))
         .and_then(|c| c.replanning_every(4))
+        .and_then(|c| c.replanning_from(offset))
         .unwrap();
     let mut controller = MpcPolicy::new(Arc::clone(&s), config);
-    run_day(&mut env, &mut controller, day).unwrap();
-    let solves = controller
+    let (own, _) = run_day(&mut env, &mut controller, day).unwrap();
+    let solves: Vec<usize> = controller
         .log()
         .iter()
         .filter(|st| st.planned_at.is_none())
-        .count();
-    assert_eq!(solves, 24);
+        .map(|st| st.step)
+        .collect();
+    assert_eq!(solves, want);
+    env.reset(
+        rl2::env::DayChoice::Named(day),
+        &mut <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(0),
+    );
+    for sp in &demo.setpoints {
+        env.step_setpoints(sp);
+    }
+    assert!((env.day_metrics().cost_k - own.cost_k).abs() < 1e-9);
+
+    // Four consecutive days: every step of the day is solved on one of them.
+    let days: Vec<_> = s
+        .training_days()
+        .windows(4)
+        .find(|w| w[3].days_since(w[0]) == 3)
+        .unwrap()
+        .to_vec();
+    let four = day_mpc_runs(&s, &days, &cache, how, false).unwrap();
+    let mut covered = [false; 96];
+    for d in four.demonstrations.iter() {
+        for (k, on) in d.labelled.as_ref().unwrap().iter().enumerate() {
+            covered[k] |= *on;
+        }
+    }
+    assert!(covered.iter().all(|&c| c), "a step no day solved");
+    let every4 = MpcConfig::parse("persistence", None)
+        .and_then(|c| c.replanning_every(4))
+        .unwrap();
+    let refused = every4.replanning_from(4).unwrap_err().to_string();
+    assert!(refused.contains("offset 4"), "{refused}");
 
     let again = day_mpc_runs(&s, &[day], &cache, how, false).unwrap();
     assert_eq!(again.solved, 0, "read from the cache");

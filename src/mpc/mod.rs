@@ -10,7 +10,7 @@
 //! `replan_every` N > 1 it solves at every N-th step only and applies the plan's
 //! set-points of the steps in between (the steps modelled one by one): a quarter of the
 //! solves at N = 4, for a controller that sees each new measurement only when it
-//! re-plans.
+//! re-plans (`replan_offset` moves the solves to the steps offset + j·N).
 //!
 //! The voltage band is soft in the controller's model (a slack of `slack_cost` k per pu²
 //! of squared voltage), and so is each branch's capacity: a step whose hard band cannot be met from the measured state (a
@@ -100,6 +100,9 @@ pub struct MpcConfig {
     /// Steps between solves (1: every step). The steps in between apply the last plan's
     /// set-points, so at most `fine_steps` when the far steps are merged.
     pub replan_every: usize,
+    /// The solves fall on the steps `replan_offset + j·replan_every` (and on step 0), so
+    /// that a set of days solved at different offsets covers every step of the day.
+    pub replan_offset: usize,
 }
 
 impl MpcConfig {
@@ -127,6 +130,7 @@ impl MpcConfig {
             slack_cost: DEFAULT_SLACK_COST,
             fine_steps,
             replan_every: 1,
+            replan_offset: 0,
         })
     }
 
@@ -147,6 +151,21 @@ impl MpcConfig {
         }
         Ok(MpcConfig {
             replan_every: n,
+            ..self
+        })
+    }
+
+    /// The same controller with its solves at steps `offset + j·replan_every` (and at
+    /// step 0); `offset` below `replan_every`.
+    pub fn replanning_from(self, offset: usize) -> Result<MpcConfig, MpcError> {
+        if offset >= self.replan_every.max(1) {
+            return Err(MpcError::BadReplan(format!(
+                "offset {offset} with a solve every {} steps: the offset is below that",
+                self.replan_every
+            )));
+        }
+        Ok(MpcConfig {
+            replan_offset: offset,
             ..self
         })
     }
@@ -441,7 +460,10 @@ impl Policy for MpcPolicy {
             return hold(action);
         };
         let since = t.wrapping_sub(self.plan_from);
-        if since < self.plan.len() && since < self.config.replan_every && since > 0 {
+        let every = self.config.replan_every.max(1);
+        let offset = self.config.replan_offset % every;
+        let solve_step = t == 0 || (t >= offset && (t - offset) % every == 0);
+        if since > 0 && since < self.plan.len() && !solve_step {
             dev.setpoints_to_action(&self.plan[since], action);
             self.log.push(MpcStep {
                 step: t,

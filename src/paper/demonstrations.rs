@@ -207,8 +207,12 @@ pub use crate::sac::MpcDemonstrator;
 /// day is driven off the MPC's path and each step labelled with the MPC's choice there.
 /// Solving every K-th step only (`replan_every`), the steps in between follow the plan
 /// and are not demonstrations: every label is a solve's own choice, at a K-th of the
-/// solves. Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>][-solve-every<K>]`
-/// like the optima.
+/// solves. The solves are staggered by day (day n since 1970 solves at the steps
+/// ≡ n mod K, and at step 0), so that the days together label every step of the day:
+/// solved at the same steps every day (the first quarter of each hour at K = 4), the
+/// clone never saw the other quarters and cost 0.26 k a day more on ieee33's validation
+/// days. Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>][-staggered<K>]` like
+/// the optima.
 pub fn day_mpc_runs(
     scenario: &Arc<Scenario>,
     days: &[Day],
@@ -224,9 +228,7 @@ pub fn day_mpc_runs(
         name.push_str(&format!("-noise{}", how.action_noise));
     }
     if how.replan_every > 1 {
-        // Not `-replan<K>`: those days (before the planned steps were recorded) would be
-        // read as demonstrated at every step.
-        name.push_str(&format!("-solve-every{}", how.replan_every));
+        name.push_str(&format!("-staggered{}", how.replan_every));
     }
     let dir = cache_dir.join(name);
     let run = |day: Day, _data: DayData, input: String| mpc_day(scenario, day, how, input);
@@ -253,8 +255,11 @@ fn mpc_day(
     use rand_distr::{Distribution, Normal};
     let started = std::time::Instant::now();
     let campaign = |e: String| RefineError::Campaign(format!("MPC on training day {day}: {e}"));
+    let every = how.replan_every.max(1);
+    let offset = day.days_since(Day::EPOCH).rem_euclid(every as i64) as usize;
     let config = MpcConfig::parse_with(how.forecast, None, how.fine_steps)
-        .and_then(|c| c.replanning_every(how.replan_every))
+        .and_then(|c| c.replanning_every(every))
+        .and_then(|c| c.replanning_from(offset))
         .map_err(|e| campaign(e.to_string()))?;
     let noise = Normal::new(0.0, how.action_noise).map_err(|e| campaign(e.to_string()))?;
     let mut mpc = MpcPolicy::new(Arc::clone(scenario), config);

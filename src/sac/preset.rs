@@ -65,7 +65,8 @@ pub enum Demonstrator {
         action_noise: f64,
         /// Steps between the MPC's solves (1: every step; at most `fine_steps`): the
         /// steps in between apply its plan and are not demonstrations (only a solve's
-        /// own choices are labels), for a quarter of the teaching time at 4.
+        /// own choices are labels; the solves staggered by day so that the days label
+        /// every step of the day), for a quarter of the teaching time at 4.
         #[serde(default = "one", skip_serializing_if = "is_one")]
         replan_every: usize,
     },
