@@ -1,0 +1,116 @@
+//! Who demonstrates the training days of a preset that learns from demonstrations: the
+//! optimum of each day (perfect foresight) or an MPC run through it (no foresight), and
+//! how the MPC runs. The demonstrations themselves are made by `paper::demonstrations`,
+//! which owns the optimiser.
+
+use serde::{Deserialize, Serialize};
+
+use super::super::SacError;
+use super::{is_one, is_zero, one};
+
+/// Who demonstrates the training days (see [`Preset::demonstrator`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Demonstrator {
+    /// The in-process optimum of the day (the DistFlow relaxation, whole-day profiles).
+    #[default]
+    Optimum,
+    /// Rolling-horizon MPC with a persistence forecast, run through the day; the steps
+    /// after the first `fine_steps` merged into hours (`None`: every step modelled).
+    MpcPersistence {
+        fine_steps: Option<usize>,
+        /// DART (Laskey et al., "DART: noise injection for robust imitation learning",
+        /// CoRL 2017): the day is driven by the MPC's set-point action plus Gaussian
+        /// noise of this standard deviation (action units, clipped to [−1, 1]), so that
+        /// it visits states off the MPC's own path, and each step is labelled with what
+        /// the MPC chose there, not with what was applied. 0 = the MPC's own day.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        action_noise: f64,
+        /// Steps between the MPC's solves (1: every step; at most `fine_steps`): the
+        /// steps in between apply its plan and are not demonstrations (only a solve's
+        /// own choices are labels; the solves staggered by day so that the days label
+        /// every step of the day), for a quarter of the teaching time at 4.
+        #[serde(default = "one", skip_serializing_if = "is_one")]
+        replan_every: usize,
+    },
+    /// The same with the profile forecast (the mean of the training days of the same
+    /// month and kind of day): a function of the observation with the season and the
+    /// kind of day in it (the `calendar` observation set). On a training day the
+    /// profile includes that day itself, one of the twenty or so it averages.
+    MpcProfile {
+        fine_steps: Option<usize>,
+        #[serde(default, skip_serializing_if = "is_zero")]
+        action_noise: f64,
+        #[serde(default = "one", skip_serializing_if = "is_one")]
+        replan_every: usize,
+    },
+}
+
+/// How an MPC demonstrator runs a training day (see [`Demonstrator`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MpcDemonstrator {
+    /// The forecast: `persistence` or `profile` (see `mpc::Forecast`).
+    pub forecast: &'static str,
+    /// Steps modelled one by one, the rest merged into hours (`None`: every step).
+    pub fine_steps: Option<usize>,
+    /// DART's noise on the applied action (action units; 0 = none).
+    pub action_noise: f64,
+    /// Steps between solves (1: every step); only the solved steps are demonstrated.
+    pub replan_every: usize,
+}
+
+impl Demonstrator {
+    pub fn is_optimum(&self) -> bool {
+        *self == Demonstrator::Optimum
+    }
+
+    /// An MPC demonstrator's settings; `None` for the optimum.
+    pub fn mpc(&self) -> Option<MpcDemonstrator> {
+        let (forecast, fine_steps, action_noise, replan_every) = match *self {
+            Demonstrator::Optimum => return None,
+            Demonstrator::MpcPersistence {
+                fine_steps,
+                action_noise,
+                replan_every,
+            } => ("persistence", fine_steps, action_noise, replan_every),
+            Demonstrator::MpcProfile {
+                fine_steps,
+                action_noise,
+                replan_every,
+            } => ("profile", fine_steps, action_noise, replan_every),
+        };
+        Some(MpcDemonstrator {
+            forecast,
+            fine_steps,
+            action_noise,
+            replan_every,
+        })
+    }
+
+    /// The settings' ranges, as a preset's [`validate`](super::Preset::validate) checks them.
+    pub fn validate(&self) -> Result<(), SacError> {
+        if let Some(how) = self.mpc() {
+            if how.fine_steps == Some(0) {
+                return Err(SacError::Config(
+                    "Preset.demonstrator: fine_steps must be at least 1".into(),
+                ));
+            }
+            let most = how.fine_steps.unwrap_or(usize::MAX);
+            if how.replan_every == 0 || how.replan_every > most {
+                return Err(SacError::Config(format!(
+                    "Preset.demonstrator: replan_every must be at least 1 and at most \
+                     fine_steps ({}): the steps between solves follow the plan's fine steps",
+                    how.fine_steps.map_or("unset".into(), |n| n.to_string())
+                )));
+            }
+            if !(0.0..=1.0).contains(&how.action_noise) {
+                return Err(SacError::Config(
+                    "Preset.demonstrator: action_noise must be in [0, 1] \
+                     (a standard deviation in action units)"
+                        .into(),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
