@@ -274,3 +274,26 @@ fn the_ieee_scenarios_keep_their_published_idle_and_rule_figures_exactly() {
         );
     }
 }
+
+/// `"profiles": {"file": [...]}`: a list of profile files is read as one table (the
+/// SimBench feeder's loads and generation are two files); a one-file list is the file
+/// itself, and an empty list is a clear error naming the field.
+#[test]
+fn a_list_of_profile_files_is_one_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = profile_path();
+    let plain = scenario_json(&p, LOADS, "");
+    let one = write_scenario(dir.path(), &plain).unwrap();
+    let quoted = format!("\"file\": \"{}\"", p.display());
+    assert!(plain.contains(&quoted));
+    let listed = plain.replace(&quoted, &format!("\"file\": [\"{}\"]", p.display()));
+    let again = write_scenario(dir.path(), &listed).unwrap();
+    let day = one.test_day();
+    assert_eq!(one.day_profile(day).load_p_mw, again.day_profile(day).load_p_mw);
+    assert_eq!(
+        one.day_profile(day).pv_available_frac,
+        again.day_profile(day).pv_available_frac
+    );
+    let e = write_scenario(dir.path(), &plain.replace(&quoted, "\"file\": []")).unwrap_err();
+    assert!(e.contains("profiles.file") && e.contains("empty list"), "{e}");
+}

@@ -108,16 +108,35 @@ fn scenario_refers_to_case_buses_and_profile_columns() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join(CASE_DIR);
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("scenario.json")).unwrap()).unwrap();
-    let profiles = std::fs::read_to_string(dir.join("profiles.csv")).unwrap();
-    let mut lines = profiles.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(header[0], "time");
-    assert_eq!(lines.filter(|l| !l.is_empty()).count(), 366 * 96);
+    // Two files (the loads' columns and the others'), none above 8 MiB.
+    let files = s["profiles"]["file"]
+        .as_array()
+        .expect("a list of profile files");
+    assert_eq!(files.len(), 2);
+    let texts: Vec<String> = files
+        .iter()
+        .map(|f| {
+            let path = dir.join(f.as_str().unwrap());
+            assert!(
+                std::fs::metadata(&path).unwrap().len() < 8 << 20,
+                "{path:?}"
+            );
+            std::fs::read_to_string(path).unwrap()
+        })
+        .collect();
+    let mut header: Vec<&str> = Vec::new();
+    for text in &texts {
+        let mut lines = text.lines();
+        let h: Vec<&str> = lines.next().unwrap().split(',').collect();
+        assert_eq!(h[0], "time");
+        assert_eq!(lines.filter(|l| !l.is_empty()).count(), 366 * 96);
+        header.extend(&h[1..]);
+    }
     assert_eq!(s["profiles"]["clock"], "eu_summer_time");
     assert_eq!(s["profiles"]["scaling"], "none");
     let column = |c: &serde_json::Value| {
         let c = c.as_str().unwrap();
-        assert!(header.contains(&c), "column {c} not in profiles.csv");
+        assert!(header.contains(&c), "column {c} not in the profile files");
     };
     let bus = |b: &serde_json::Value| {
         let b = b.as_u64().unwrap();

@@ -118,7 +118,7 @@ b + (the buses of the grids before it, bus 1 not counted) here, and `--dg` / `--
 take these stacked numbers. Each grid stays in per unit on its own Node.vmR (a 10 kV grid
 on a 20 kV grid's bus 1 hangs on it as through an ideal transformer of ratio 1 pu); bus
 1's Pd/Qd and shunt are the sum of the grids' slack busbars'. Loads, RES, storage and their
-profile references are kept; profiles.csv holds the union of the referenced columns (each
+profile references are kept; the profile file holds the union of the referenced columns (each
 once; SimBench's profile names are shared by all grids). Names written out (case.m's line
 comments, bus-names.csv, the transformer list) stay unique: every node, line, transformer
 and storage name of a grid whose code is given more than once gets ` #k`, k = the position
@@ -144,7 +144,10 @@ profiles.csv    rl2's profile format (src/env/profiles.rs): `time,<col>,...`, 35
                 Columns: `<profile>_pload`, `<profile>_qload` of the grid's loads (from
                 LoadProfile.csv), the RES profiles (RESProfile.csv) and storage profiles
                 (StorageProfile.csv; a name RESProfile also uses gets `_storage` appended)
-                the grid uses, nothing else.
+                the grid uses, nothing else. Larger than --split-profiles-above MiB
+                (default 8), it is written as profiles-loads.csv (the load columns) and
+                profiles-generation.csv (the others), the same rows, both listed in
+                scenario.json's "profiles": {"file": [...]}.
 scenario.json   `loads`: one entry per Load row (P = pLoad * <profile>_pload[t], Q = qLoad *
                 <profile>_qload[t]). PV plants (RES type PV*) are the agent's `pvs`, one
                 per bus and profile (plants at the same bus with the same profile are
@@ -237,8 +240,8 @@ https://simbench.de , made available under the Open Database License 1.0 (ODbL),
 https://opendatacommons.org/licenses/odbl/1-0/ ; contents under the Database Contents
 License 1.0, https://opendatacommons.org/licenses/dbcl/1-0/ .
 
-The files of this directory (case.m, profiles.csv, scenario.json, bus-names.csv,
-reference-pf.csv) are a derived database of SimBench: {grids} of the data set
+The files of this directory (case.m, the profile file or files, scenario.json,
+bus-names.csv, reference-pf.csv) are a derived database of SimBench: {grids} of the data set
 {dataset}, {source}, converted by rl2's tools/simbench_import.py (rows of the grid
 selected, switches resolved, values converted to per unit; profile values unchanged,
 time stamps rewritten as ISO 8601). They are offered under the same license, the ODbL 1.0:
@@ -1263,6 +1266,11 @@ def main(argv=None):
                     "comes from, for NOTICE")
     ap.add_argument("--name", help="scenario name (default: the --out folder's name)")
     ap.add_argument("--force", action="store_true", help="replace an existing --out")
+    ap.add_argument("--split-profiles-above", type=float, default=8.0, metavar="MIB",
+                    help="write the load columns to profiles-loads.csv and the others to "
+                         "profiles-generation.csv (the scenario lists both) when one "
+                         "profiles.csv would be larger than this many MiB (default 8: a "
+                         "repository's file limit)")
     args = ap.parse_args(argv)
 
     codes = args.code
@@ -1331,6 +1339,19 @@ def main(argv=None):
             columns[stor_name[c]] = v
     profile_order = load_cols + res_cols + [stor_name[c] for c in stor_cols]
     values = {c: [float(x) for x in columns[c]] for c in profile_order}
+    # One file, or the loads' columns and the others' in two (each row: the time label,
+    # a comma and each cell with its comma).
+    profile_bytes = sum(len(labels[t]) + 1 + sum(len(columns[c][t]) + 1 for c in profile_order)
+                        for t in range(len(labels)))
+    load_col_names = [c for c in profile_order if c in load_cols]
+    if profile_bytes > args.split_profiles_above * 2**20 and 0 < len(load_col_names) < len(
+            profile_order):
+        profile_groups = {"profiles-loads.csv": load_col_names,
+                          "profiles-generation.csv": [c for c in profile_order
+                                                      if c not in load_cols]}
+    else:
+        profile_groups = {"profiles.csv": profile_order}
+    profile_files = list(profile_groups)
 
     # --- loads, injections, PVs, scheduled storage; *_copy: the grid (--code) of each entry
     bus = lambda r: g.element_bus[r]
@@ -1571,7 +1592,8 @@ def main(argv=None):
         "steps": 96,
         "beta_r": 1.0,
         "pf_failure_penalty_per_step": 10.0,
-        "profiles": {"file": "profiles.csv", "scaling": "none", "clock": "eu_summer_time"},
+        "profiles": {"file": profile_files if len(profile_files) > 1 else profile_files[0],
+                     "scaling": "none", "clock": "eu_summer_time"},
         "loads": loads,
         "injections": injections,
         "tariff": IEEE33_TARIFF,
@@ -1600,11 +1622,12 @@ def main(argv=None):
                        else f"as in {os.path.basename(source.path)}")
         write_case(os.path.join(tmp, "case.m"), g, name, code_label, dataset, source_desc,
                    level)
-        with open(os.path.join(tmp, "profiles.csv"), "w", encoding="utf-8", newline="") as f:
-            f.write("time," + ",".join(profile_order) + "\n")
-            cols = [columns[c] for c in profile_order]
-            for t in range(n):
-                f.write(labels[t] + "," + ",".join(col[t] for col in cols) + "\n")
+        for file_name, group in profile_groups.items():
+            with open(os.path.join(tmp, file_name), "w", encoding="utf-8", newline="") as f:
+                f.write("time," + ",".join(group) + "\n")
+                cols = [columns[c] for c in group]
+                for t in range(n):
+                    f.write(labels[t] + "," + ",".join(col[t] for col in cols) + "\n")
         with open(os.path.join(tmp, "scenario.json"), "w", encoding="utf-8") as f:
             f.write(dump_scenario(scenario))
         write_csv(os.path.join(tmp, "bus-names.csv"), ["bus", "node", "vn_kv", "subnet",

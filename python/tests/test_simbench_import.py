@@ -399,3 +399,28 @@ def test_pf_result_with_two_codes_is_an_error(tmp_path):
     assert "--pf-result" in err and "one --code" in err, err
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_profiles_above_the_size_limit_are_split_into_loads_and_generation(imported, tmp_path):
+    """--split-profiles-above MIB: a profile file larger than that is written as the load
+    columns and the others, the same rows, both listed in scenario.json; together they
+    hold exactly the one file's cells."""
+    out = tmp_path / "split"
+    result = import_to(out, "--split-profiles-above", "0")
+    assert result.returncode == 0, result.stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert "profiles.csv" not in names
+    assert {"profiles-loads.csv", "profiles-generation.csv"} <= set(names)
+    s = json.loads((out / "scenario.json").read_text())
+    assert s["profiles"]["file"] == ["profiles-loads.csv", "profiles-generation.csv"]
+    one = [line.split(",") for line in (imported[0] / "profiles.csv").read_text().splitlines()]
+    loads = [line.split(",") for line in (out / "profiles-loads.csv").read_text().splitlines()]
+    gen = [line.split(",") for line in (out / "profiles-generation.csv").read_text().splitlines()]
+    assert loads[0] == ["time"] + [c for c in PROFILE_COLUMNS if c.endswith(("_pload", "_qload"))]
+    assert gen[0] == ["time", "PV5"]
+    assert len(loads) == len(gen) == len(one) == 1 + 35136
+    for row, l_row, g_row in zip(one, loads, gen):
+        assert l_row[0] == g_row[0] == row[0]
+        assert dict(zip(one[0], row)) == {**dict(zip(loads[0], l_row)), **dict(zip(gen[0], g_row))}
+    # Under the limit (the default, 8 MiB): one file, as before.
+    assert imported[0].joinpath("profiles.csv").is_file()

@@ -110,6 +110,89 @@ pub fn read_profiles(
     parse_profiles(&text, path, scenario_path, requests, steps_per_day, clock)
 }
 
+/// As [`read_profiles`], each column from the first of `paths` whose header has it: files
+/// with the same time column, read as one table. Every file is checked row by row; the
+/// files must cover the same year.
+pub fn read_profile_files(
+    paths: &[std::path::PathBuf],
+    scenario_path: &Path,
+    requests: &[ColumnRequest<'_>],
+    steps_per_day: usize,
+    clock: Clock,
+) -> Result<ProfileTable, EnvError> {
+    if let [one] = paths {
+        return read_profiles(one, scenario_path, requests, steps_per_day, clock);
+    }
+    let mut texts = Vec::with_capacity(paths.len());
+    for path in paths {
+        let text = std::fs::read_to_string(path).map_err(|source| EnvError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        texts.push(text);
+    }
+    let headers: Vec<Vec<&str>> = texts
+        .iter()
+        .map(|t| {
+            t.lines()
+                .next()
+                .unwrap_or("")
+                .split(',')
+                .map(str::trim)
+                .collect()
+        })
+        .collect();
+    let mut per_file: Vec<Vec<ColumnRequest<'_>>> = paths.iter().map(|_| Vec::new()).collect();
+    for r in requests {
+        let Some(k) = headers
+            .iter()
+            .position(|h| h.iter().skip(1).any(|c| *c == r.column))
+        else {
+            let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+            let columns: Vec<&str> = headers
+                .iter()
+                .flat_map(|h| h.iter().skip(1))
+                .copied()
+                .collect();
+            return Err(EnvError::field(
+                scenario_path,
+                r.field,
+                format!(
+                    "profile column `{}` is in none of {} (columns: {})",
+                    r.column,
+                    names.join(", "),
+                    columns.join(", ")
+                ),
+            ));
+        };
+        per_file[k].push(ColumnRequest {
+            field: r.field,
+            column: r.column,
+        });
+    }
+    let mut table: Option<ProfileTable> = None;
+    for ((path, text), wanted) in paths.iter().zip(&texts).zip(&per_file) {
+        let part = parse_profiles(text, path, scenario_path, wanted, steps_per_day, clock)?;
+        match table.as_mut() {
+            None => table = Some(part),
+            Some(t) if t.first_day != part.first_day => {
+                return Err(EnvError::Profile {
+                    path: path.to_path_buf(),
+                    line: 2,
+                    message: format!(
+                        "the year starts on {}, the first profile file's on {}: the files \
+                         must cover the same year",
+                        part.first_day, t.first_day
+                    ),
+                });
+            }
+            Some(t) => t.columns.extend(part.columns),
+        }
+    }
+    // `paths` is not empty: the scenario refuses an empty list.
+    table.ok_or_else(|| EnvError::field(scenario_path, "profiles.file", "no profile file"))
+}
+
 /// As [`read_profiles`], on text already in memory (`path` is used in messages only).
 pub fn parse_profiles(
     text: &str,
@@ -390,5 +473,59 @@ mod tests {
             vec![0.25, 1.0, 0.5]
         );
         assert!(normalise_by_max(&[0.0, 0.0]).is_none());
+    }
+
+    #[test]
+    fn several_files_are_one_table_and_their_faults_are_named() {
+        let dir = std::env::temp_dir().join(format!("rl2-profiles-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |name: &str, text: &str| {
+            let path = dir.join(name);
+            std::fs::write(&path, text).unwrap();
+            path
+        };
+        let loads = write("loads.csv", &year_file(2016, 4));
+        let res = write(
+            "res.csv",
+            &year_file(2016, 4).replace("time,load,PV1", "time,WP,PV2"),
+        );
+        let read = |paths: &[std::path::PathBuf], cols: &[&str]| {
+            read_profile_files(paths, Path::new("s.json"), &req(cols), 4, Clock::Fixed)
+        };
+        let both = [loads.clone(), res.clone()];
+        let t = read(&both, &["PV2", "load", "WP"]).unwrap();
+        assert_eq!(t.column("load").unwrap()[4 * 34], 35.0);
+        assert_eq!(t.column("PV2").unwrap()[3], 3.0);
+        assert_eq!(t.column("WP").unwrap().len(), 366 * 4);
+        // A column in two files comes from the first that has it (PV2 is dup.csv's
+        // first column, the day's number, and res.csv's second, the step's).
+        let dup = write(
+            "dup.csv",
+            &year_file(2016, 4).replace("time,load,PV1", "time,PV2,z"),
+        );
+        let first = |paths: &[std::path::PathBuf]| {
+            read(paths, &["PV2"]).unwrap().column("PV2").unwrap()[..4].to_vec()
+        };
+        assert_eq!(first(&[res.clone(), dup.clone()]), [0.0, 1.0, 2.0, 3.0]);
+        assert_eq!(first(&[dup, res.clone()]), [1.0; 4]);
+        let e = read(&both, &["nope"]).unwrap_err().to_string();
+        assert!(
+            e.contains("`nope` is in none of") && e.contains("res.csv") && e.contains("WP"),
+            "{e}"
+        );
+        // Every file is checked, also one no column is read from.
+        let mut broken: Vec<String> = year_file(2016, 4).lines().map(String::from).collect();
+        broken[7] = "2016-01-02T12:00,1.0".into();
+        let bad = write("bad.csv", &broken.join("\n"));
+        let e = read(&[loads.clone(), bad], &["load"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bad.csv") && e.contains("line 8"), "{e}");
+        let other_year = write("2015.csv", &year_file(2015, 4).replace("load,PV1", "x,y"));
+        let e = read(&[loads, other_year], &["load", "x"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("2015.csv") && e.contains("same year"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -16,7 +16,7 @@ use super::demand::{demand_terms, BusDemand};
 use super::devices::{BessSpec, DgSpec, PvSpec};
 use super::error::EnvError;
 use super::mapping::Devices;
-use super::profiles::{normalise_by_max, read_profiles, ColumnRequest};
+use super::profiles::{normalise_by_max, read_profile_files, ColumnRequest};
 use super::scenario_file::{compile_tariff, Checker, Scaling, ScenarioFile, ValidationFile};
 
 /// The training-day load noise: each bus's load factor times an independent
@@ -153,13 +153,21 @@ impl Scenario {
                 requests.push(ColumnRequest { field, column });
             }
         }
-        let table = read_profiles(
-            &base.join(&f.profiles.file),
-            &path,
-            &requests,
-            f.steps,
-            f.profiles.clock,
-        )?;
+        let files: Vec<PathBuf> = f
+            .profiles
+            .file
+            .names()
+            .iter()
+            .map(|n| base.join(n))
+            .collect();
+        if files.is_empty() {
+            return Err(EnvError::field(
+                &path,
+                "profiles.file",
+                "an empty list: name the profile file (or files)",
+            ));
+        }
+        let table = read_profile_files(&files, &path, &requests, f.steps, f.profiles.clock)?;
         let scale = |field: &str, col: &str| -> Result<Vec<f64>, EnvError> {
             let raw = table.column(col).unwrap_or(&[]);
             match f.profiles.scaling {

@@ -56,8 +56,10 @@ fn default_pf_failure_penalty() -> f64 {
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct ProfilesFile {
-    /// CSV file, relative to the scenario directory.
-    pub file: String,
+    /// CSV file, relative to the scenario directory, or several files with the same time
+    /// column whose other columns are read as one table (a year at 15 min of many
+    /// columns, split so that no file is too large for a repository).
+    pub file: ProfileFiles,
     /// The one column every load of the case file follows (the IEEE scenarios); absent
     /// when the scenario lists its `loads`.
     #[serde(default)]
@@ -66,6 +68,23 @@ pub(crate) struct ProfilesFile {
     /// How the time stamps are written (default `fixed`).
     #[serde(default = "default_clock")]
     pub clock: Clock,
+}
+
+/// `"file": "profiles.csv"` or `"file": ["loads.csv", "res.csv"]`.
+#[derive(Deserialize, Debug)]
+#[serde(untagged)]
+pub(crate) enum ProfileFiles {
+    One(String),
+    Several(Vec<String>),
+}
+
+impl ProfileFiles {
+    pub fn names(&self) -> Vec<&str> {
+        match self {
+            ProfileFiles::One(f) => vec![f.as_str()],
+            ProfileFiles::Several(fs) => fs.iter().map(String::as_str).collect(),
+        }
+    }
 }
 
 fn default_clock() -> Clock {
