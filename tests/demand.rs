@@ -289,11 +289,17 @@ fn a_list_of_profile_files_is_one_table() {
     let listed = plain.replace(&quoted, &format!("\"file\": [\"{}\"]", p.display()));
     let again = write_scenario(dir.path(), &listed).unwrap();
     let day = one.test_day();
-    assert_eq!(one.day_profile(day).load_p_mw, again.day_profile(day).load_p_mw);
+    assert_eq!(
+        one.day_profile(day).load_p_mw,
+        again.day_profile(day).load_p_mw
+    );
     assert_eq!(
         one.day_profile(day).pv_available_frac,
         again.day_profile(day).pv_available_frac
     );
     let e = write_scenario(dir.path(), &plain.replace(&quoted, "\"file\": []")).unwrap_err();
-    assert!(e.contains("profiles.file") && e.contains("empty list"), "{e}");
+    assert!(
+        e.contains("profiles.file") && e.contains("empty list"),
+        "{e}"
+    );
 }

@@ -462,7 +462,7 @@ impl Policy for MpcPolicy {
         let since = t.wrapping_sub(self.plan_from);
         let every = self.config.replan_every.max(1);
         let offset = self.config.replan_offset % every;
-        let solve_step = t == 0 || (t >= offset && (t - offset) % every == 0);
+        let solve_step = t == 0 || (t >= offset && (t - offset).is_multiple_of(every));
         if since > 0 && since < self.plan.len() && !solve_step {
             dev.setpoints_to_action(&self.plan[since], action);
             self.log.push(MpcStep {
