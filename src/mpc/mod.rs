@@ -160,8 +160,9 @@ impl MpcConfig {
     pub fn replanning_from(self, offset: usize) -> Result<MpcConfig, MpcError> {
         if offset >= self.replan_every.max(1) {
             return Err(MpcError::BadReplan(format!(
-                "offset {offset} with a solve every {} steps: the offset is below that",
-                self.replan_every
+                "offset {offset} with a solve every {every} steps: the offset must be below \
+                 {every}",
+                every = self.replan_every.max(1)
             )));
         }
         Ok(MpcConfig {

@@ -211,7 +211,8 @@ pub use crate::sac::MpcDemonstrator;
 /// ≡ n mod K, and at step 0), so that the days together label every step of the day:
 /// solved at the same steps every day (the first quarter of each hour at K = 4), the
 /// clone never saw the other quarters and cost 0.26 k a day more on ieee33's validation
-/// days. Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>][-staggered<K>]` like
+/// days; staggered, still 0.15 k more than taught at every step (results/study,
+/// `demo15`). Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>][-staggered<K>]` like
 /// the optima.
 pub fn day_mpc_runs(
     scenario: &Arc<Scenario>,

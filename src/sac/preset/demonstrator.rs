@@ -29,7 +29,8 @@ pub enum Demonstrator {
         /// Steps between the MPC's solves (1: every step; at most `fine_steps`): the
         /// steps in between apply its plan and are not demonstrations (only a solve's
         /// own choices are labels; the solves staggered by day so that the days label
-        /// every step of the day), for a quarter of the teaching time at 4.
+        /// every step of the day), for a quarter of the teaching time at 4 (its clone cost
+        /// 0.15 k a day more on ieee33's validation days: results/study, `demo15`).
         #[serde(default = "one", skip_serializing_if = "is_one")]
         replan_every: usize,
     },
