@@ -246,6 +246,33 @@ fn blend_reads_the_present_and_the_profile_only() {
     assert_ne!(blend, first_action(&same, "mpc:persistence"));
 }
 
+/// `far_block_hours`: after the fine steps the model merges blocks of that many hours,
+/// ending on the clock's multiples of them, and still reaches the end of the day. At
+/// 00:00 with 4 fine steps: 4 + 23 hourly periods, 4 + 1 + 11 two-hour ones (01:00–02:00,
+/// then 02:00–04:00 … 22:00–24:00), 4 + 1 for the whole rest of the day.
+#[test]
+fn far_blocks_of_hours_shrink_the_model_to_the_end_of_the_day() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = write_scenario(dir.path(), &profile_path(), 1.0);
+    let day = s.test_day();
+    for (hours, periods) in [(1, 27), (2, 16), (24, 5)] {
+        let config = MpcConfig::parse_with("persistence", None, Some(4))
+            .and_then(|c| c.merging_far_hours(hours))
+            .unwrap();
+        let mut env = AdnEnv::new(Arc::clone(&s), Arc::new(NoPenalty)).unwrap();
+        env.reset(
+            rl2::env::DayChoice::Named(day),
+            &mut <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(0),
+        );
+        let mut controller = MpcPolicy::new(Arc::clone(&s), config);
+        let mut action = vec![0.0; env.action_dim()];
+        controller.act(&env, &mut action);
+        let first = &controller.log()[0];
+        assert_eq!((first.horizon, first.periods), (96, periods), "{hours} h");
+        assert!(first.fallback.is_none(), "{hours} h: {:?}", first.fallback);
+    }
+}
+
 fn rl2(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_rl2"))
         .args(args)
@@ -269,7 +296,26 @@ fn bad_mpc_input_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     write_scenario(dir.path(), &profile_path(), 1.0);
     let case = dir.path().to_str().unwrap();
-    let cases: [(&[&str], &str); 7] = [
+    let cases: [(&[&str], &str); 10] = [
+        (
+            &["--policy", "rule", "--far-block-hours", "2"],
+            "are the MPC's",
+        ),
+        (
+            &["--policy", "mpc:persistence", "--far-block-hours", "2"],
+            "need fine steps",
+        ),
+        (
+            &[
+                "--policy",
+                "mpc:persistence",
+                "--fine-steps",
+                "4",
+                "--far-block-hours",
+                "0",
+            ],
+            "use 1 to 24",
+        ),
         (
             &["--policy", "mpc:perfect"],
             "unknown MPC forecast `perfect`",
@@ -481,6 +527,7 @@ const FINE8: rl2::paper::demonstrations::MpcDemonstrator =
         fine_steps: Some(8),
         action_noise: 0.0,
         replan_every: 1,
+        far_block_hours: 1,
     };
 
 /// MPC as a demonstrator (`"demonstrator": {"mpc_persistence": ...}` in a preset): a
@@ -588,6 +635,17 @@ fn noisy_mpc_demonstrations_label_the_controllers_own_choice() {
     assert!(set.demonstrations[0].labels.is_none());
     assert!(cache
         .join("mpc-profile-fine8")
+        .join(format!("{day}.json"))
+        .is_file());
+    // The far horizon in two-hour blocks: a day of its own, in a directory of its own.
+    let blocks = MpcDemonstrator {
+        far_block_hours: 2,
+        ..profile
+    };
+    let set = day_mpc_runs(&s, &[day], &cache, blocks, false).unwrap();
+    assert_eq!(set.solved, 1);
+    assert!(cache
+        .join("mpc-profile-fine8-far2h")
         .join(format!("{day}.json"))
         .is_file());
 }

@@ -44,7 +44,10 @@ pub(super) fn make_demonstrations(
                 "MPC with a {} forecast run through each training day{}{}{}",
                 how.forecast,
                 how.fine_steps
-                    .map(|n| format!(" ({n} fine steps, then hours)"))
+                    .map(|n| match how.far_block_hours {
+                        0 | 1 => format!(" ({n} fine steps, then hours)"),
+                        h => format!(" ({n} fine steps, then {h}-hour blocks)"),
+                    })
                     .unwrap_or_default(),
                 if how.replan_every > 1 {
                     format!(

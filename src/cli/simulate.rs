@@ -44,6 +44,10 @@ pub struct Args {
     /// it re-plans. Default 1: a solve at every step.
     #[arg(long, value_name = "K", default_value_t = 1)]
     pub replan_every: usize,
+    /// The MPC's far steps (after --fine-steps) merged into blocks of H hours instead of
+    /// one: a smaller model of the far horizon. Default 1.
+    #[arg(long, value_name = "H", default_value_t = 1)]
+    pub far_block_hours: usize,
     /// Write the per-step trace (set-points, P0, cost, VVR, BVR, min/max V, SOC) here.
     #[arg(long)]
     pub csv: Option<PathBuf>,
@@ -72,13 +76,14 @@ pub(crate) fn parse_mpc(
     spec: &str,
     horizon: Option<usize>,
     fine_steps: Option<usize>,
-    replan_every: usize,
+    (replan_every, far_block_hours): (usize, usize),
     scenario: &Arc<Scenario>,
 ) -> Result<Option<MpcPolicy>, CliError> {
     if !spec.starts_with("mpc:") {
-        if horizon.is_some() || replan_every != 1 {
+        if horizon.is_some() || replan_every != 1 || far_block_hours != 1 {
             return Err(CliError::Usage(
-                "--horizon and --replan-every are the MPC's: use them with --policy mpc:FORECAST"
+                "--horizon, --replan-every and --far-block-hours are the MPC's: use them with \
+                 --policy mpc:FORECAST"
                     .into(),
             ));
         }
@@ -86,6 +91,7 @@ pub(crate) fn parse_mpc(
     }
     let config = MpcConfig::parse_with(spec, horizon, fine_steps)
         .and_then(|c| c.replanning_every(replan_every))
+        .and_then(|c| c.merging_far_hours(far_block_hours))
         .map_err(|e| CliError::Usage(e.to_string()))?;
     Ok(Some(MpcPolicy::new(Arc::clone(scenario), config)))
 }
@@ -115,7 +121,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         &args.policy,
         args.horizon,
         args.fine_steps,
-        args.replan_every,
+        (args.replan_every, args.far_block_hours),
         &scenario,
     )?;
     let day = match &args.day {

@@ -103,6 +103,9 @@ pub struct MpcConfig {
     /// The solves fall on the steps `replan_offset + j·replan_every` (and on step 0), so
     /// that a set of days solved at different offsets covers every step of the day.
     pub replan_offset: usize,
+    /// Hours in each merged block after the fine steps (1: hours; 2: two-hour blocks
+    /// ending on even hours), for a smaller model of the far horizon.
+    pub far_block_hours: usize,
 }
 
 impl MpcConfig {
@@ -131,6 +134,7 @@ impl MpcConfig {
             fine_steps,
             replan_every: 1,
             replan_offset: 0,
+            far_block_hours: 1,
         })
     }
 
@@ -151,6 +155,25 @@ impl MpcConfig {
         }
         Ok(MpcConfig {
             replan_every: n,
+            ..self
+        })
+    }
+
+    /// The same controller with the far steps (after `fine_steps`) merged into blocks of
+    /// `hours` hours instead of one.
+    pub fn merging_far_hours(self, hours: usize) -> Result<MpcConfig, MpcError> {
+        if hours == 0 || hours > 24 {
+            return Err(MpcError::BadHorizon(format!(
+                "far blocks of {hours} hours: use 1 to 24"
+            )));
+        }
+        if hours > 1 && self.fine_steps.is_none() {
+            return Err(MpcError::BadHorizon(
+                "far blocks need fine steps: the steps after the fine ones are merged".into(),
+            ));
+        }
+        Ok(MpcConfig {
+            far_block_hours: hours,
             ..self
         })
     }
@@ -178,6 +201,9 @@ pub struct MpcStep {
     pub step: usize,
     /// Steps of the day the model covers (the current one included).
     pub horizon: usize,
+    /// The model's periods: `horizon` less the far steps merged into blocks (0 where the
+    /// step did not solve).
+    pub periods: usize,
     /// Clarabel's status.
     pub status: String,
     /// Clarabel's own time, and the whole step's (model building included), s.
@@ -380,7 +406,12 @@ impl MpcPolicy {
         }
         if let Some(fine) = self.config.fine_steps {
             let per_hour = ((1.0 / d.dt_h).round() as usize).max(1);
-            merge_far_steps(&mut d, t, fine, per_hour);
+            merge_far_steps(
+                &mut d,
+                t,
+                fine,
+                per_hour * self.config.far_block_hours.max(1),
+            );
         }
         d
     }
@@ -396,6 +427,7 @@ impl MpcPolicy {
         let start = Instant::now();
         let data = self.horizon_data(env, base, t);
         let horizon = (0..data.steps).map(|i| data.span(i)).sum();
+        let periods = data.steps;
         let model = build_with(
             data,
             ModelOptions {
@@ -415,6 +447,7 @@ impl MpcPolicy {
         let mut record = MpcStep {
             step: t,
             horizon,
+            periods,
             status: solved.run.status.clone(),
             solve_time_s: solved.run.solve_time_s,
             wall_time_s: 0.0,
@@ -469,6 +502,7 @@ impl Policy for MpcPolicy {
             self.log.push(MpcStep {
                 step: t,
                 horizon: 0,
+                periods: 0,
                 status: "planned".into(),
                 solve_time_s: 0.0,
                 wall_time_s: 0.0,
@@ -556,6 +590,7 @@ fn fallback_step(t: usize, why: String) -> MpcStep {
     MpcStep {
         step: t,
         horizon: 0,
+        periods: 0,
         status: "not solved".into(),
         solve_time_s: 0.0,
         wall_time_s: 0.0,

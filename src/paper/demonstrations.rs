@@ -213,7 +213,7 @@ pub use crate::sac::MpcDemonstrator;
 /// clone never saw the other quarters and cost 0.26 k a day more on ieee33's validation
 /// days; staggered, still 0.15 k more than taught at every step (results/study,
 /// `demo15`). Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>][-staggered<K>]` like
-/// the optima.
+/// the optima (`-far<H>h` with the far horizon in blocks of H hours).
 pub fn day_mpc_runs(
     scenario: &Arc<Scenario>,
     days: &[Day],
@@ -230,6 +230,9 @@ pub fn day_mpc_runs(
     }
     if how.replan_every > 1 {
         name.push_str(&format!("-staggered{}", how.replan_every));
+    }
+    if how.far_block_hours > 1 {
+        name.push_str(&format!("-far{}h", how.far_block_hours));
     }
     let dir = cache_dir.join(name);
     let run = |day: Day, _data: DayData, input: String| mpc_day(scenario, day, how, input);
@@ -261,6 +264,7 @@ fn mpc_day(
     let config = MpcConfig::parse_with(how.forecast, None, how.fine_steps)
         .and_then(|c| c.replanning_every(every))
         .and_then(|c| c.replanning_from(offset))
+        .and_then(|c| c.merging_far_hours(how.far_block_hours.max(1)))
         .map_err(|e| campaign(e.to_string()))?;
     let noise = Normal::new(0.0, how.action_noise).map_err(|e| campaign(e.to_string()))?;
     let mut mpc = MpcPolicy::new(Arc::clone(scenario), config);

@@ -33,6 +33,9 @@ pub enum Demonstrator {
         /// 0.15 k a day more on ieee33's validation days: results/study, `demo15`).
         #[serde(default = "one", skip_serializing_if = "is_one")]
         replan_every: usize,
+        /// Hours in each merged block of the far horizon (after `fine_steps`; 1: hours).
+        #[serde(default = "one", skip_serializing_if = "is_one")]
+        far_block_hours: usize,
     },
     /// The same with the profile forecast (the mean of the training days of the same
     /// month and kind of day): a function of the observation with the season and the
@@ -44,6 +47,9 @@ pub enum Demonstrator {
         action_noise: f64,
         #[serde(default = "one", skip_serializing_if = "is_one")]
         replan_every: usize,
+        /// Hours in each merged block of the far horizon (after `fine_steps`; 1: hours).
+        #[serde(default = "one", skip_serializing_if = "is_one")]
+        far_block_hours: usize,
     },
 }
 
@@ -58,6 +64,8 @@ pub struct MpcDemonstrator {
     pub action_noise: f64,
     /// Steps between solves (1: every step); only the solved steps are demonstrated.
     pub replan_every: usize,
+    /// Hours in each merged block of the far horizon (1: hours).
+    pub far_block_hours: usize,
 }
 
 impl Demonstrator {
@@ -67,24 +75,39 @@ impl Demonstrator {
 
     /// An MPC demonstrator's settings; `None` for the optimum.
     pub fn mpc(&self) -> Option<MpcDemonstrator> {
-        let (forecast, fine_steps, action_noise, replan_every) = match *self {
+        let (forecast, fine_steps, action_noise, replan_every, far_block_hours) = match *self {
             Demonstrator::Optimum => return None,
             Demonstrator::MpcPersistence {
                 fine_steps,
                 action_noise,
                 replan_every,
-            } => ("persistence", fine_steps, action_noise, replan_every),
+                far_block_hours,
+            } => (
+                "persistence",
+                fine_steps,
+                action_noise,
+                replan_every,
+                far_block_hours,
+            ),
             Demonstrator::MpcProfile {
                 fine_steps,
                 action_noise,
                 replan_every,
-            } => ("profile", fine_steps, action_noise, replan_every),
+                far_block_hours,
+            } => (
+                "profile",
+                fine_steps,
+                action_noise,
+                replan_every,
+                far_block_hours,
+            ),
         };
         Some(MpcDemonstrator {
             forecast,
             fine_steps,
             action_noise,
             replan_every,
+            far_block_hours,
         })
     }
 
@@ -103,6 +126,16 @@ impl Demonstrator {
                      fine_steps ({}): the steps between solves follow the plan's fine steps",
                     how.fine_steps.map_or("unset".into(), |n| n.to_string())
                 )));
+            }
+            if how.far_block_hours == 0
+                || how.far_block_hours > 24
+                || (how.far_block_hours > 1 && how.fine_steps.is_none())
+            {
+                return Err(SacError::Config(
+                    "Preset.demonstrator: far_block_hours must be 1 to 24, and above 1 only \
+                     with fine_steps (the steps after them are merged)"
+                        .into(),
+                ));
             }
             if !(0.0..=1.0).contains(&how.action_noise) {
                 return Err(SacError::Config(

@@ -197,6 +197,7 @@ impl Preset {
                 fine_steps: Some(4),
                 action_noise: 0.0,
                 replan_every: 1,
+                far_block_hours: 1,
             },
             ..base
         }
@@ -377,6 +378,7 @@ mod tests {
                 fine_steps: Some(8),
                 action_noise: 0.0,
                 replan_every: 1,
+                far_block_hours: 1,
             }
         );
         assert_eq!(m.demo_day_stride, 4);
@@ -396,6 +398,7 @@ mod tests {
                 fine_steps: Some(4),
                 action_noise: 0.1,
                 replan_every: 1,
+                far_block_hours: 1,
             })
         );
         let hourly = Preset::from_overlay_json(
@@ -404,6 +407,12 @@ mod tests {
         )
         .unwrap();
         assert_eq!(hourly.demonstrator.mpc().unwrap().replan_every, 4);
+        let blocks = Preset::from_overlay_json(
+            r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "far_block_hours": 2}}}"#,
+            "b.json",
+        )
+        .unwrap();
+        assert_eq!(blocks.demonstrator.mpc().unwrap().far_block_hours, 2);
         assert_eq!(Demonstrator::Optimum.mpc(), None);
         assert_eq!(p.sac.bc_pretrain_updates, 40000);
         assert_eq!(p.sac.action_map, crate::env::ActionMap::SetpointsExact);
@@ -416,6 +425,7 @@ mod tests {
             "bc_pretrain_updates",
             "action_noise",
             "replan_every",
+            "far_block_hours",
         ] {
             assert!(!text.contains(key), "{key} in {text}");
         }
@@ -457,6 +467,14 @@ mod tests {
             (
                 r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "replan_every": 0}}}"#,
                 "replan_every",
+            ),
+            (
+                r#"{"demonstrator": {"mpc_profile": {"far_block_hours": 2}}}"#,
+                "far_block_hours must be 1 to 24, and above 1 only with fine_steps",
+            ),
+            (
+                r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "far_block_hours": 0}}}"#,
+                "far_block_hours",
             ),
             (
                 r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "action_noise": 2}}}"#,
