@@ -15,42 +15,51 @@ pub enum Demonstrator {
     /// The in-process optimum of the day (the DistFlow relaxation, whole-day profiles).
     #[default]
     Optimum,
-    /// Rolling-horizon MPC with a persistence forecast, run through the day; the steps
-    /// after the first `fine_steps` merged into hours (`None`: every step modelled).
-    MpcPersistence {
-        fine_steps: Option<usize>,
-        /// DART (Laskey et al., "DART: noise injection for robust imitation learning",
-        /// CoRL 2017): the day is driven by the MPC's set-point action plus Gaussian
-        /// noise of this standard deviation (action units, clipped to [−1, 1]), so that
-        /// it visits states off the MPC's own path, and each step is labelled with what
-        /// the MPC chose there, not with what was applied. 0 = the MPC's own day.
-        #[serde(default, skip_serializing_if = "is_zero")]
-        action_noise: f64,
-        /// Steps between the MPC's solves (1: every step; at most `fine_steps`): the
-        /// steps in between apply its plan and are not demonstrations (only a solve's
-        /// own choices are labels; the solves staggered by day so that the days label
-        /// every step of the day), for a quarter of the teaching time at 4 (its clone cost
-        /// 0.15 k a day more on ieee33's validation days: results/study, `demo15`).
-        #[serde(default = "one", skip_serializing_if = "is_one")]
-        replan_every: usize,
-        /// Hours in each merged block of the far horizon (after `fine_steps`; 1: hours).
-        #[serde(default = "one", skip_serializing_if = "is_one")]
-        far_block_hours: usize,
-    },
+    /// Rolling-horizon MPC with a persistence forecast, run through the day.
+    MpcPersistence(MpcRun),
     /// The same with the profile forecast (the mean of the training days of the same
     /// month and kind of day): a function of the observation with the season and the
     /// kind of day in it (the `calendar` observation set). On a training day the
     /// profile includes that day itself, one of the twenty or so it averages.
-    MpcProfile {
-        fine_steps: Option<usize>,
-        #[serde(default, skip_serializing_if = "is_zero")]
-        action_noise: f64,
-        #[serde(default = "one", skip_serializing_if = "is_one")]
-        replan_every: usize,
-        /// Hours in each merged block of the far horizon (after `fine_steps`; 1: hours).
-        #[serde(default = "one", skip_serializing_if = "is_one")]
-        far_block_hours: usize,
-    },
+    MpcProfile(MpcRun),
+}
+
+/// How an MPC demonstrator's controller runs through a day (either forecast's).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MpcRun {
+    /// Steps modelled one by one, the rest merged into hours (`None`: every step).
+    pub fine_steps: Option<usize>,
+    /// DART (Laskey et al., "DART: noise injection for robust imitation learning",
+    /// CoRL 2017): the day is driven by the MPC's set-point action plus Gaussian
+    /// noise of this standard deviation (action units, clipped to [−1, 1]), so that
+    /// it visits states off the MPC's own path, and each step is labelled with what
+    /// the MPC chose there, not with what was applied. 0 = the MPC's own day.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub action_noise: f64,
+    /// Steps between the MPC's solves (1: every step; at most `fine_steps`): the
+    /// steps in between apply its plan and are not demonstrations (only a solve's
+    /// own choices are labels; the solves staggered by day so that the days label
+    /// every step of the day), for a quarter of the teaching time at 4 (its clone cost
+    /// 0.15 k a day more on ieee33's validation days: results/study, `demo15`).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub replan_every: usize,
+    /// Hours in each merged block of the far horizon (after `fine_steps`; 1: hours).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub far_block_hours: usize,
+}
+
+impl MpcRun {
+    /// Every step modelled one by one for `fine_steps`, then hours; no noise, a solve at
+    /// every step.
+    pub fn fine(fine_steps: usize) -> MpcRun {
+        MpcRun {
+            fine_steps: Some(fine_steps),
+            action_noise: 0.0,
+            replan_every: 1,
+            far_block_hours: 1,
+        }
+    }
 }
 
 /// How an MPC demonstrator runs a training day (see [`Demonstrator`]).
@@ -75,39 +84,17 @@ impl Demonstrator {
 
     /// An MPC demonstrator's settings; `None` for the optimum.
     pub fn mpc(&self) -> Option<MpcDemonstrator> {
-        let (forecast, fine_steps, action_noise, replan_every, far_block_hours) = match *self {
+        let (forecast, run) = match *self {
             Demonstrator::Optimum => return None,
-            Demonstrator::MpcPersistence {
-                fine_steps,
-                action_noise,
-                replan_every,
-                far_block_hours,
-            } => (
-                "persistence",
-                fine_steps,
-                action_noise,
-                replan_every,
-                far_block_hours,
-            ),
-            Demonstrator::MpcProfile {
-                fine_steps,
-                action_noise,
-                replan_every,
-                far_block_hours,
-            } => (
-                "profile",
-                fine_steps,
-                action_noise,
-                replan_every,
-                far_block_hours,
-            ),
+            Demonstrator::MpcPersistence(run) => ("persistence", run),
+            Demonstrator::MpcProfile(run) => ("profile", run),
         };
         Some(MpcDemonstrator {
             forecast,
-            fine_steps,
-            action_noise,
-            replan_every,
-            far_block_hours,
+            fine_steps: run.fine_steps,
+            action_noise: run.action_noise,
+            replan_every: run.replan_every,
+            far_block_hours: run.far_block_hours,
         })
     }
 

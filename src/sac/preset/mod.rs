@@ -19,7 +19,7 @@ use crate::env::ObservationSet;
 
 mod demonstrator;
 
-pub use demonstrator::{Demonstrator, MpcDemonstrator};
+pub use demonstrator::{Demonstrator, MpcDemonstrator, MpcRun};
 
 use super::{RewardShaping, SacConfig, SacError};
 
@@ -193,12 +193,7 @@ impl Preset {
                 ..base.sac
             },
             observation: ObservationSet::Calendar,
-            demonstrator: Demonstrator::MpcProfile {
-                fine_steps: Some(4),
-                action_noise: 0.0,
-                replan_every: 1,
-                far_block_hours: 1,
-            },
+            demonstrator: Demonstrator::MpcProfile(MpcRun::fine(4)),
             ..base
         }
     }
@@ -374,12 +369,7 @@ mod tests {
         .unwrap();
         assert_eq!(
             m.demonstrator,
-            Demonstrator::MpcPersistence {
-                fine_steps: Some(8),
-                action_noise: 0.0,
-                replan_every: 1,
-                far_block_hours: 1,
-            }
+            Demonstrator::MpcPersistence(MpcRun::fine(8))
         );
         assert_eq!(m.demo_day_stride, 4);
         assert_eq!(m.sac.action_map, crate::env::ActionMap::BalanceDeadband);
