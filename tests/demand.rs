@@ -297,6 +297,8 @@ fn a_list_of_profile_files_is_one_table() {
         one.day_profile(day).pv_available_frac,
         again.day_profile(day).pv_available_frac
     );
+    let e = write_scenario(dir.path(), &plain.replace(&quoted, "\"file\": 3")).unwrap_err();
+    assert!(e.contains("a profile file name or a list"), "{e}");
     let e = write_scenario(dir.path(), &plain.replace(&quoted, "\"file\": []")).unwrap_err();
     assert!(
         e.contains("profiles.file") && e.contains("empty list"),

@@ -72,7 +72,10 @@ pub(crate) struct ProfilesFile {
 
 /// `"file": "profiles.csv"` or `"file": ["loads.csv", "res.csv"]`.
 #[derive(Deserialize, Debug)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "a profile file name or a list of profile file names"
+)]
 pub(crate) enum ProfileFiles {
     One(String),
     Several(Vec<String>),
