@@ -94,7 +94,7 @@ pub struct MpcConfig {
     pub horizon: Option<usize>,
     pub slack_cost: f64,
     /// Steps modelled one by one from the current step on; the steps after them are
-    /// merged into hours (aligned to the clock). `None`: every step on its own. Merging
+    /// merged into blocks of `far_block_hours` hours (aligned to the clock). `None`: every step on its own. Merging
     /// keeps the horizon to the end of the day at a quarter of the model's size.
     pub fine_steps: Option<usize>,
     /// Steps between solves (1: every step). The steps in between apply the last plan's
