@@ -1,7 +1,9 @@
 //! Criterion suite of the day's optimum and of the MPC: the in-process solve of the
 //! DistFlow relaxation (Clarabel, exactness check and schedule included) of the test day
 //! on ieee33 and ieee69, and one MPC step at 00:00 (the longest horizon of the day: 96
-//! steps to the end of it) with the persistence forecast. The SCIP path (the exact
+//! steps to the end of it) with the persistence forecast, and the same step of the clone's
+//! teacher (profile forecast, 4 fine steps, two-hour far blocks) at Clarabel's 10
+//! refinement rounds and at 1. The SCIP path (the exact
 //! MISOCP through the LP file, about 92 s and 373 s a day) runs with
 //! `RL2_BENCH_SCIP=1` and pyscipopt installed.
 //!
@@ -14,7 +16,7 @@ use std::sync::Arc;
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
-use rl2::baseline::{build, solve_in_process, solve_with_scip};
+use rl2::baseline::{build, solve_in_process, solve_with_scip, CLARABEL_REFINEMENT_ROUNDS};
 use rl2::env::{AdnEnv, DayChoice, NoPenalty, Policy, Scenario};
 use rl2::mpc::{MpcConfig, MpcPolicy};
 
@@ -48,6 +50,24 @@ fn bench_optimum(c: &mut Criterion) {
                 black_box(action[0])
             })
         });
+        // The clone's teacher (profile forecast, 4 fine steps, two-hour far blocks) at
+        // Clarabel's 10 refinement rounds and at 1.
+        for rounds in [CLARABEL_REFINEMENT_ROUNDS, 1] {
+            g.bench_function(
+                format!("mpc-teacher-step-00h00/{feeder}/refine{rounds}"),
+                |b| {
+                    b.iter(|| {
+                        let config = MpcConfig::parse_with("mpc:profile", None, Some(4))
+                            .and_then(|c| c.merging_far_hours(2))
+                            .unwrap()
+                            .refining_kkt(rounds);
+                        let mut mpc = MpcPolicy::new(Arc::clone(&s), config);
+                        mpc.act(&env, &mut action);
+                        black_box(action[0])
+                    })
+                },
+            );
+        }
         if std::env::var("RL2_BENCH_SCIP").as_deref() == Ok("1") {
             let dir = tempfile::tempdir().unwrap();
             let files = build(&s, day).unwrap().export(dir.path(), feeder).unwrap();

@@ -528,6 +528,7 @@ const FINE8: rl2::paper::demonstrations::MpcDemonstrator =
         action_noise: 0.0,
         replan_every: 1,
         far_block_hours: 1,
+        kkt_refinement_rounds: rl2::baseline::CLARABEL_REFINEMENT_ROUNDS,
     };
 
 /// MPC as a demonstrator (`"demonstrator": {"mpc_persistence": ...}` in a preset): a
@@ -648,6 +649,32 @@ fn noisy_mpc_demonstrations_label_the_controllers_own_choice() {
         .join("mpc-profile-fine8-far2h")
         .join(format!("{day}.json"))
         .is_file());
+    // One round of Clarabel's iterative refinement instead of up to ten: a directory of
+    // its own, and the same day's set-points to the solver's tolerance (the refinement
+    // only polishes each Newton step's linear solve).
+    let unrefined = MpcDemonstrator {
+        kkt_refinement_rounds: 1,
+        ..blocks
+    };
+    let quick = day_mpc_runs(&s, &[day], &cache, unrefined, false).unwrap();
+    assert!(cache
+        .join("mpc-profile-fine8-far2h-refine1")
+        .join(format!("{day}.json"))
+        .is_file());
+    let (a, b) = (&set.demonstrations[0], &quick.demonstrations[0]);
+    assert_eq!(a.setpoints.len(), b.setpoints.len());
+    let mut largest = 0.0f64;
+    for (x, y) in a.setpoints.iter().zip(&b.setpoints) {
+        for (p, q) in x
+            .dg_p_mw
+            .iter()
+            .zip(&y.dg_p_mw)
+            .chain(x.bess_p_mw.iter().zip(&y.bess_p_mw))
+        {
+            largest = largest.max((p - q).abs());
+        }
+    }
+    assert!(largest < 1e-4, "set-points {largest} MW apart");
 }
 
 /// An MPC demonstrator solving every 4th step (`replan_every` in a preset): the day is

@@ -67,8 +67,39 @@ impl Block {
     }
 }
 
-/// Solves the continuous relaxation of `problem` (binaries in [0, 1]).
+/// How hard Clarabel works on each Newton step (everything else at its defaults).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConicEffort {
+    /// Rounds of iterative refinement of every KKT solve, at most (Clarabel's default:
+    /// 10, to a 1e-13 residual). The refinement's solves and KKT products are about 40 %
+    /// of an MPC solve's profile; one round gives the same MPC days as ten on ieee33 and
+    /// ieee69 (within 1e-6 k) at about 0.7 × the solve time, none at all moved ieee69's
+    /// days by 0.01–0.03 k (results/study, `demo17`).
+    pub kkt_refinement_rounds: u32,
+}
+
+/// Clarabel's own number of refinement rounds.
+pub const CLARABEL_REFINEMENT_ROUNDS: u32 = 10;
+
+impl Default for ConicEffort {
+    fn default() -> Self {
+        ConicEffort {
+            kkt_refinement_rounds: CLARABEL_REFINEMENT_ROUNDS,
+        }
+    }
+}
+
+/// Solves the continuous relaxation of `problem` (binaries in [0, 1]) at Clarabel's
+/// default settings.
 pub fn solve_relaxed(problem: &Problem) -> Result<ConicRun, BaselineError> {
+    solve_relaxed_with(problem, ConicEffort::default())
+}
+
+/// As [`solve_relaxed`], with Clarabel's effort per step as `effort` says.
+pub fn solve_relaxed_with(
+    problem: &Problem,
+    effort: ConicEffort,
+) -> Result<ConicRun, BaselineError> {
     let start = Instant::now();
     let n = problem.vars().len();
     let mut zero = Block::default();
@@ -140,6 +171,7 @@ pub fn solve_relaxed(problem: &Problem) -> Result<ConicRun, BaselineError> {
     // second faer in the tree) was no faster on these banded systems.
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
+        .iterative_refinement_max_iter(effort.kkt_refinement_rounds)
         .build()
         .map_err(|e| BaselineError::SolverFailed {
             solver: CLARABEL.into(),
@@ -269,6 +301,27 @@ mod tests {
         let run = solve_relaxed(&pb).unwrap();
         assert!(run.solved, "{}", run.status);
         assert!((run.x[1] - 4.5).abs() < 1e-5, "{:?}", run.x);
+    }
+
+    #[test]
+    fn with_one_refinement_round_the_cones_reach_the_same_optima() {
+        let mut pb = Problem::new("rot");
+        let p = var(&mut pb, "p", 3.0, 3.0, 0.0);
+        let l = var(&mut pb, "l", 0.0, 100.0, 1.0);
+        let v = var(&mut pb, "v", 0.0, 10.0, 0.0);
+        pb.add_row("v_is_2".into(), vec![(v, 1.0)], Sense::Eq, 2.0);
+        pb.add_quad_row("cone".into(), vec![], vec![(p, p, 1.0), (l, v, -1.0)], 0.0);
+        let quick = ConicEffort {
+            kkt_refinement_rounds: 1,
+        };
+        let run = solve_relaxed_with(&pb, quick).unwrap();
+        assert!(run.solved, "{}", run.status);
+        assert!((run.x[1] - 4.5).abs() < 1e-5, "{:?}", run.x);
+        let mut inf = Problem::new("inf");
+        let x = var(&mut inf, "x", 0.0, 1.0, 1.0);
+        inf.add_row("big".into(), vec![(x, 1.0)], Sense::Ge, 2.0);
+        let run = solve_relaxed_with(&inf, quick).unwrap();
+        assert!(run.status.contains("Infeasible"), "{}", run.status);
     }
 
     #[test]

@@ -38,7 +38,9 @@ pub mod scip;
 pub mod solution;
 pub mod tree;
 
-pub use conic::{solve_relaxed, ConicRun};
+pub use conic::{
+    solve_relaxed, solve_relaxed_with, ConicEffort, ConicRun, CLARABEL_REFINEMENT_ROUNDS,
+};
 pub use distflow::{build_from_data, build_with, MisocpModel, ModelOptions, StepVars};
 pub use error::BaselineError;
 pub use evaluate::{evaluate, Evaluation};
@@ -50,7 +52,8 @@ pub use model::{
     check_name, LinearRow, Problem, QuadRow, Sense, VarId, VarInfo, VarType, Variable,
 };
 pub use run::{
-    import_and_evaluate, run_day, solve_in_process, InProcess, Outcome, ProblemFormat, RunOptions,
+    import_and_evaluate, run_day, solve_in_process, solve_in_process_with, InProcess, Outcome,
+    ProblemFormat, RunOptions,
 };
 pub use schedule::{schedule, schedule_of_relaxed, ConeGap, Schedule, ROW_TOLERANCE};
 pub use scip::{

@@ -10,7 +10,7 @@ use serde_json::{json, Value};
 
 use crate::env::{Day, Scenario};
 
-use super::conic::{solve_relaxed, ConicRun, CLARABEL};
+use super::conic::{solve_relaxed_with, ConicEffort, ConicRun, CLARABEL};
 use super::evaluate::{evaluate, Evaluation};
 use super::exactness::{self, Exactness};
 use super::export::{write_atomic, ExportedFiles};
@@ -85,7 +85,15 @@ fn file_name(p: &Path) -> String {
 
 /// Solves the continuous relaxation of `model` with Clarabel and checks it.
 pub fn solve_in_process(model: &MisocpModel) -> Result<InProcess, BaselineError> {
-    let run = solve_relaxed(&model.problem)?;
+    solve_in_process_with(model, ConicEffort::default())
+}
+
+/// As [`solve_in_process`], with Clarabel's effort per step as `effort` says.
+pub fn solve_in_process_with(
+    model: &MisocpModel,
+    effort: ConicEffort,
+) -> Result<InProcess, BaselineError> {
+    let run = solve_relaxed_with(&model.problem, effort)?;
     let usable = run.solved || run.status == "AlmostSolved";
     if !usable {
         return Ok(InProcess {

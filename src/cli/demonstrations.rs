@@ -41,7 +41,7 @@ pub(super) fn make_demonstrations(
         None => "in-process optimum of each training day (perfect foresight)".to_string(),
         Some(how) => {
             format!(
-                "MPC with a {} forecast run through each training day{}{}{}",
+                "MPC with a {} forecast run through each training day{}{}{}{}",
                 how.forecast,
                 how.fine_steps
                     .map(|n| match how.far_block_hours {
@@ -64,6 +64,14 @@ pub(super) fn make_demonstrations(
                     )
                 } else {
                     String::new()
+                },
+                if how.kkt_refinement_rounds == crate::baseline::CLARABEL_REFINEMENT_ROUNDS {
+                    String::new()
+                } else {
+                    format!(
+                        ", at most {} round(s) of Clarabel's iterative refinement",
+                        how.kkt_refinement_rounds
+                    )
                 }
             )
         }

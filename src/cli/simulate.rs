@@ -48,6 +48,11 @@ pub struct Args {
     /// one: a smaller model of the far horizon. Default 1.
     #[arg(long, value_name = "H", default_value_t = 1)]
     pub far_block_hours: usize,
+    /// Rounds of Clarabel's iterative refinement of each Newton step's linear solve, at
+    /// most, in the MPC's solves: 1 gives the same days on ieee33 and ieee69 (within
+    /// 1e-6 k) at about 0.7 × the solve time. Default: Clarabel's 10.
+    #[arg(long, value_name = "R", default_value_t = crate::baseline::CLARABEL_REFINEMENT_ROUNDS)]
+    pub kkt_refinement_rounds: u32,
     /// Write the per-step trace (set-points, P0, cost, VVR, BVR, min/max V, SOC) here.
     #[arg(long)]
     pub csv: Option<PathBuf>,
@@ -76,14 +81,18 @@ pub(crate) fn parse_mpc(
     spec: &str,
     horizon: Option<usize>,
     fine_steps: Option<usize>,
-    (replan_every, far_block_hours): (usize, usize),
+    (replan_every, far_block_hours, kkt_refinement_rounds): (usize, usize, u32),
     scenario: &Arc<Scenario>,
 ) -> Result<Option<MpcPolicy>, CliError> {
     if !spec.starts_with("mpc:") {
-        if horizon.is_some() || replan_every != 1 || far_block_hours != 1 {
+        if horizon.is_some()
+            || replan_every != 1
+            || far_block_hours != 1
+            || kkt_refinement_rounds != crate::baseline::CLARABEL_REFINEMENT_ROUNDS
+        {
             return Err(CliError::Usage(
-                "--horizon, --replan-every and --far-block-hours are the MPC's: use them with \
-                 --policy mpc:FORECAST"
+                "--horizon, --replan-every, --far-block-hours and --kkt-refinement-rounds are \
+                 the MPC's: use them with --policy mpc:FORECAST"
                     .into(),
             ));
         }
@@ -92,6 +101,7 @@ pub(crate) fn parse_mpc(
     let config = MpcConfig::parse_with(spec, horizon, fine_steps)
         .and_then(|c| c.replanning_every(replan_every))
         .and_then(|c| c.merging_far_hours(far_block_hours))
+        .map(|c| c.refining_kkt(kkt_refinement_rounds))
         .map_err(|e| CliError::Usage(e.to_string()))?;
     Ok(Some(MpcPolicy::new(Arc::clone(scenario), config)))
 }
@@ -121,7 +131,11 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         &args.policy,
         args.horizon,
         args.fine_steps,
-        (args.replan_every, args.far_block_hours),
+        (
+            args.replan_every,
+            args.far_block_hours,
+            args.kkt_refinement_rounds,
+        ),
         &scenario,
     )?;
     let day = match &args.day {

@@ -29,7 +29,9 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use crate::baseline::{build_with, solve_in_process, BaselineError, DayData, ModelOptions};
+use crate::baseline::{
+    build_with, solve_in_process_with, BaselineError, ConicEffort, DayData, ModelOptions,
+};
 use crate::env::{AdnEnv, Day, EnvError, Policy, Scenario, Setpoints};
 
 pub use forecast::{profile_forecast, DayAhead, Forecast};
@@ -106,6 +108,8 @@ pub struct MpcConfig {
     /// Hours in each merged block after the fine steps (1: hours; 2: two-hour blocks
     /// ending on even hours), for a smaller model of the far horizon.
     pub far_block_hours: usize,
+    /// Clarabel's effort per Newton step (default: its own settings).
+    pub effort: ConicEffort,
 }
 
 impl MpcConfig {
@@ -135,7 +139,20 @@ impl MpcConfig {
             replan_every: 1,
             replan_offset: 0,
             far_block_hours: 1,
+            effort: ConicEffort::default(),
         })
+    }
+
+    /// The same controller with at most `rounds` of Clarabel's iterative refinement per
+    /// KKT solve (its default 10): 1 gives the same days at about 0.7 × the solve time
+    /// (see [`ConicEffort`]).
+    pub fn refining_kkt(self, rounds: u32) -> MpcConfig {
+        MpcConfig {
+            effort: ConicEffort {
+                kkt_refinement_rounds: rounds,
+            },
+            ..self
+        }
     }
 
     /// The same controller solving every `n` steps only (see the module doc).
@@ -435,7 +452,7 @@ impl MpcPolicy {
                 capacity_slack: Some(DEFAULT_CAPACITY_SLACK_COST),
             },
         )?;
-        let solved = solve_in_process(&model)?;
+        let solved = solve_in_process_with(&model, self.config.effort)?;
         let value = |k: &crate::baseline::VarId| solved.run.x.get(k.0).copied().unwrap_or(0.0);
         let band_slack_pu2 = model.steps[0]
             .v_slack

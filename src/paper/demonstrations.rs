@@ -213,7 +213,8 @@ pub use crate::sac::MpcDemonstrator;
 /// clone never saw the other quarters and cost 0.26 k a day more on ieee33's validation
 /// days; staggered, still 0.15 k more than taught at every step (results/study,
 /// `demo15`). Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>][-staggered<K>]` like
-/// the optima (`-far<H>h` with the far horizon in blocks of H hours).
+/// the optima (`-far<H>h` with the far horizon in blocks of H hours, `-refine<R>` with at most R rounds of
+/// Clarabel's iterative refinement instead of its 10).
 pub fn day_mpc_runs(
     scenario: &Arc<Scenario>,
     days: &[Day],
@@ -233,6 +234,9 @@ pub fn day_mpc_runs(
     }
     if how.far_block_hours > 1 {
         name.push_str(&format!("-far{}h", how.far_block_hours));
+    }
+    if how.kkt_refinement_rounds != crate::baseline::CLARABEL_REFINEMENT_ROUNDS {
+        name.push_str(&format!("-refine{}", how.kkt_refinement_rounds));
     }
     let dir = cache_dir.join(name);
     let run = |day: Day, _data: DayData, input: String| mpc_day(scenario, day, how, input);
@@ -265,6 +269,7 @@ fn mpc_day(
         .and_then(|c| c.replanning_every(every))
         .and_then(|c| c.replanning_from(offset))
         .and_then(|c| c.merging_far_hours(how.far_block_hours.max(1)))
+        .map(|c| c.refining_kkt(how.kkt_refinement_rounds))
         .map_err(|e| campaign(e.to_string()))?;
     let noise = Normal::new(0.0, how.action_noise).map_err(|e| campaign(e.to_string()))?;
     let mut mpc = MpcPolicy::new(Arc::clone(scenario), config);

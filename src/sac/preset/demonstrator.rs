@@ -7,6 +7,15 @@ use serde::{Deserialize, Serialize};
 
 use super::super::SacError;
 use super::{is_one, is_zero, one};
+use crate::baseline::CLARABEL_REFINEMENT_ROUNDS;
+
+fn clarabel_rounds() -> u32 {
+    CLARABEL_REFINEMENT_ROUNDS
+}
+
+fn is_clarabel_rounds(x: &u32) -> bool {
+    *x == CLARABEL_REFINEMENT_ROUNDS
+}
 
 /// Who demonstrates the training days (see [`Preset::demonstrator`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -47,6 +56,14 @@ pub struct MpcRun {
     /// Hours in each merged block of the far horizon (after `fine_steps`; 1: hours).
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub far_block_hours: usize,
+    /// Rounds of Clarabel's iterative refinement per KKT solve, at most (its default
+    /// 10); 1 gives the same days at about 0.7 × the teaching time
+    /// (`baseline::ConicEffort`).
+    #[serde(
+        default = "clarabel_rounds",
+        skip_serializing_if = "is_clarabel_rounds"
+    )]
+    pub kkt_refinement_rounds: u32,
 }
 
 impl MpcRun {
@@ -58,6 +75,7 @@ impl MpcRun {
             action_noise: 0.0,
             replan_every: 1,
             far_block_hours: 1,
+            kkt_refinement_rounds: CLARABEL_REFINEMENT_ROUNDS,
         }
     }
 }
@@ -75,6 +93,8 @@ pub struct MpcDemonstrator {
     pub replan_every: usize,
     /// Hours in each merged block of the far horizon (1: hours).
     pub far_block_hours: usize,
+    /// Rounds of Clarabel's iterative refinement per KKT solve, at most.
+    pub kkt_refinement_rounds: u32,
 }
 
 impl Demonstrator {
@@ -95,6 +115,7 @@ impl Demonstrator {
             action_noise: run.action_noise,
             replan_every: run.replan_every,
             far_block_hours: run.far_block_hours,
+            kkt_refinement_rounds: run.kkt_refinement_rounds,
         })
     }
 

@@ -389,6 +389,7 @@ mod tests {
                 action_noise: 0.1,
                 replan_every: 1,
                 far_block_hours: 1,
+                kkt_refinement_rounds: crate::baseline::CLARABEL_REFINEMENT_ROUNDS,
             })
         );
         let hourly = Preset::from_overlay_json(
@@ -403,6 +404,12 @@ mod tests {
         )
         .unwrap();
         assert_eq!(blocks.demonstrator.mpc().unwrap().far_block_hours, 2);
+        let quick = Preset::from_overlay_json(
+            r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "kkt_refinement_rounds": 1}}}"#,
+            "q.json",
+        )
+        .unwrap();
+        assert_eq!(quick.demonstrator.mpc().unwrap().kkt_refinement_rounds, 1);
         assert_eq!(Demonstrator::Optimum.mpc(), None);
         assert_eq!(p.sac.bc_pretrain_updates, 40000);
         assert_eq!(p.sac.action_map, crate::env::ActionMap::SetpointsExact);
@@ -416,6 +423,7 @@ mod tests {
             "action_noise",
             "replan_every",
             "far_block_hours",
+            "kkt_refinement_rounds",
         ] {
             assert!(!text.contains(key), "{key} in {text}");
         }
