@@ -279,6 +279,17 @@ mod tests {
         .unwrap()
     }
 
+    /// min l on p² ≤ l·v with p = 3, v = 2 (fixed): l = 4.5.
+    fn rotated_cone() -> Problem {
+        let mut pb = Problem::new("rot");
+        let p = var(&mut pb, "p", 3.0, 3.0, 0.0);
+        let l = var(&mut pb, "l", 0.0, 100.0, 1.0);
+        let v = var(&mut pb, "v", 0.0, 10.0, 0.0);
+        pb.add_row("v_is_2".into(), vec![(v, 1.0)], Sense::Eq, 2.0);
+        pb.add_quad_row("cone".into(), vec![], vec![(p, p, 1.0), (l, v, -1.0)], 0.0);
+        pb
+    }
+
     #[test]
     fn a_disc_and_a_rotated_cone_reach_their_analytic_optima() {
         // min −x − y on x² + y² ≤ 2: x = y = 1, objective −2.
@@ -291,30 +302,17 @@ mod tests {
         assert!((run.objective_k + 2.0).abs() < 1e-6, "{}", run.objective_k);
         assert!((run.x[0] - 1.0).abs() < 1e-5 && (run.x[1] - 1.0).abs() < 1e-5);
 
-        // min l on p² ≤ l·v with p = 3, v = 2 (fixed): l = 4.5.
-        let mut pb = Problem::new("rot");
-        let p = var(&mut pb, "p", 3.0, 3.0, 0.0);
-        let l = var(&mut pb, "l", 0.0, 100.0, 1.0);
-        let v = var(&mut pb, "v", 0.0, 10.0, 0.0);
-        pb.add_row("v_is_2".into(), vec![(v, 1.0)], Sense::Eq, 2.0);
-        pb.add_quad_row("cone".into(), vec![], vec![(p, p, 1.0), (l, v, -1.0)], 0.0);
-        let run = solve_relaxed(&pb).unwrap();
+        let run = solve_relaxed(&rotated_cone()).unwrap();
         assert!(run.solved, "{}", run.status);
         assert!((run.x[1] - 4.5).abs() < 1e-5, "{:?}", run.x);
     }
 
     #[test]
     fn with_one_refinement_round_the_cones_reach_the_same_optima() {
-        let mut pb = Problem::new("rot");
-        let p = var(&mut pb, "p", 3.0, 3.0, 0.0);
-        let l = var(&mut pb, "l", 0.0, 100.0, 1.0);
-        let v = var(&mut pb, "v", 0.0, 10.0, 0.0);
-        pb.add_row("v_is_2".into(), vec![(v, 1.0)], Sense::Eq, 2.0);
-        pb.add_quad_row("cone".into(), vec![], vec![(p, p, 1.0), (l, v, -1.0)], 0.0);
         let quick = ConicEffort {
             kkt_refinement_rounds: 1,
         };
-        let run = solve_relaxed_with(&pb, quick).unwrap();
+        let run = solve_relaxed_with(&rotated_cone(), quick).unwrap();
         assert!(run.solved, "{}", run.status);
         assert!((run.x[1] - 4.5).abs() < 1e-5, "{:?}", run.x);
         let mut inf = Problem::new("inf");
