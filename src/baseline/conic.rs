@@ -71,10 +71,11 @@ impl Block {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ConicEffort {
     /// Rounds of iterative refinement of every KKT solve, at most (Clarabel's default:
-    /// 10, to a 1e-13 residual). The refinement's solves and KKT products are about 40 %
-    /// of an MPC solve's profile; one round gives the same MPC days as ten on ieee33 and
-    /// ieee69 (within 1e-6 k) at about 0.7 × the solve time, none at all moved ieee69's
-    /// days by 0.01–0.03 k (results/study, `demo17`).
+    /// 10, to a 1e-13 residual; 0: none). The refinement's solves and KKT products are
+    /// about 40 % of an MPC solve's profile; one round gives the same MPC days as ten
+    /// (four days of each IEEE feeder to 1e-7 k, 168 ieee33 days to 1e-5 k on the mean)
+    /// at about 0.7 × the solve time, where none at all made ieee69's days 0.01–0.03 k
+    /// dearer (results/study, `demo17`).
     pub kkt_refinement_rounds: u32,
 }
 

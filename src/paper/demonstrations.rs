@@ -212,9 +212,9 @@ pub use crate::sac::MpcDemonstrator;
 /// solved at the same steps every day (the first quarter of each hour at K = 4), the
 /// clone never saw the other quarters and cost 0.26 k a day more on ieee33's validation
 /// days; staggered, still 0.15 k more than taught at every step (results/study,
-/// `demo15`). Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>][-staggered<K>]` like
-/// the optima (`-far<H>h` with the far horizon in blocks of H hours, `-refine<R>` with at most R rounds of
-/// Clarabel's iterative refinement instead of its 10).
+/// `demo15`). Cached in `cache_dir/mpc-<forecast>[-fine<N>][-noise<σ>][-staggered<K>]`
+/// like the optima (`-far<H>h` with the far horizon in blocks of H hours, `-refine<R>`
+/// with at most R rounds of Clarabel's iterative refinement instead of its 10).
 pub fn day_mpc_runs(
     scenario: &Arc<Scenario>,
     days: &[Day],
