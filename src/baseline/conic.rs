@@ -74,7 +74,7 @@ pub struct ConicEffort {
     /// 10, to a 1e-13 residual; 0: none). The refinement's solves and KKT products are
     /// about 40 % of an MPC solve's profile; one round gives the same MPC days as ten
     /// (four days of each IEEE feeder to 1e-7 k, 168 ieee33 days to 1e-5 k on the mean)
-    /// at about 0.7 × the solve time, where none at all made ieee69's days 0.01–0.03 k
+    /// at 0.7–0.85 × the solve time, where none at all made ieee69's days 0.01–0.03 k
     /// dearer (results/study, `demo17`).
     pub kkt_refinement_rounds: u32,
 }

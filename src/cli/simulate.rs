@@ -50,7 +50,7 @@ pub struct Args {
     pub far_block_hours: usize,
     /// Rounds of Clarabel's iterative refinement of each Newton step's linear solve, at
     /// most, in the MPC's solves: 1 gives the same days on ieee33 and ieee69 (to 1e-5 k)
-    /// at about 0.7 × the solve time; 0 made ieee69's days 0.01–0.03 k dearer. Default:
+    /// at 0.7–0.85 × the solve time; 0 made ieee69's days 0.01–0.03 k dearer. Default:
     /// Clarabel's 10.
     #[arg(long, value_name = "R", default_value_t = crate::baseline::CLARABEL_REFINEMENT_ROUNDS)]
     pub kkt_refinement_rounds: u32,

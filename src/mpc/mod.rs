@@ -144,7 +144,7 @@ impl MpcConfig {
     }
 
     /// The same controller with at most `rounds` of Clarabel's iterative refinement per
-    /// KKT solve (its default 10): 1 gives the same days at about 0.7 × the solve time
+    /// KKT solve (its default 10): 1 gives the same days at 0.7–0.85 × the solve time
     /// (see [`ConicEffort`]), 0 none.
     pub fn refining_kkt(self, rounds: u32) -> MpcConfig {
         MpcConfig {

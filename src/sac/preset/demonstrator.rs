@@ -57,7 +57,7 @@ pub struct MpcRun {
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub far_block_hours: usize,
     /// Rounds of Clarabel's iterative refinement per KKT solve, at most (its default
-    /// 10); 1 gives the same days at about 0.7 × the teaching time
+    /// 10); 1 gives the same days at 0.7–0.85 × the teaching time
     /// (`baseline::ConicEffort`).
     #[serde(
         default = "clarabel_rounds",
