@@ -76,6 +76,12 @@ fn write_scenario(dir: &Path, profile: &Path, load_scale: f64) -> Arc<Scenario> 
     Arc::new(Scenario::load(dir).unwrap())
 }
 
+/// The day's demonstration file is in the cache directory `dir` (a demonstrator's own).
+fn assert_day_cached(cache: &std::path::Path, dir: &str, day: rl2::env::Day) {
+    let file = cache.join(dir).join(format!("{day}.json"));
+    assert!(file.is_file(), "{} missing", file.display());
+}
+
 fn profile_path() -> PathBuf {
     root().join("cases/profiles/simbench-mv-profiles-2016.csv")
 }
@@ -550,10 +556,7 @@ fn mpc_demonstrations_replay_the_controllers_day_and_are_cached() {
     );
     let demo = &set.demonstrations[0];
     assert_eq!((demo.day, demo.setpoints.len()), (day, 96));
-    assert!(cache
-        .join("mpc-persistence-fine8")
-        .join(format!("{day}.json"))
-        .is_file());
+    assert_day_cached(&cache, "mpc-persistence-fine8", day);
 
     let mut env = AdnEnv::new(Arc::clone(&s), Arc::new(NoPenalty)).unwrap();
     let config = MpcConfig::parse_with("persistence", None, Some(8)).unwrap();
@@ -598,10 +601,7 @@ fn noisy_mpc_demonstrations_label_the_controllers_own_choice() {
     let demo = &set.demonstrations[0];
     let labels = demo.labels.as_ref().expect("a noisy day has labels");
     assert_eq!((demo.setpoints.len(), labels.len()), (96, 96));
-    assert!(cache
-        .join("mpc-persistence-fine8-noise0.2")
-        .join(format!("{day}.json"))
-        .is_file());
+    assert_day_cached(&cache, "mpc-persistence-fine8-noise0.2", day);
 
     let mut env = AdnEnv::new(Arc::clone(&s), Arc::new(NoPenalty)).unwrap();
     let config = MpcConfig::parse_with("persistence", None, Some(8)).unwrap();
@@ -634,10 +634,7 @@ fn noisy_mpc_demonstrations_label_the_controllers_own_choice() {
     let set = day_mpc_runs(&s, &[day], &cache, profile, false).unwrap();
     assert_eq!(set.demonstrations[0].setpoints.len(), 96);
     assert!(set.demonstrations[0].labels.is_none());
-    assert!(cache
-        .join("mpc-profile-fine8")
-        .join(format!("{day}.json"))
-        .is_file());
+    assert_day_cached(&cache, "mpc-profile-fine8", day);
     // The far horizon in two-hour blocks: a day of its own, in a directory of its own.
     let blocks = MpcDemonstrator {
         far_block_hours: 2,
@@ -645,10 +642,7 @@ fn noisy_mpc_demonstrations_label_the_controllers_own_choice() {
     };
     let set = day_mpc_runs(&s, &[day], &cache, blocks, false).unwrap();
     assert_eq!(set.solved, 1);
-    assert!(cache
-        .join("mpc-profile-fine8-far2h")
-        .join(format!("{day}.json"))
-        .is_file());
+    assert_day_cached(&cache, "mpc-profile-fine8-far2h", day);
     // One round of Clarabel's iterative refinement instead of up to ten: a directory of
     // its own, and the same day's set-points to the solver's tolerance (the refinement
     // only polishes each Newton step's linear solve).
@@ -657,10 +651,7 @@ fn noisy_mpc_demonstrations_label_the_controllers_own_choice() {
         ..blocks
     };
     let quick = day_mpc_runs(&s, &[day], &cache, unrefined, false).unwrap();
-    assert!(cache
-        .join("mpc-profile-fine8-far2h-refine1")
-        .join(format!("{day}.json"))
-        .is_file());
+    assert_day_cached(&cache, "mpc-profile-fine8-far2h-refine1", day);
     let (a, b) = (&set.demonstrations[0], &quick.demonstrations[0]);
     assert_eq!(a.setpoints.len(), b.setpoints.len());
     let mut largest = 0.0f64;
@@ -702,10 +693,7 @@ fn a_demonstrator_solving_every_fourth_step_demonstrates_its_solves_only() {
         want.insert(0, 0);
     }
     assert_eq!(solved, want, "day offset {offset}");
-    assert!(cache
-        .join("mpc-persistence-fine8-staggered4")
-        .join(format!("{day}.json"))
-        .is_file());
+    assert_day_cached(&cache, "mpc-persistence-fine8-staggered4", day);
 
     // The controller itself with that offset: the same solves and the same day.
     let mut env = AdnEnv::new(Arc::clone(&s), Arc::new(NoPenalty)).unwrap();
