@@ -34,7 +34,8 @@ use super::BaselineError;
 /// The variables of one step, by role (indices in scenario / case order).
 #[derive(Clone, Debug, Default)]
 pub struct StepVars {
-    /// Per bus index.
+    /// Per bus index; empty on a [`FarBalance`] step, as are `l`, `p`, `q` and the
+    /// slacks.
     pub v: Vec<VarId>,
     /// Per oriented branch (see [`MisocpModel::tree`]).
     pub l: Vec<VarId>,
@@ -60,6 +61,14 @@ pub struct StepVars {
     pub s_slack: Vec<VarId>,
 }
 
+impl StepVars {
+    /// Whether the step models the feeder (buses and branches), not only a
+    /// [`FarBalance`].
+    pub fn models_network(&self) -> bool {
+        !self.v.is_empty()
+    }
+}
+
 /// How the model treats the voltage band.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ModelOptions {
@@ -71,6 +80,24 @@ pub struct ModelOptions {
     /// `None`: the hard capacity of eq. (17). `Some(c)`: `P² + Q² ≤ S_max² + τ` with
     /// `τ ≥ 0` costing `c` k per MVA² (an overloaded feeder must not stop the controller).
     pub capacity_slack: Option<f64>,
+    /// `None`: every step models the feeder. `Some(b)`: the steps from `b.from_step` on
+    /// are one active-power balance each ([`FarBalance`]).
+    pub far_balance: Option<FarBalance>,
+}
+
+/// The far steps of a controller's model as one active-power balance each, without
+/// the feeder's buses and branches: the substation exchange, the DGs, the PV and the
+/// batteries (with their limits, ramps and SOC dynamics) meet the buses' summed demand
+/// and the feeder's losses, a convex quadratic in the devices' powers
+/// ([`super::far_losses`]), so that where a device sits still changes what its
+/// energy is worth. No voltages or capacities there: what the far steps carry into
+/// the near ones is energy (the batteries' SOC, the DGs' ramps), and the steps
+/// modelled one by one still meet the band and the ratings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FarBalance {
+    /// The first model step without the feeder (at least 1: the current step always
+    /// models it).
+    pub from_step: usize,
 }
 
 /// The DistFlow MISOCP of one day: the solver-neutral problem plus what it takes to
@@ -95,6 +122,8 @@ pub(super) struct Builder<'a> {
     /// Bound on |P_0| for the exchange binary.
     pub(super) big_m: f64,
     pub(super) options: ModelOptions,
+    /// The branches grouped by the devices below them, with a far balance.
+    pub(super) far_losses: Option<super::far_losses::FarLosses>,
 }
 
 /// Builds the model of `data`'s day and checks it against the writers' rules.
@@ -162,14 +191,28 @@ pub fn build_with(data: DayData, options: ModelOptions) -> Result<MisocpModel, B
         dg_tag: buses(d.dgs.iter().map(|x| x.bus).collect()),
         pv_tag: buses(d.pvs.iter().map(|x| x.bus).collect()),
         bess_tag: buses(d.batteries.iter().map(|x| x.bus).collect()),
+        far_losses: options
+            .far_balance
+            .map(|_| super::far_losses::FarLosses::of(d, &tree)),
         bs_mvar,
         big_m,
         options,
     };
+    if options.far_balance.is_some_and(|f| f.from_step == 0) {
+        return Err(BaselineError::InvalidModel(
+            "a far balance from step 0: the current step models the feeder".into(),
+        ));
+    }
     let mut steps: Vec<StepVars> = Vec::with_capacity(t_max);
     for t in 0..t_max {
-        let sv = b.vars(t)?;
-        b.rows(t, &sv, steps.last());
+        let far = options.far_balance.filter(|f| t >= f.from_step);
+        let sv = b.vars(t, far.is_none())?;
+        b.exchange_rows(t, &sv);
+        match far {
+            None => b.network_rows(t, &sv),
+            Some(_) => b.balance_rows(t, &sv)?,
+        }
+        b.device_rows(t, &sv, steps.last());
         steps.push(sv);
     }
     let problem = b.pb;
@@ -199,7 +242,9 @@ impl Builder<'_> {
         self.pb.add_var(name, 0.0, 1.0, VarType::Binary, 0.0, info)
     }
 
-    fn vars(&mut self, t: usize) -> Result<StepVars, BaselineError> {
+    /// The step's variables; with `network` false (a [`FarBalance`] step) no bus or
+    /// branch variables.
+    fn vars(&mut self, t: usize, network: bool) -> Result<StepVars, BaselineError> {
         let d = self.d;
         let s = format!("t{t:03}");
         let id = |i: usize| d.buses[i].id;
@@ -218,7 +263,11 @@ impl Builder<'_> {
             ..at_bus(quantity, unit, i)
         };
         let mut sv = StepVars::default();
-        for i in 0..d.buses.len() {
+        let (buses, branches) = match network {
+            true => (d.buses.len(), self.tree.branches.len()),
+            false => (0, 0),
+        };
+        for i in 0..buses {
             let soft = i != d.slack && self.options.voltage_slack.is_some();
             let (lo, hi) = if i == d.slack {
                 (d.slack_vm_pu, d.slack_vm_pu)
@@ -259,7 +308,7 @@ impl Builder<'_> {
             d.v_min_pu.min(d.slack_vm_pu).powi(2)
         };
         let l_max = sm * sm / v_lo_sq;
-        for br in &self.tree.branches {
+        for br in &self.tree.branches[..branches] {
             let nm = format!("{}_{}", id(br.parent), id(br.child));
             let on = |quantity, unit| VarInfo {
                 branch: Some((id(br.parent), id(br.child))),

@@ -369,6 +369,7 @@ fn a_soft_band_lets_an_impossible_step_through_with_its_slack() {
         ModelOptions {
             voltage_slack: Some(1000.0),
             capacity_slack: None,
+            far_balance: None,
         },
     )
     .unwrap();
@@ -381,4 +382,62 @@ fn a_soft_band_lets_an_impossible_step_through_with_its_slack() {
         .map(|k| run.run.x[k.0])
         .fold(0.0, f64::max);
     assert!(slack > 1e-3, "slack {slack}");
+}
+
+/// A far balance from step 2 of the tiny day: the first two steps model the feeder,
+/// the last two are one balance each, whose losses at the solution are DistFlow's
+/// `Σ r (P² + Q²)/B` with the flows the loads and devices below each branch give (by
+/// hand: slack 1 – 2 – 3, PV at bus 2, the DG and the battery at bus 3).
+#[test]
+fn a_far_balance_step_balances_the_devices_against_the_loads_and_the_losses() {
+    let far = ModelOptions {
+        far_balance: Some(FarBalance { from_step: 2 }),
+        ..ModelOptions::default()
+    };
+    let m = build_with(tiny_day(), far).unwrap();
+    let network: Vec<bool> = m.steps.iter().map(StepVars::models_network).collect();
+    assert_eq!(network, [true, true, false, false]);
+    let run = crate::baseline::solve_in_process(&m).unwrap();
+    assert!(run.run.solved, "{}", run.run.status);
+    let x = &run.run.x;
+    let by_name = |name: &str| {
+        let k = m.problem.vars().iter().position(|v| v.name == name);
+        x[k.unwrap_or_else(|| panic!("no variable {name}"))]
+    };
+    let d = tiny_day();
+    let mut battery_energy_mwh = 0.0;
+    for t in 2..4 {
+        let s = &m.steps[t];
+        let (dg, bess) = (x[s.dg_p[0].0], x[s.bess_dis[0].0] - x[s.bess_ch[0].0]);
+        let pv = d.pvs[0].p_available_mw[t];
+        let (p1, p2) = (d.load_p_mw[t][1], d.load_p_mw[t][2]);
+        let (q1, q2) = (d.load_q_mvar[t][1], d.load_q_mvar[t][2]);
+        let p_01 = p1 + p2 - pv - dg - bess;
+        let p_12 = p2 - dg - bess;
+        let by_hand = 0.01 / 10.0 * (p_01.powi(2) + (q1 + q2).powi(2))
+            + 0.02 / 10.0 * (p_12.powi(2) + q2.powi(2));
+        let loss = by_name(&format!("loss_far_t{t:03}"));
+        assert!(
+            (loss - by_hand).abs() < 1e-6 && loss > 1e-4,
+            "step {t}: losses {loss} MW in the model, {by_hand} MW by hand"
+        );
+        let supply = x[s.p_buy.0] - x[s.p_sell.0] + dg + pv + bess;
+        assert!(
+            (supply - (p1 + p2 + loss)).abs() < 1e-6,
+            "step {t}: {supply}"
+        );
+        battery_energy_mwh += bess * d.dt_h;
+    }
+    // The battery still sells into the dear third step from the far balance.
+    assert!(battery_energy_mwh > 0.05, "{battery_energy_mwh} MWh");
+    let schedule = run.schedule.unwrap();
+    assert_eq!(schedule.setpoints.len(), 4);
+    assert!(schedule.vm_pu[3].is_empty(), "a far step has no voltages");
+    // Step 0 always models the feeder.
+    let at_zero = ModelOptions {
+        far_balance: Some(FarBalance { from_step: 0 }),
+        ..ModelOptions::default()
+    };
+    let err = build_with(tiny_day(), at_zero).unwrap_err().to_string();
+    assert!(err.contains("from step 0"), "{err}");
 }

@@ -76,7 +76,8 @@ pub fn check(model: &MisocpModel, x: &[f64]) -> Exactness {
             out.max_exchange_overlap_mw = overlap;
             out.exchange_overlap_step = t;
         }
-        for (k, b) in model.tree.branches.iter().enumerate() {
+        // A far-balance step has no branches (`s.l` is empty).
+        for (k, b) in model.tree.branches.iter().enumerate().take(s.l.len()) {
             let v = x[s.v[b.parent].0].max(1e-9);
             let flow_l = (x[s.p[k].0].powi(2) + x[s.q[k].0].powi(2)) / v;
             let loss = b.r_pu / model.data.base_mva * (x[s.l[k].0] - flow_l);

@@ -26,6 +26,7 @@ mod error;
 pub mod evaluate;
 pub mod exactness;
 pub mod export;
+mod far_losses;
 mod from_env;
 pub mod input;
 pub mod lp;
@@ -41,7 +42,7 @@ pub mod tree;
 pub use conic::{
     solve_relaxed, solve_relaxed_with, ConicEffort, ConicRun, CLARABEL_REFINEMENT_ROUNDS,
 };
-pub use distflow::{build_from_data, build_with, MisocpModel, ModelOptions, StepVars};
+pub use distflow::{build_from_data, build_with, FarBalance, MisocpModel, ModelOptions, StepVars};
 pub use error::BaselineError;
 pub use evaluate::{evaluate, Evaluation};
 pub use exactness::Exactness;

@@ -1,19 +1,18 @@
 //! The rows of the DistFlow model for one step (see [`super::distflow`] for the math):
-//! the exchange binary (eq. 8), the power balance at every bus (eqs. 1–2), the voltage
-//! drop, cone and capacity of every branch (eq. 17), the DG ramps (eq. 11), the PV
-//! inverter circle (eq. 12), and the BESS binary and SOC dynamics (eq. 15).
+//! the exchange binary (eq. 8); the power balance at every bus (eqs. 1–2), the voltage
+//! drop, cone and capacity of every branch (eq. 17), or on a far step one active-power
+//! balance ([`super::FarBalance`]); the DG ramps (eq. 11), the PV inverter circle
+//! (eq. 12), and the BESS binary and SOC dynamics (eq. 15).
 
 use super::distflow::{Builder, StepVars};
-use super::model::Sense;
+use super::model::{Sense, VarInfo, VarType};
+use super::BaselineError;
 
 impl Builder<'_> {
-    pub(super) fn rows(&mut self, t: usize, sv: &StepVars, prev: Option<&StepVars>) {
-        let (d, tree, pb) = (self.d, self.tree, &mut self.pb);
+    /// The exchange binary, eq. (8).
+    pub(super) fn exchange_rows(&mut self, t: usize, sv: &StepVars) {
         let s = format!("t{t:03}");
-        let id = |i: usize| d.buses[i].id;
-        let base = d.base_mva;
-        // Exchange binary, eq. (8).
-        let m = self.big_m;
+        let (m, pb) = (self.big_m, &mut self.pb);
         pb.add_row(
             format!("buy_on_{s}"),
             vec![(sv.p_buy, 1.0), (sv.u_buy, -m)],
@@ -26,6 +25,14 @@ impl Builder<'_> {
             Sense::Le,
             m,
         );
+    }
+
+    /// The feeder at step `t`: the balance at every bus, the band, every branch.
+    pub(super) fn network_rows(&mut self, t: usize, sv: &StepVars) {
+        let (d, tree, pb) = (self.d, self.tree, &mut self.pb);
+        let s = format!("t{t:03}");
+        let id = |i: usize| d.buses[i].id;
+        let base = d.base_mva;
         // Power balance at every bus, eqs. (1)–(2).
         for j in 0..d.buses.len() {
             let mut p_terms = vec![(sv.v[j], -d.buses[j].gs_mw)];
@@ -113,6 +120,83 @@ impl Builder<'_> {
                 s2,
             );
         }
+    }
+
+    /// A far step's one balance: every injection meets the buses' summed demand (the
+    /// shunts at 1 pu) and the losses, at least their quadratic in the devices' powers
+    /// ([`super::far_losses`]; the cost of buying makes it tight).
+    pub(super) fn balance_rows(&mut self, t: usize, sv: &StepVars) -> Result<(), BaselineError> {
+        let d = self.d;
+        let s = format!("t{t:03}");
+        let Some(far) = self.far_losses.as_ref() else {
+            return Err(BaselineError::InvalidModel(format!(
+                "step {t} is a far balance, but the model has no far losses"
+            )));
+        };
+        let losses = far.at_step(d, self.tree, &self.bs_mvar, t);
+        let groups: Vec<_> = losses
+            .squares
+            .iter()
+            .map(|&(g, weight, centre)| (far.groups[g].0.clone(), weight, centre))
+            .collect();
+        let info = |quantity, unit| VarInfo {
+            quantity,
+            unit,
+            step: Some(t),
+            ..VarInfo::default()
+        };
+        let loss = self.pb.add_var(
+            format!("loss_far_{s}"),
+            0.0,
+            f64::INFINITY,
+            VarType::Continuous,
+            0.0,
+            info("far_loss", "MW"),
+        )?;
+        let mut squares = Vec::with_capacity(groups.len());
+        for (g, (set, weight, centre)) in groups.into_iter().enumerate() {
+            // y_g = Σ_{i ∈ S} x_i − ĉ_S: the group's injections about its centre.
+            let y = self.pb.add_var(
+                format!("inj_far_g{g}_{s}"),
+                f64::NEG_INFINITY,
+                f64::INFINITY,
+                VarType::Continuous,
+                0.0,
+                info("far_group_injection", "MW"),
+            )?;
+            let mut terms = vec![(y, 1.0)];
+            terms.extend(set.dgs.iter().map(|&k| (sv.dg_p[k], -1.0)));
+            terms.extend(set.batteries.iter().map(|&k| (sv.bess_dis[k], -1.0)));
+            terms.extend(set.batteries.iter().map(|&k| (sv.bess_ch[k], 1.0)));
+            self.pb
+                .add_row(format!("def_inj_far_g{g}_{s}"), terms, Sense::Eq, -centre);
+            squares.push((y, y, weight));
+        }
+        self.pb.add_quad_row(
+            format!("cone_loss_far_{s}"),
+            vec![(loss, -1.0)],
+            squares,
+            -losses.constant_mw,
+        );
+        let demand_mw: f64 = d.load_p_mw[t].iter().sum();
+        let shunts_mw: f64 = d.buses.iter().map(|b| b.gs_mw).sum();
+        let mut terms = vec![(sv.p_buy, 1.0), (sv.p_sell, -1.0), (loss, -1.0)];
+        terms.extend(sv.dg_p.iter().chain(&sv.pv_p).map(|&k| (k, 1.0)));
+        terms.extend(sv.bess_dis.iter().map(|&k| (k, 1.0)));
+        terms.extend(sv.bess_ch.iter().map(|&k| (k, -1.0)));
+        self.pb.add_row(
+            format!("bal_p_far_{s}"),
+            terms,
+            Sense::Eq,
+            demand_mw + shunts_mw,
+        );
+        Ok(())
+    }
+
+    /// The devices at step `t`: DG ramps, PV circles, BESS binaries and SOC.
+    pub(super) fn device_rows(&mut self, t: usize, sv: &StepVars, prev: Option<&StepVars>) {
+        let (d, pb) = (self.d, &mut self.pb);
+        let s = format!("t{t:03}");
         // DG ramps, eq. (11); the first step ramps from p_initial_mw.
         let ramp_steps = match prev {
             Some(_) => 0.5 * (d.span(t - 1) + d.span(t)) as f64,

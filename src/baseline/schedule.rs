@@ -112,7 +112,8 @@ fn schedule_of_values(model: &MisocpModel, x: &[f64], worst: f64, row: String) -
         out.p0_mw.push(x[s.p_buy.0] - x[s.p_sell.0]);
         out.vm_pu
             .push(s.v.iter().map(|k| x[k.0].max(0.0).sqrt()).collect());
-        for (k, b) in model.tree.branches.iter().enumerate() {
+        // A far-balance step has no branches (`s.l` is empty).
+        for (k, b) in model.tree.branches.iter().enumerate().take(s.l.len()) {
             let lv = x[s.l[k].0] * x[s.v[b.parent].0];
             let gap = lv - x[s.p[k].0].powi(2) - x[s.q[k].0].powi(2);
             if first || gap > out.cone_gap.max_gap {
