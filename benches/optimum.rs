@@ -18,7 +18,7 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rl2::baseline::{build, solve_in_process, solve_with_scip, CLARABEL_REFINEMENT_ROUNDS};
 use rl2::env::{AdnEnv, DayChoice, NoPenalty, Policy, Scenario};
-use rl2::mpc::{MpcConfig, MpcPolicy};
+use rl2::mpc::{FarModel, MpcConfig, MpcPolicy};
 
 mod shared;
 use shared::seconds_group;
@@ -51,22 +51,30 @@ fn bench_optimum(c: &mut Criterion) {
             })
         });
         // The clone's teacher (profile forecast, 4 fine steps, two-hour far blocks) at
-        // Clarabel's 10 refinement rounds and at 1.
-        for rounds in [CLARABEL_REFINEMENT_ROUNDS, 1] {
-            g.bench_function(
-                format!("mpc-teacher-step-00h00/{feeder}/refine{rounds}"),
-                |b| {
-                    b.iter(|| {
-                        let config = MpcConfig::parse_with("mpc:profile", None, Some(4))
-                            .and_then(|c| c.merging_far_hours(2))
-                            .unwrap()
-                            .refining_kkt(rounds);
-                        let mut mpc = MpcPolicy::new(Arc::clone(&s), config);
-                        mpc.act(&env, &mut action);
-                        black_box(action[0])
-                    })
-                },
-            );
+        // Clarabel's 10 refinement rounds and at 1, its far steps the feeder's or one
+        // balance each.
+        let teachers = [
+            (CLARABEL_REFINEMENT_ROUNDS, FarModel::Network),
+            (1, FarModel::Network),
+            (1, FarModel::Balance),
+        ];
+        for (rounds, far) in teachers {
+            let name = match far {
+                FarModel::Network => format!("refine{rounds}"),
+                FarModel::Balance => format!("refine{rounds}-far-balance"),
+            };
+            g.bench_function(format!("mpc-teacher-step-00h00/{feeder}/{name}"), |b| {
+                b.iter(|| {
+                    let config = MpcConfig::parse_with("mpc:profile", None, Some(4))
+                        .and_then(|c| c.merging_far_hours(2))
+                        .and_then(|c| c.modelling_far(far))
+                        .unwrap()
+                        .refining_kkt(rounds);
+                    let mut mpc = MpcPolicy::new(Arc::clone(&s), config);
+                    mpc.act(&env, &mut action);
+                    black_box(action[0])
+                })
+            });
         }
         if std::env::var("RL2_BENCH_SCIP").as_deref() == Ok("1") {
             let dir = tempfile::tempdir().unwrap();

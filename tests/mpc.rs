@@ -279,6 +279,43 @@ fn far_blocks_of_hours_shrink_the_model_to_the_end_of_the_day() {
     }
 }
 
+/// The far steps as one balance each (`--far-model balance`): the same periods as the
+/// network's far steps, none of the feeder's buses or branches there, and a day that
+/// costs what the network model's day costs (on this feeder within 0.5 %; on ieee33 and
+/// ieee69 the same to 0.02 k a day at about 0.4 × the solve time, results/study).
+#[test]
+fn a_far_balance_mpc_plans_the_day_of_the_network_mpc_with_a_smaller_model() {
+    use rl2::mpc::FarModel;
+    let dir = tempfile::tempdir().unwrap();
+    let s = write_scenario(dir.path(), &profile_path(), 1.0);
+    let day = s.test_day();
+    let mut env = AdnEnv::new(Arc::clone(&s), Arc::new(NoPenalty)).unwrap();
+    let mut days = Vec::new();
+    for far in [FarModel::Network, FarModel::Balance] {
+        let config = MpcConfig::parse_with("profile", None, Some(4))
+            .and_then(|c| c.merging_far_hours(2))
+            .and_then(|c| c.modelling_far(far))
+            .unwrap();
+        let mut controller = MpcPolicy::new(Arc::clone(&s), config);
+        let (m, _) = run_day(&mut env, &mut controller, day).unwrap();
+        let first = controller.log()[0].clone();
+        assert_eq!((first.horizon, first.periods), (96, 16), "{far:?}");
+        assert_eq!(controller.summary().fallback_steps, 0, "{far:?}");
+        days.push(m.cost_k);
+    }
+    let gap = (days[1] - days[0]) / days[0];
+    assert!(
+        gap.abs() < 5e-3,
+        "network {} k, balance {} k",
+        days[0],
+        days[1]
+    );
+    // A far balance without fine steps is refused: every step would be far.
+    let unfine = MpcConfig::parse("profile", None).unwrap();
+    let err = unfine.modelling_far(FarModel::Balance).unwrap_err();
+    assert!(err.to_string().contains("needs fine steps"), "{err}");
+}
+
 fn rl2(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_rl2"))
         .args(args)
@@ -302,7 +339,7 @@ fn bad_mpc_input_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     write_scenario(dir.path(), &profile_path(), 1.0);
     let case = dir.path().to_str().unwrap();
-    let cases: [(&[&str], &str); 10] = [
+    let cases: [(&[&str], &str); 13] = [
         (
             &["--policy", "rule", "--far-block-hours", "2"],
             "are the MPC's",
@@ -353,6 +390,25 @@ fn bad_mpc_input_is_a_clear_error() {
         (
             &["--policy", "mpc:oracle", "--day", "2017-05-01"],
             "2017-05-01",
+        ),
+        (
+            &["--policy", "rule", "--far-model", "balance"],
+            "are the MPC's",
+        ),
+        (
+            &["--policy", "mpc:profile", "--far-model", "balance"],
+            "a far balance needs fine steps",
+        ),
+        (
+            &[
+                "--policy",
+                "mpc:profile",
+                "--fine-steps",
+                "4",
+                "--far-model",
+                "copper",
+            ],
+            "far model `copper`: use network or balance",
         ),
     ];
     for (extra, needle) in cases {
@@ -535,6 +591,7 @@ const FINE8: rl2::paper::demonstrations::MpcDemonstrator =
         replan_every: 1,
         far_block_hours: 1,
         kkt_refinement_rounds: rl2::baseline::CLARABEL_REFINEMENT_ROUNDS,
+        far_model: rl2::sac::FarSteps::Network,
     };
 
 /// MPC as a demonstrator (`"demonstrator": {"mpc_persistence": ...}` in a preset): a
@@ -666,6 +723,14 @@ fn noisy_mpc_demonstrations_label_the_controllers_own_choice() {
         }
     }
     assert!(largest < 1e-4, "set-points {largest} MW apart");
+    // The far steps as one balance each: a directory of its own.
+    let balanced = MpcDemonstrator {
+        far_model: rl2::sac::FarSteps::Balance,
+        ..unrefined
+    };
+    let set = day_mpc_runs(&s, &[day], &cache, balanced, false).unwrap();
+    assert_eq!((set.solved, set.demonstrations[0].setpoints.len()), (1, 96));
+    assert_day_cached(&cache, "mpc-profile-fine8-far2h-refine1-farbalance", day);
 }
 
 /// An MPC demonstrator solving every 4th step (`replan_every` in a preset): the day is

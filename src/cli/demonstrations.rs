@@ -44,9 +44,20 @@ pub(super) fn make_demonstrations(
                 "MPC with a {} forecast run through each training day{}{}{}{}",
                 how.forecast,
                 how.fine_steps
-                    .map(|n| match how.far_block_hours {
-                        0 | 1 => format!(" ({n} fine steps, then hours)"),
-                        h => format!(" ({n} fine steps, then {h}-hour blocks)"),
+                    .map(|n| {
+                        let blocks = match how.far_block_hours {
+                            0 | 1 => "hours".to_string(),
+                            h => format!("{h}-hour blocks"),
+                        };
+                        match how.far_model {
+                            crate::sac::FarSteps::Network => {
+                                format!(" ({n} fine steps, then {blocks})")
+                            }
+                            crate::sac::FarSteps::Balance => format!(
+                                " ({n} fine steps, then {blocks} of one balance each, \
+                                 the feeder's losses a quadratic in the devices' powers)"
+                            ),
+                        }
                     })
                     .unwrap_or_default(),
                 if how.replan_every > 1 {

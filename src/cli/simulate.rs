@@ -12,7 +12,7 @@ use crate::env::{
     policy_by_name, run_day, write_trace_csv, AdnEnv, ControllerStep, DayMetrics, NoPenalty,
     Policy, Scenario, Shield, ShieldConfig, ShieldedPolicy, TraceRow,
 };
-use crate::mpc::{MpcConfig, MpcPolicy, MpcSummary};
+use crate::mpc::{FarModel, MpcConfig, MpcPolicy, MpcSummary};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -31,6 +31,23 @@ pub struct Args {
     /// relative error SIGMA).
     #[arg(long, default_value = "idle")]
     pub policy: String,
+    #[command(flatten)]
+    pub mpc: MpcArgs,
+    /// Write the per-step trace (set-points, P0, cost, VVR, BVR, min/max V, SOC) here.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Run the policy behind the AC power-flow safety shield; the summary adds what the
+    /// shield did (interventions, unsafe steps, the cost it added).
+    #[arg(long)]
+    pub shield: bool,
+}
+
+/// The MPC's settings on the command line (`rl2 simulate --policy mpc:FORECAST`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct MpcArgs {
     /// Steps in the MPC's model, the current one included (default: to the end of the
     /// day).
     #[arg(long)]
@@ -54,16 +71,26 @@ pub struct Args {
     /// Clarabel's 10.
     #[arg(long, value_name = "R", default_value_t = crate::baseline::CLARABEL_REFINEMENT_ROUNDS)]
     pub kkt_refinement_rounds: u32,
-    /// Write the per-step trace (set-points, P0, cost, VVR, BVR, min/max V, SOC) here.
-    #[arg(long)]
-    pub csv: Option<PathBuf>,
-    /// Print the summary as one JSON object.
-    #[arg(long)]
-    pub json: bool,
-    /// Run the policy behind the AC power-flow safety shield; the summary adds what the
-    /// shield did (interventions, unsafe steps, the cost it added).
-    #[arg(long)]
-    pub shield: bool,
+    /// What the MPC's far steps (after --fine-steps) model: `network` (the feeder, as
+    /// the fine steps) or `balance` (one active-power balance each, the feeder's losses
+    /// a quadratic in the devices' powers: no buses or branches there, a smaller model).
+    #[arg(long, value_name = "MODEL", default_value = "network")]
+    pub far_model: String,
+}
+
+impl Default for MpcArgs {
+    /// The controller of the MPC rows: every step solved, the far steps in hours of the
+    /// feeder, Clarabel's own effort.
+    fn default() -> MpcArgs {
+        MpcArgs {
+            horizon: None,
+            fine_steps: None,
+            replan_every: 1,
+            far_block_hours: 1,
+            kkt_refinement_rounds: crate::baseline::CLARABEL_REFINEMENT_ROUNDS,
+            far_model: "network".into(),
+        }
+    }
 }
 
 /// A policy from its command-line name (see [`crate::env::policy_by_name`]).
@@ -80,29 +107,30 @@ pub fn parse_policy(spec: &str) -> Result<Box<dyn Policy>, CliError> {
 /// The MPC of `--policy mpc:FORECAST`, or `None` for another policy.
 pub(crate) fn parse_mpc(
     spec: &str,
-    horizon: Option<usize>,
-    fine_steps: Option<usize>,
-    (replan_every, far_block_hours, kkt_refinement_rounds): (usize, usize, u32),
+    o: &MpcArgs,
     scenario: &Arc<Scenario>,
 ) -> Result<Option<MpcPolicy>, CliError> {
     if !spec.starts_with("mpc:") {
-        if horizon.is_some()
-            || replan_every != 1
-            || far_block_hours != 1
-            || kkt_refinement_rounds != crate::baseline::CLARABEL_REFINEMENT_ROUNDS
+        let d = MpcArgs::default();
+        if o.horizon.is_some()
+            || o.replan_every != d.replan_every
+            || o.far_block_hours != d.far_block_hours
+            || o.kkt_refinement_rounds != d.kkt_refinement_rounds
+            || o.far_model != d.far_model
         {
             return Err(CliError::Usage(
-                "--horizon, --replan-every, --far-block-hours and --kkt-refinement-rounds are \
-                 the MPC's: use them with --policy mpc:FORECAST"
+                "--horizon, --replan-every, --far-block-hours, --far-model and \
+                 --kkt-refinement-rounds are the MPC's: use them with --policy mpc:FORECAST"
                     .into(),
             ));
         }
         return Ok(None);
     }
-    let config = MpcConfig::parse_with(spec, horizon, fine_steps)
-        .and_then(|c| c.replanning_every(replan_every))
-        .and_then(|c| c.merging_far_hours(far_block_hours))
-        .map(|c| c.refining_kkt(kkt_refinement_rounds))
+    let config = MpcConfig::parse_with(spec, o.horizon, o.fine_steps)
+        .and_then(|c| c.replanning_every(o.replan_every))
+        .and_then(|c| c.merging_far_hours(o.far_block_hours))
+        .and_then(|c| c.modelling_far(FarModel::parse(&o.far_model)?))
+        .map(|c| c.refining_kkt(o.kkt_refinement_rounds))
         .map_err(|e| CliError::Usage(e.to_string()))?;
     Ok(Some(MpcPolicy::new(Arc::clone(scenario), config)))
 }
@@ -128,17 +156,7 @@ pub(crate) fn run_mpc_day(
 
 pub fn run(args: &Args) -> Result<(), CliError> {
     let scenario = Arc::new(Scenario::load(&args.case)?);
-    let mpc = parse_mpc(
-        &args.policy,
-        args.horizon,
-        args.fine_steps,
-        (
-            args.replan_every,
-            args.far_block_hours,
-            args.kkt_refinement_rounds,
-        ),
-        &scenario,
-    )?;
+    let mpc = parse_mpc(&args.policy, &args.mpc, &scenario)?;
     let day = match &args.day {
         Some(d) => scenario.day(d)?,
         None => scenario.test_day(),

@@ -129,14 +129,9 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let mpc_rows = match &args.mpc {
         Some(f) => {
             let spec = format!("mpc:{}", f.trim_start_matches("mpc:"));
-            let mut mpc = super::simulate::parse_mpc(
-                &spec,
-                None,
-                None,
-                (1, 1, crate::baseline::CLARABEL_REFINEMENT_ROUNDS),
-                &scenario,
-            )?
-            .ok_or_else(|| fail(format!("--mpc {f}: not an MPC forecast")))?;
+            let mut mpc =
+                super::simulate::parse_mpc(&spec, &super::simulate::MpcArgs::default(), &scenario)?
+                    .ok_or_else(|| fail(format!("--mpc {f}: not an MPC forecast")))?;
             let mut plain = crate::env::AdnEnv::new(Arc::clone(&scenario), Arc::new(NoPenalty))?;
             let (_, rows) = super::simulate::run_mpc_day(&mut plain, &mut mpc, day)?;
             Some((spec, rows))

@@ -21,6 +21,7 @@
 //!
 //! `mpc` sits above `env` and `baseline`: the MDP knows no optimiser.
 
+mod config;
 pub mod forecast;
 
 use std::fmt;
@@ -30,10 +31,11 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::baseline::{
-    build_with, solve_in_process_with, BaselineError, ConicEffort, DayData, ModelOptions,
+    build_with, solve_in_process_with, BaselineError, DayData, FarBalance, ModelOptions,
 };
 use crate::env::{AdnEnv, Day, EnvError, Policy, Scenario, Setpoints};
 
+pub use config::{FarModel, MpcConfig};
 pub use forecast::{profile_forecast, DayAhead, Forecast};
 
 /// k per pu² of squared voltage outside the band: a 0.001 pu violation (about 0.002 pu²)
@@ -86,129 +88,6 @@ impl From<BaselineError> for MpcError {
 impl From<EnvError> for MpcError {
     fn from(e: EnvError) -> Self {
         MpcError::Env(e)
-    }
-}
-
-#[derive(Clone, Debug, PartialEq)]
-pub struct MpcConfig {
-    pub forecast: Forecast,
-    /// Steps in the model, the current one included; `None`: to the end of the day.
-    pub horizon: Option<usize>,
-    pub slack_cost: f64,
-    /// Steps modelled one by one from the current step on; the steps after them are
-    /// merged into blocks of `far_block_hours` hours (aligned to the clock). `None`: every step on its own. Merging
-    /// keeps the horizon to the end of the day at a quarter of the model's size.
-    pub fine_steps: Option<usize>,
-    /// Steps between solves (1: every step). The steps in between apply the last plan's
-    /// set-points, so at most `fine_steps` when the far steps are merged.
-    pub replan_every: usize,
-    /// The solves fall on the steps `replan_offset + j·replan_every` (and on step 0), so
-    /// that a set of days solved at different offsets covers every step of the day.
-    pub replan_offset: usize,
-    /// Hours in each merged block after the fine steps (1: hours; 2: two-hour blocks
-    /// ending on even hours), for a smaller model of the far horizon.
-    pub far_block_hours: usize,
-    /// Clarabel's effort per Newton step (default: its own settings).
-    pub effort: ConicEffort,
-}
-
-impl MpcConfig {
-    /// From `mpc:FORECAST` (or the bare forecast name) and an optional horizon.
-    pub fn parse(spec: &str, horizon: Option<usize>) -> Result<MpcConfig, MpcError> {
-        MpcConfig::parse_with(spec, horizon, None)
-    }
-
-    /// As [`parse`](Self::parse), with only the first `fine_steps` steps modelled one by
-    /// one (`None`: every step).
-    pub fn parse_with(
-        spec: &str,
-        horizon: Option<usize>,
-        fine_steps: Option<usize>,
-    ) -> Result<MpcConfig, MpcError> {
-        let name = spec.strip_prefix("mpc:").unwrap_or(spec);
-        if horizon == Some(0) {
-            return Err(MpcError::BadHorizon(
-                "0 steps: the model needs at least the current step".into(),
-            ));
-        }
-        Ok(MpcConfig {
-            forecast: Forecast::parse(name)?,
-            horizon,
-            slack_cost: DEFAULT_SLACK_COST,
-            fine_steps,
-            replan_every: 1,
-            replan_offset: 0,
-            far_block_hours: 1,
-            effort: ConicEffort::default(),
-        })
-    }
-
-    /// The same controller with at most `rounds` of Clarabel's iterative refinement per
-    /// KKT solve (its default 10): 1 gives the same days at 0.7–0.85 × the solve time
-    /// (see [`ConicEffort`]), 0 none.
-    pub fn refining_kkt(self, rounds: u32) -> MpcConfig {
-        MpcConfig {
-            effort: ConicEffort {
-                kkt_refinement_rounds: rounds,
-            },
-            ..self
-        }
-    }
-
-    /// The same controller solving every `n` steps only (see the module doc).
-    pub fn replanning_every(self, n: usize) -> Result<MpcConfig, MpcError> {
-        if n == 0 {
-            return Err(MpcError::BadReplan(
-                "0 steps between solves: use 1 to solve at every step".into(),
-            ));
-        }
-        if let Some(fine) = self.fine_steps {
-            if n > fine {
-                return Err(MpcError::BadReplan(format!(
-                    "{n} steps between solves with {fine} fine steps: the plan has set-points \
-                     step by step only for its fine steps, so re-plan at most every {fine}"
-                )));
-            }
-        }
-        Ok(MpcConfig {
-            replan_every: n,
-            ..self
-        })
-    }
-
-    /// The same controller with the far steps (after `fine_steps`) merged into blocks of
-    /// `hours` hours instead of one.
-    pub fn merging_far_hours(self, hours: usize) -> Result<MpcConfig, MpcError> {
-        if hours == 0 || hours > 24 {
-            return Err(MpcError::BadHorizon(format!(
-                "far blocks of {hours} hours: use 1 to 24"
-            )));
-        }
-        if hours > 1 && self.fine_steps.is_none() {
-            return Err(MpcError::BadHorizon(
-                "far blocks need fine steps: the steps after the fine ones are merged".into(),
-            ));
-        }
-        Ok(MpcConfig {
-            far_block_hours: hours,
-            ..self
-        })
-    }
-
-    /// The same controller with its solves at steps `offset + j·replan_every` (and at
-    /// step 0); `offset` below `replan_every`.
-    pub fn replanning_from(self, offset: usize) -> Result<MpcConfig, MpcError> {
-        if offset >= self.replan_every.max(1) {
-            return Err(MpcError::BadReplan(format!(
-                "offset {offset} with a solve every {every} steps: the offset must be below \
-                 {every}",
-                every = self.replan_every.max(1)
-            )));
-        }
-        Ok(MpcConfig {
-            replan_offset: offset,
-            ..self
-        })
     }
 }
 
@@ -445,11 +324,18 @@ impl MpcPolicy {
         let data = self.horizon_data(env, base, t);
         let horizon = (0..data.steps).map(|i| data.span(i)).sum();
         let periods = data.steps;
+        let far_balance = match (self.config.far_model, self.config.fine_steps) {
+            (FarModel::Balance, Some(fine)) => Some(FarBalance {
+                from_step: fine.max(1),
+            }),
+            _ => None,
+        };
         let model = build_with(
             data,
             ModelOptions {
                 voltage_slack: Some(self.config.slack_cost),
                 capacity_slack: Some(DEFAULT_CAPACITY_SLACK_COST),
+                far_balance,
             },
         )?;
         let solved = solve_in_process_with(&model, self.config.effort)?;

@@ -30,6 +30,7 @@ use crate::nn::fnv1a;
 use crate::refine::persist::{read_json, write_json};
 use crate::refine::RefineError;
 use crate::sac::adn::Demonstration;
+use crate::sac::FarSteps;
 
 /// One cached day.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -238,6 +239,9 @@ pub fn day_mpc_runs(
     if how.kkt_refinement_rounds != crate::baseline::CLARABEL_REFINEMENT_ROUNDS {
         name.push_str(&format!("-refine{}", how.kkt_refinement_rounds));
     }
+    if how.far_model == FarSteps::Balance {
+        name.push_str("-farbalance");
+    }
     let dir = cache_dir.join(name);
     let run = |day: Day, _data: DayData, input: String| mpc_day(scenario, day, how, input);
     cached_days(
@@ -249,6 +253,14 @@ pub fn day_mpc_runs(
         progress,
         run,
     )
+}
+
+/// The controller's far model for a preset's choice of it.
+fn far_model(choice: FarSteps) -> crate::mpc::FarModel {
+    match choice {
+        FarSteps::Network => crate::mpc::FarModel::Network,
+        FarSteps::Balance => crate::mpc::FarModel::Balance,
+    }
 }
 
 fn mpc_day(
@@ -269,6 +281,7 @@ fn mpc_day(
         .and_then(|c| c.replanning_every(every))
         .and_then(|c| c.replanning_from(offset))
         .and_then(|c| c.merging_far_hours(how.far_block_hours.max(1)))
+        .and_then(|c| c.modelling_far(far_model(how.far_model)))
         .map(|c| c.refining_kkt(how.kkt_refinement_rounds))
         .map_err(|e| campaign(e.to_string()))?;
     let noise = Normal::new(0.0, how.action_noise).map_err(|e| campaign(e.to_string()))?;
@@ -503,5 +516,15 @@ mod tests {
         let outside = Day::parse("2031-01-01").unwrap();
         let err = day_data(&scenario, outside, 0.0).unwrap_err().to_string();
         assert!(err.contains("2031-01-01"), "{err}");
+    }
+
+    /// The preset's default rounds are Clarabel's own (the preset keeps its own copy so
+    /// that `sac` does not import the optimiser).
+    #[test]
+    fn the_presets_default_refinement_is_clarabels() {
+        assert_eq!(
+            crate::sac::DEFAULT_KKT_REFINEMENT_ROUNDS,
+            baseline::CLARABEL_REFINEMENT_ROUNDS
+        );
     }
 }

@@ -78,7 +78,7 @@ pub use actor::{squashed_gaussian, Actor};
 pub use agent::SacAgent;
 pub use critic::Critic;
 pub use lagrangian::{LagrangianConfig, MultiplierRule};
-pub use preset::{Demonstrator, MpcDemonstrator, Preset};
+pub use preset::{Demonstrator, FarSteps, MpcDemonstrator, Preset, DEFAULT_KKT_REFINEMENT_ROUNDS};
 pub use replay::{Batch, ReplayBuffer};
 pub use reward_shaping::RewardShaping;
 pub use train::{

@@ -7,14 +7,30 @@ use serde::{Deserialize, Serialize};
 
 use super::super::SacError;
 use super::{is_one, is_zero, one};
-use crate::baseline::CLARABEL_REFINEMENT_ROUNDS;
+
+/// Clarabel's own rounds of iterative refinement, the default of `kkt_refinement_rounds`
+/// (`baseline::CLARABEL_REFINEMENT_ROUNDS`; written here so that `sac` does not import
+/// the optimiser, and checked equal where both are known, in `paper::demonstrations`).
+pub const DEFAULT_KKT_REFINEMENT_ROUNDS: u32 = 10;
 
 fn clarabel_rounds() -> u32 {
-    CLARABEL_REFINEMENT_ROUNDS
+    DEFAULT_KKT_REFINEMENT_ROUNDS
 }
 
 fn is_clarabel_rounds(x: &u32) -> bool {
-    *x == CLARABEL_REFINEMENT_ROUNDS
+    *x == DEFAULT_KKT_REFINEMENT_ROUNDS
+}
+
+/// What an MPC demonstrator's far steps (after `fine_steps`) model (`mpc::FarModel`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FarSteps {
+    /// The feeder, as the fine steps do.
+    #[default]
+    Network,
+    /// One active-power balance each, the feeder's losses a quadratic in the devices'
+    /// powers: the same MPC days at 0.35–0.4 × the solve time (results/study, `demo18`).
+    Balance,
 }
 
 /// Who demonstrates the training days (see [`Preset::demonstrator`]).
@@ -64,6 +80,14 @@ pub struct MpcRun {
         skip_serializing_if = "is_clarabel_rounds"
     )]
     pub kkt_refinement_rounds: u32,
+    /// What the far steps model: `network` (the feeder) or `balance` (one balance each,
+    /// the losses a quadratic in the devices' powers).
+    #[serde(default, skip_serializing_if = "is_network")]
+    pub far_model: FarSteps,
+}
+
+fn is_network(m: &FarSteps) -> bool {
+    *m == FarSteps::Network
 }
 
 impl MpcRun {
@@ -75,7 +99,8 @@ impl MpcRun {
             action_noise: 0.0,
             replan_every: 1,
             far_block_hours: 1,
-            kkt_refinement_rounds: CLARABEL_REFINEMENT_ROUNDS,
+            kkt_refinement_rounds: DEFAULT_KKT_REFINEMENT_ROUNDS,
+            far_model: FarSteps::Network,
         }
     }
 }
@@ -95,6 +120,8 @@ pub struct MpcDemonstrator {
     pub far_block_hours: usize,
     /// Rounds of Clarabel's iterative refinement per KKT solve, at most.
     pub kkt_refinement_rounds: u32,
+    /// What the far steps model.
+    pub far_model: FarSteps,
 }
 
 impl Demonstrator {
@@ -116,6 +143,7 @@ impl Demonstrator {
             replan_every: run.replan_every,
             far_block_hours: run.far_block_hours,
             kkt_refinement_rounds: run.kkt_refinement_rounds,
+            far_model: run.far_model,
         })
     }
 
@@ -142,6 +170,13 @@ impl Demonstrator {
                 return Err(SacError::Config(
                     "Preset.demonstrator: far_block_hours must be 1 to 24, and above 1 only \
                      with fine_steps (the steps after them are merged)"
+                        .into(),
+                ));
+            }
+            if how.far_model == FarSteps::Balance && how.fine_steps.is_none() {
+                return Err(SacError::Config(
+                    "Preset.demonstrator: far_model balance needs fine_steps (the steps \
+                     after them are balanced)"
                         .into(),
                 ));
             }

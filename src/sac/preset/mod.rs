@@ -19,7 +19,9 @@ use crate::env::ObservationSet;
 
 mod demonstrator;
 
-pub use demonstrator::{Demonstrator, MpcDemonstrator, MpcRun};
+pub use demonstrator::{
+    Demonstrator, FarSteps, MpcDemonstrator, MpcRun, DEFAULT_KKT_REFINEMENT_ROUNDS,
+};
 
 use super::{RewardShaping, SacConfig, SacError};
 
@@ -389,7 +391,8 @@ mod tests {
                 action_noise: 0.1,
                 replan_every: 1,
                 far_block_hours: 1,
-                kkt_refinement_rounds: crate::baseline::CLARABEL_REFINEMENT_ROUNDS,
+                kkt_refinement_rounds: DEFAULT_KKT_REFINEMENT_ROUNDS,
+                far_model: FarSteps::Network,
             })
         );
         let hourly = Preset::from_overlay_json(
@@ -410,6 +413,15 @@ mod tests {
         )
         .unwrap();
         assert_eq!(quick.demonstrator.mpc().unwrap().kkt_refinement_rounds, 1);
+        let balanced = Preset::from_overlay_json(
+            r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "far_model": "balance"}}}"#,
+            "f.json",
+        )
+        .unwrap();
+        assert_eq!(
+            balanced.demonstrator.mpc().unwrap().far_model,
+            FarSteps::Balance
+        );
         assert_eq!(Demonstrator::Optimum.mpc(), None);
         assert_eq!(p.sac.bc_pretrain_updates, 40000);
         assert_eq!(p.sac.action_map, crate::env::ActionMap::SetpointsExact);
@@ -424,6 +436,7 @@ mod tests {
             "replan_every",
             "far_block_hours",
             "kkt_refinement_rounds",
+            "far_model",
         ] {
             assert!(!text.contains(key), "{key} in {text}");
         }
@@ -477,6 +490,14 @@ mod tests {
             (
                 r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "action_noise": 2}}}"#,
                 "action_noise",
+            ),
+            (
+                r#"{"demonstrator": {"mpc_profile": {"far_model": "balance"}}}"#,
+                "far_model balance needs fine_steps",
+            ),
+            (
+                r#"{"demonstrator": {"mpc_profile": {"fine_steps": 4, "far_model": "copper"}}}"#,
+                "unknown variant",
             ),
             (
                 r#"{"base": "rl2-no-demos", "sac": {"bc_pretrain_updates": 10}}"#,
