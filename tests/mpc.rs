@@ -339,81 +339,43 @@ fn bad_mpc_input_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     write_scenario(dir.path(), &profile_path(), 1.0);
     let case = dir.path().to_str().unwrap();
-    let cases: [(&[&str], &str); 13] = [
+    // Each case: the arguments after `simulate --case DIR`, and what the error says.
+    let cases: [(&str, &str); 13] = [
+        ("--policy rule --far-block-hours 2", "are the MPC's"),
         (
-            &["--policy", "rule", "--far-block-hours", "2"],
-            "are the MPC's",
-        ),
-        (
-            &["--policy", "mpc:persistence", "--far-block-hours", "2"],
+            "--policy mpc:persistence --far-block-hours 2",
             "need fine steps",
         ),
         (
-            &[
-                "--policy",
-                "mpc:persistence",
-                "--fine-steps",
-                "4",
-                "--far-block-hours",
-                "0",
-            ],
+            "--policy mpc:persistence --fine-steps 4 --far-block-hours 0",
             "use 1 to 24",
         ),
+        ("--policy mpc:perfect", "unknown MPC forecast `perfect`"),
+        ("--policy mpc:persistence --horizon 0", "horizon"),
+        ("--policy rule --horizon 4", "are the MPC's"),
+        ("--policy rule --replan-every 2", "are the MPC's"),
         (
-            &["--policy", "mpc:perfect"],
-            "unknown MPC forecast `perfect`",
-        ),
-        (
-            &["--policy", "mpc:persistence", "--horizon", "0"],
-            "horizon",
-        ),
-        (&["--policy", "rule", "--horizon", "4"], "are the MPC's"),
-        (
-            &["--policy", "rule", "--replan-every", "2"],
-            "are the MPC's",
-        ),
-        (
-            &[
-                "--policy",
-                "mpc:persistence",
-                "--fine-steps",
-                "4",
-                "--replan-every",
-                "5",
-            ],
+            "--policy mpc:persistence --fine-steps 4 --replan-every 5",
             "re-plan at most every 4",
         ),
         (
-            &["--policy", "mpc:persistence", "--replan-every", "0"],
+            "--policy mpc:persistence --replan-every 0",
             "0 steps between solves",
         ),
+        ("--policy mpc:oracle --day 2017-05-01", "2017-05-01"),
+        ("--policy rule --far-model balance", "are the MPC's"),
         (
-            &["--policy", "mpc:oracle", "--day", "2017-05-01"],
-            "2017-05-01",
-        ),
-        (
-            &["--policy", "rule", "--far-model", "balance"],
-            "are the MPC's",
-        ),
-        (
-            &["--policy", "mpc:profile", "--far-model", "balance"],
+            "--policy mpc:profile --far-model balance",
             "a far balance needs fine steps",
         ),
         (
-            &[
-                "--policy",
-                "mpc:profile",
-                "--fine-steps",
-                "4",
-                "--far-model",
-                "copper",
-            ],
+            "--policy mpc:profile --fine-steps 4 --far-model copper",
             "far model `copper`: use network or balance",
         ),
     ];
     for (extra, needle) in cases {
         let mut args = vec!["simulate", "--case", case];
-        args.extend_from_slice(extra);
+        args.extend(extra.split_whitespace());
         let out = rl2(&args);
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{extra:?} succeeded");

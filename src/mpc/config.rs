@@ -1,14 +1,11 @@
 //! The controller's settings: the forecast, the horizon and how the model is cut down
 //! (fine steps, far blocks, a far balance), how often it re-plans, and Clarabel's effort.
 
-use serde::{Deserialize, Serialize};
-
 use super::{Forecast, MpcError, DEFAULT_SLACK_COST};
 use crate::baseline::ConicEffort;
 
 /// What the controller's far steps (after `fine_steps`) model.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum FarModel {
     /// The feeder, as the fine steps do (buses, branches, band, ratings).
     #[default]
@@ -21,6 +18,7 @@ pub enum FarModel {
 }
 
 impl FarModel {
+    /// From its command-line name, `network` or `balance`.
     pub fn parse(name: &str) -> Result<FarModel, MpcError> {
         match name {
             "network" => Ok(FarModel::Network),
@@ -28,13 +26,6 @@ impl FarModel {
             other => Err(MpcError::BadHorizon(format!(
                 "far model `{other}`: use network or balance"
             ))),
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            FarModel::Network => "network",
-            FarModel::Balance => "balance",
         }
     }
 }

@@ -10,7 +10,10 @@
 //! `replan_every` N > 1 it solves at every N-th step only and applies the plan's
 //! set-points of the steps in between (the steps modelled one by one): a quarter of the
 //! solves at N = 4, for a controller that sees each new measurement only when it
-//! re-plans (`replan_offset` moves the solves to the steps offset + j·N).
+//! re-plans (`replan_offset` moves the solves to the steps offset + j·N). With
+//! `fine_steps` the steps after them merge into blocks of `far_block_hours`, and with
+//! [`FarModel::Balance`] those blocks drop the feeder and keep one energy balance each
+//! (see [`crate::baseline::FarBalance`]): the settings are in [`MpcConfig`].
 //!
 //! The voltage band is soft in the controller's model (a slack of `slack_cost` k per pu²
 //! of squared voltage), and so is each branch's capacity: a step whose hard band cannot be met from the measured state (a

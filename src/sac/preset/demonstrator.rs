@@ -29,7 +29,8 @@ pub enum FarSteps {
     #[default]
     Network,
     /// One active-power balance each, the feeder's losses a quadratic in the devices'
-    /// powers: the same MPC days at 0.35–0.4 × the solve time (results/study, `demo18`).
+    /// powers: the same MPC days at 0.31–0.35 × the summed solve time (results/study,
+    /// `demo18`).
     Balance,
 }
 

@@ -176,9 +176,9 @@ impl Preset {
     /// blocks of one balance each with the losses a quadratic in the devices' powers
     /// (`FarSteps::Balance`), one round of Clarabel's refinement: its days cost the same
     /// as the network teacher's (0.002–0.006 k less on the mean) at 0.15–0.35 × its solve
-    /// time, 408 s for ieee33's 335 days and 1,043 s for ieee69's on two cores
-    /// (`demo18`), so that teaching and cloning from an empty cache take 531 s on ieee33,
-    /// less than a default 500-episode training (587 s on the same kind of machine).
+    /// time, 408–478 s for ieee33's 335 days and 1,043 s for ieee69's on two cores
+    /// (`demo18`): teaching and cloning from an empty cache take 661 s on ieee33, 1.33 ×
+    /// a default 500-episode training measured in the same sitting (497 s).
     /// Five seeds through `rl2 reproduce` (results/paper/mpc-clone): ieee33 17.62 ± 0.02 k
     /// on the test day and 12.211 ± 0.005 k over the 30 validation days against MPC
     /// persistence's 17.78 / 12.217 k (every seed below it on the test day, four of five
