@@ -22,7 +22,7 @@ use super::input::DayData;
 use super::tree::Tree;
 
 /// The devices a branch's flow passes to (those at or below its child bus).
-#[derive(Clone, Debug, Default, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub(super) struct DeviceSet {
     pub dgs: Vec<usize>,
     pub batteries: Vec<usize>,

@@ -134,11 +134,6 @@ impl Builder<'_> {
             )));
         };
         let losses = far.at_step(d, self.tree, &self.bs_mvar, t);
-        let groups: Vec<_> = losses
-            .squares
-            .iter()
-            .map(|&(g, weight, centre)| (far.groups[g].0.clone(), weight, centre))
-            .collect();
         let info = |quantity, unit| VarInfo {
             quantity,
             unit,
@@ -153,8 +148,9 @@ impl Builder<'_> {
             0.0,
             info("far_loss", "MW"),
         )?;
-        let mut squares = Vec::with_capacity(groups.len());
-        for (g, (set, weight, centre)) in groups.into_iter().enumerate() {
+        let mut squares = Vec::with_capacity(losses.squares.len());
+        for (g, &(group, weight, centre)) in losses.squares.iter().enumerate() {
+            let set = &far.groups[group].0;
             // y_g = Σ_{i ∈ S} x_i − ĉ_S: the group's injections about its centre.
             let y = self.pb.add_var(
                 format!("inj_far_g{g}_{s}"),
