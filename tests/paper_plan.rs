@@ -343,6 +343,7 @@ fn designs_pick_the_rows_and_another_presets_trainings_are_refused() {
     assert!(
         e.contains("holds finished trainings of another campaign")
             && e.contains("(other preset:")
+            && e.contains("preset fields: sac.warmup_steps: 96 there, 97 here")
             && e.contains("campaign/train"),
         "{e}"
     );
