@@ -1,7 +1,8 @@
 //! SAC on the ieee33 energy-management environment (`rl2::sac::adn`): a short training
 //! with the fixed L2 penalty design and the default `rl2` preset (demonstrations from
 //! the optimum of training days) beats the hand-written rule policy on the test day, and
-//! a resumed training continues exactly like an uninterrupted one.
+//! a resumed training continues exactly like an uninterrupted one; and the `mpc-clone`
+//! preset's teacher and cloning phase, on a few days, beat the rule policy too.
 //!
 //! The CI budget: the learning test uses a smaller network than the preset's (2 × 64
 //! units, batch 128, 500 warm-up steps; 3 × 256 / batch 256 is the 500-episode run of
@@ -17,6 +18,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use rl2::env::{run_day, AdnEnv, ConstantPolicy, IdlePolicy, RulePolicy, Scenario};
+use rl2::mpc::MpcPolicy;
 use rl2::penalty::{default_design, CompiledDesign};
 use rl2::sac::{self, EpisodeLog, Preset, SacConfig, TrainConfig, CHECKPOINT_FILE};
 
@@ -131,6 +133,95 @@ fn short_training_with_demonstrations_beats_the_rule_policy() {
     // r' = r − penalties, summed over the day.
     assert!((t.reward + m.cost_k).abs() < 1e-9);
     assert!((t.final_reward - (t.reward - t.voltage_penalty - t.branch_penalty)).abs() < 1e-9);
+}
+
+/// The CI-sized clone test's teacher days: every this many-th training day (14 of 335).
+const MPC_TEACHER_EVERY: usize = 24;
+
+/// The `mpc-clone` preset's path end to end, CI-sized: its teacher (MPC with the profile
+/// forecast, the far steps one balance each) run through every 24th training day, its
+/// set-points cloned into a 2 × 64 actor before the one episode, which is warm-up (so the
+/// agent tested is the clone). It must beat the rule policy on the test day and come
+/// within 0.5 k of the teacher there: a clone that stopped fitting its teacher (a broken
+/// cloning phase, demonstrations from the wrong observation, a teacher that no longer
+/// plans) fails it. Figures got with exactly this test (2016-02-04): the rule 19.177 k, the
+/// teacher 17.657 k, the clone 17.872 k with 0 violations; about 85 s of CPU, most of it the
+/// teacher's 14 days.
+#[test]
+fn a_clone_of_mpc_from_a_few_days_beats_the_rule_policy() {
+    let named = Preset::mpc_clone();
+    let preset = Preset {
+        sac: SacConfig {
+            hidden_layers: 2,
+            hidden_units: 64,
+            bc_pretrain_updates: 4000,
+            ..named.sac.clone()
+        },
+        demo_day_stride: MPC_TEACHER_EVERY,
+        ..named.clone()
+    };
+    let probe = l2_env();
+    let scenario = probe.scenario_arc();
+    let penalty = CompiledDesign::compile(&default_design(), &scenario.limits()).unwrap();
+    let mut env =
+        AdnEnv::with_observation(Arc::clone(&scenario), Arc::new(penalty), preset.observation)
+            .unwrap();
+    let day = scenario.day("2016-02-04").unwrap();
+    let (rule, _) = run_day(&mut env, &mut RulePolicy::new(), day).unwrap();
+    let how = preset
+        .demonstrator
+        .mpc()
+        .expect("mpc-clone's teacher is MPC");
+    let teacher = rl2::paper::demonstrations::teacher_config(how, day).unwrap();
+    let (mpc, _) = run_day(
+        &mut env,
+        &mut MpcPolicy::new(Arc::clone(&scenario), teacher),
+        day,
+    )
+    .unwrap();
+
+    let cache = tempfile::tempdir().unwrap();
+    let set =
+        rl2::paper::demonstrations::preset_demonstrations(&preset, &scenario, cache.path(), false)
+            .expect("the teacher's days");
+    assert_eq!(set.left_out, 0, "every teacher day solved");
+    let cfg = TrainConfig {
+        episodes: 1,
+        seed: 1,
+        checkpoint_every: 0,
+        out_dir: None,
+        ..TrainConfig::default()
+    };
+    let options = sac::adn::TaskOptions {
+        shield: None,
+        demonstrations: Some(set.demonstrations),
+    };
+    let out = sac::adn::train_with(&mut env, &preset, &cfg, options).unwrap();
+    let t = sac::adn::test_day_detail(&out.agent, &mut env, day, None).unwrap();
+    let m = &t.metrics;
+    eprintln!(
+        "test day {day}: rule {:.3} k, the teacher {:.3} k, its clone {:.3} k ({} V, {} branch \
+         viol.)",
+        rule.cost_k, mpc.cost_k, m.cost_k, m.voltage_violations, m.branch_violations
+    );
+    assert_eq!(m.pf_failures, 0);
+    assert!(
+        m.cost_k < rule.cost_k,
+        "the clone's {} k does not beat the rule policy's {} k",
+        m.cost_k,
+        rule.cost_k
+    );
+    assert!(
+        m.cost_k < mpc.cost_k + 0.5,
+        "the clone's {} k is not within 0.5 k of its teacher's {} k",
+        m.cost_k,
+        mpc.cost_k
+    );
+    assert!(
+        m.voltage_violations <= 5,
+        "{} violations",
+        m.voltage_violations
+    );
 }
 
 /// Every field but the wall time.

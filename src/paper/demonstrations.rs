@@ -263,6 +263,23 @@ fn far_model(choice: FarSteps) -> crate::mpc::FarModel {
     }
 }
 
+/// The controller `how` runs on `day` (its replanning offset is the day's, see
+/// [`day_mpc_runs`]): the teacher of an MPC demonstrator, to run it on a day of one's
+/// own.
+pub fn teacher_config(
+    how: MpcDemonstrator,
+    day: Day,
+) -> Result<crate::mpc::MpcConfig, crate::mpc::MpcError> {
+    let every = how.replan_every.max(1);
+    let offset = day.days_since(Day::EPOCH).rem_euclid(every as i64) as usize;
+    crate::mpc::MpcConfig::parse_with(how.forecast, None, how.fine_steps)
+        .and_then(|c| c.replanning_every(every))
+        .and_then(|c| c.replanning_from(offset))
+        .and_then(|c| c.merging_far_hours(how.far_block_hours.max(1)))
+        .and_then(|c| c.modelling_far(far_model(how.far_model)))
+        .map(|c| c.refining_kkt(how.kkt_refinement_rounds))
+}
+
 fn mpc_day(
     scenario: &Arc<Scenario>,
     day: Day,
@@ -270,20 +287,12 @@ fn mpc_day(
     input: String,
 ) -> Result<CachedDay, RefineError> {
     use crate::env::{AdnEnv, DayChoice, NoPenalty, Policy};
-    use crate::mpc::{MpcConfig, MpcPolicy};
+    use crate::mpc::MpcPolicy;
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
     let started = std::time::Instant::now();
     let campaign = |e: String| RefineError::Campaign(format!("MPC on training day {day}: {e}"));
-    let every = how.replan_every.max(1);
-    let offset = day.days_since(Day::EPOCH).rem_euclid(every as i64) as usize;
-    let config = MpcConfig::parse_with(how.forecast, None, how.fine_steps)
-        .and_then(|c| c.replanning_every(every))
-        .and_then(|c| c.replanning_from(offset))
-        .and_then(|c| c.merging_far_hours(how.far_block_hours.max(1)))
-        .and_then(|c| c.modelling_far(far_model(how.far_model)))
-        .map(|c| c.refining_kkt(how.kkt_refinement_rounds))
-        .map_err(|e| campaign(e.to_string()))?;
+    let config = teacher_config(how, day).map_err(|e| campaign(e.to_string()))?;
     let noise = Normal::new(0.0, how.action_noise).map_err(|e| campaign(e.to_string()))?;
     let mut mpc = MpcPolicy::new(Arc::clone(scenario), config);
     let mut env = AdnEnv::new(Arc::clone(scenario), Arc::new(NoPenalty))
