@@ -17,6 +17,7 @@ mod campaign;
 mod collect;
 pub mod comparators;
 pub mod demonstrations;
+mod field_diff;
 mod jobs;
 mod local;
 pub mod plan;

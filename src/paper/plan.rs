@@ -349,21 +349,10 @@ impl Plan {
             serde_json::to_value(&a.preset),
             serde_json::to_value(&b.preset),
         ) {
-            (Ok(x), Ok(y)) => {
-                let mut out = Vec::new();
-                field_differences(&x, &y, "", &mut out);
-                out
-            }
-            _ => Vec::new(),
-        };
-        let fields = match fields.len() {
-            0 => String::new(),
-            n if n <= MAX_FIELDS_NAMED => format!("; preset fields: {}", fields.join(", ")),
-            n => format!(
-                "; preset fields: {}, and {} more",
-                fields[..MAX_FIELDS_NAMED].join(", "),
-                n - MAX_FIELDS_NAMED
-            ),
+            (Ok(x), Ok(y)) => super::field_diff::summary(&x, &y)
+                .map(|d| format!("; preset fields: {d}"))
+                .unwrap_or_default(),
+            _ => String::new(),
         };
         Err(RefineError::Campaign(format!(
             "{} holds finished trainings of another campaign (other {}: preset `{}`, {} \
@@ -522,43 +511,6 @@ impl Plan {
     }
 }
 
-/// How many differing preset fields the refusal of another campaign names.
-const MAX_FIELDS_NAMED: usize = 4;
-
-/// The dotted paths where `there` and `here` differ, each with both values
-/// (`sac.bc_pretrain_updates: 20000 there, 40000 here`).
-fn field_differences(
-    there: &serde_json::Value,
-    here: &serde_json::Value,
-    path: &str,
-    out: &mut Vec<String>,
-) {
-    use serde_json::Value;
-    match (there, here) {
-        (Value::Object(x), Value::Object(y)) => {
-            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
-            keys.sort();
-            keys.dedup();
-            for k in keys {
-                let sub = if path.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{path}.{k}")
-                };
-                match (x.get(k), y.get(k)) {
-                    (Some(a), Some(b)) => field_differences(a, b, &sub, out),
-                    (a, b) => {
-                        let show = |v: Option<&Value>| v.map_or("absent".into(), Value::to_string);
-                        out.push(format!("{sub}: {} there, {} here", show(a), show(b)));
-                    }
-                }
-            }
-        }
-        (a, b) if a != b => out.push(format!("{path}: {a} there, {b} here")),
-        _ => {}
-    }
-}
-
 /// `path` relative to the directory `base` (both absolute): `base/a/b` → `a/b`, a
 /// sibling of `base` → `../x`; a path on another root stays absolute.
 pub fn relative_to(base: &Path, path: &Path) -> PathBuf {
@@ -670,27 +622,6 @@ mod tests {
         );
         assert_eq!(row_tag("SAC-Lag"), "sac-lag");
         assert_eq!(row_tag("Fin."), "fin");
-    }
-
-    #[test]
-    fn field_differences_name_every_changed_or_missing_leaf() {
-        let there = serde_json::json!({"name": "c", "sac": {"bc": 20000, "gamma": 0.99},
-            "stride": 2});
-        let here = serde_json::json!({"name": "c", "sac": {"bc": 40000, "gamma": 0.99},
-            "obs": "calendar"});
-        let mut out = Vec::new();
-        field_differences(&there, &here, "", &mut out);
-        assert_eq!(
-            out,
-            [
-                r#"obs: absent there, "calendar" here"#,
-                "sac.bc: 20000 there, 40000 here",
-                "stride: 2 there, absent here",
-            ]
-        );
-        let mut none = Vec::new();
-        field_differences(&there, &there, "", &mut none);
-        assert!(none.is_empty());
     }
 
     #[test]
