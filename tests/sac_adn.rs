@@ -43,6 +43,27 @@ fn rl2_with(change: impl FnOnce(SacConfig) -> SacConfig) -> Preset {
     }
 }
 
+/// `preset` trained on `env` for `episodes` with seed 1 and `demonstrations`, in memory.
+fn train_seed1(
+    env: &mut AdnEnv,
+    preset: &Preset,
+    episodes: usize,
+    demonstrations: Arc<[sac::adn::Demonstration]>,
+) -> sac::TrainOutcome {
+    let cfg = TrainConfig {
+        episodes,
+        seed: 1,
+        checkpoint_every: 0,
+        out_dir: None,
+        ..TrainConfig::default()
+    };
+    let options = sac::adn::TaskOptions {
+        shield: None,
+        demonstrations: Some(demonstrations),
+    };
+    sac::adn::train_with(env, preset, &cfg, options).unwrap()
+}
+
 #[test]
 fn short_training_with_demonstrations_beats_the_rule_policy() {
     let mut env = l2_env();
@@ -76,18 +97,7 @@ fn short_training_with_demonstrations_beats_the_rule_policy() {
     let demos = rl2::paper::demonstrations::day_optima(&scenario, &days, cache.path(), 0.0, false)
         .expect("the optimum of the demonstration days");
     assert!(demos.demonstrations.len() * 10 >= days.len() * 9);
-    let cfg = TrainConfig {
-        episodes: 80,
-        seed: 1,
-        checkpoint_every: 0,
-        out_dir: None,
-        ..TrainConfig::default()
-    };
-    let options = sac::adn::TaskOptions {
-        shield: None,
-        demonstrations: Some(demos.demonstrations),
-    };
-    let out = sac::adn::train_with(&mut env, &sac, &cfg, options).unwrap();
+    let out = train_seed1(&mut env, &sac, 80, demos.demonstrations);
     assert_eq!(out.log.len(), 80);
     let t = sac::adn::test_day_detail(&out.agent, &mut env, day, None).unwrap();
     let m = &t.metrics;
@@ -185,18 +195,7 @@ fn a_clone_of_mpc_from_a_few_days_beats_the_rule_policy() {
         rl2::paper::demonstrations::preset_demonstrations(&preset, &scenario, cache.path(), false)
             .expect("the teacher's days");
     assert_eq!(set.left_out, 0, "every teacher day solved");
-    let cfg = TrainConfig {
-        episodes: 1,
-        seed: 1,
-        checkpoint_every: 0,
-        out_dir: None,
-        ..TrainConfig::default()
-    };
-    let options = sac::adn::TaskOptions {
-        shield: None,
-        demonstrations: Some(set.demonstrations),
-    };
-    let out = sac::adn::train_with(&mut env, &preset, &cfg, options).unwrap();
+    let out = train_seed1(&mut env, &preset, 1, set.demonstrations);
     let t = sac::adn::test_day_detail(&out.agent, &mut env, day, None).unwrap();
     let m = &t.metrics;
     eprintln!(
