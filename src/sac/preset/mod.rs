@@ -164,7 +164,7 @@ impl Preset {
     /// MPC distilled into the actor (**not reinforcement learning, and the optimiser is
     /// the teacher**): MPC with the month's profile forecast run through every training
     /// day (`paper::demonstrations`, cached per scenario), its set-points cloned into a
-    /// 3 × 512 actor for 20,000 steps before the first episode, SAC's own term held three
+    /// 3 × 512 actor for 40,000 steps before the first episode, SAC's own term held three
     /// orders of magnitude below the cloning's (99 % of every batch from the
     /// demonstrations, BC weight 1000 on the deterministic action), the season and the
     /// kind of day in the observation (`calendar`, which the profile forecast reads).
@@ -177,19 +177,25 @@ impl Preset {
     /// (`FarSteps::Balance`), one round of Clarabel's refinement: its days cost the same
     /// as the network teacher's (0.002–0.006 k less on the mean) at 0.15–0.35 × its solve
     /// time, 408–478 s for ieee33's 335 days and 1,043 s for ieee69's on two cores
-    /// (`demo18`): teaching and cloning from an empty cache take 661 s on ieee33, 1.33 ×
-    /// a default 500-episode training measured in the same sitting (497 s).
-    /// Five seeds through `rl2 reproduce` (results/paper/mpc-clone): ieee33 17.62 ± 0.02 k
-    /// on the test day and 12.211 ± 0.005 k over the 30 validation days against MPC
-    /// persistence's 17.78 / 12.217 k (every seed below it on the test day, four of five
-    /// over the validation days), VVR 0; ieee69 18.19 ± 0.03 / 12.643 ± 0.005 k against
-    /// 18.43 / 12.644 k (a tie over the validation days), validation VVR 4e-5.
+    /// (`demo18`). Teaching and cloning from an empty cache take 774 s on ieee33 (413 s
+    /// of MPC, 360 s of cloning and evaluation), 1.57 × a default 500-episode training
+    /// measured in the same sitting (494 s).
+    /// Five seeds through `rl2 reproduce` (results/paper/mpc-clone): ieee33 17.61 ± 0.03 k
+    /// on the test day and 12.203 ± 0.002 k over the 30 validation days against MPC
+    /// persistence's 17.78 / 12.217 k (every seed below it on both), VVR 0; ieee69 18.19 ±
+    /// 0.05 / 12.637 ± 0.005 k against 18.43 / 12.644 k (every seed below it on the test
+    /// day, four of five over the validation days, the fifth 0.0002 k above), validation
+    /// VVR 5e-5.
     ///
-    /// Until `demo18` the teacher modelled the feeder in every hourly far block with
-    /// Clarabel's ten rounds (40,000 cloning steps; `demo14`): ieee33 17.67 ± 0.03 /
-    /// 12.207 ± 0.002 k, ieee69 18.21 ± 0.05 / 12.636 ± 0.007 k, at 1,929 s and about
-    /// 6,700 s of teaching. With 256 units: 17.64 ± 0.03 / 12.218 ± 0.009 k on ieee33, a
-    /// tie with MPC persistence.
+    /// With 20,000 cloning steps (661 s on ieee33, 1.33 × a default training in one
+    /// sitting): 17.62 ± 0.02 / 12.211 ± 0.005 k and 18.19 ± 0.03 / 12.643 ± 0.005 k, a tie
+    /// with MPC persistence over ieee69's validation days; the same with the learning
+    /// rate decayed to 1e-4 instead of 1e-5 (`demo19`): 18.17 ± 0.04 / 12.644 ± 0.013 k on
+    /// ieee69, a tie again. Until `demo18` the teacher
+    /// modelled the feeder in every hourly far block with Clarabel's ten rounds (40,000
+    /// cloning steps; `demo14`): ieee33 17.67 ± 0.03 / 12.207 ± 0.002 k, ieee69 18.21 ±
+    /// 0.05 / 12.636 ± 0.007 k, at 1,929 s and about 6,700 s of teaching. With 256 units:
+    /// 17.64 ± 0.03 / 12.218 ± 0.009 k on ieee33, a tie with MPC persistence.
     pub fn mpc_clone() -> Preset {
         let base = Preset::rl2();
         Preset {
@@ -199,7 +205,7 @@ impl Preset {
                 bc_weight: 1000.0,
                 bc_on_mean: true,
                 action_map: crate::env::ActionMap::SetpointsExact,
-                bc_pretrain_updates: 20_000,
+                bc_pretrain_updates: 40_000,
                 hidden_units: 512,
                 ..base.sac
             },
@@ -457,13 +463,13 @@ mod tests {
     }
 
     /// The named `mpc-clone` is the preset file the study trained (demo18's
-    /// `d18-balance-20k`: demo14's `d14-mpc-clone-wide` with the smaller teacher and
-    /// half the cloning steps), so its figures are this preset's.
+    /// `d18-balance-40k-ieee69`: demo14's `d14-mpc-clone-wide` with the smaller teacher),
+    /// so its figures are this preset's.
     #[test]
     fn the_named_mpc_clone_is_the_studys_file() {
         let file = r#"{"base": "rl2", "name": "mpc-clone", "observation": "calendar",
             "sac": {"demo_fraction": 0.99, "bc_weight": 1000, "bc_on_mean": true,
-                    "action_map": "setpoints_exact", "bc_pretrain_updates": 20000,
+                    "action_map": "setpoints_exact", "bc_pretrain_updates": 40000,
                     "hidden_units": 512},
             "demonstrator": {"mpc_profile": {"fine_steps": 4, "far_block_hours": 2,
                     "kkt_refinement_rounds": 1, "far_model": "balance"}}}"#;
