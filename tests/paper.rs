@@ -246,6 +246,37 @@ fn tiny_reproduce_writes_every_table_and_figure() {
         "init-seed1 was redone"
     );
     assert!(fin1.join("seed_run.json").is_file());
+    // A training redone in another process (here: its result replaced, with a later
+    // time) has nothing left to run here, and the report is made again from it.
+    let seed_run = fin1.join("seed_run.json");
+    let mut run: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(&seed_run).unwrap()).unwrap();
+    run["test"]["cost_k"] = serde_json::json!(99.5);
+    fs::write(&seed_run, serde_json::to_string(&run).unwrap()).unwrap();
+    let later = fs::metadata(out.join("results.json"))
+        .unwrap()
+        .modified()
+        .unwrap()
+        + std::time::Duration::from_secs(60);
+    fs::File::options()
+        .write(true)
+        .open(&seed_run)
+        .unwrap()
+        .set_modified(later)
+        .unwrap();
+    paper::reproduce(&cfg).unwrap();
+    let again: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let fin = again["designs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|d| d["name"] == "Fin.")
+        .unwrap();
+    assert_eq!(
+        fin["seeds"][0]["test"]["cost_k"], 99.5,
+        "the report was not made again"
+    );
     // A job directory of another job (here: other episodes) is refused, not overwritten.
     let job = train.join("mid-seed2").join("job.json");
     let text = fs::read_to_string(&job).unwrap();

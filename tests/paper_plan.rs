@@ -247,7 +247,13 @@ fn jobs_run_one_by_one_write_the_local_runs_table() {
     assert!(status.ends_with("8 jobs: 8 done\n"), "{status}");
     let plan = moved.join("plan.json").display().to_string();
     let status = rl2_ok(&local, &strings(&["reproduce", "--status", &plan]));
-    assert!(status.ends_with("8 jobs: 7 done, 1 started\n"), "{status}");
+    // The report was made from the training now missing: out of date, to be made again.
+    assert!(
+        status.ends_with(
+            "report               not started\n8 jobs: 6 done, 1 started, 1 not started\n"
+        ),
+        "{status}"
+    );
     // A resubmission reads the plan from its file: the task's command names the plan
     // by its absolute path (a Slurm task starts in no particular directory).
     let moved_dir = moved.display().to_string();

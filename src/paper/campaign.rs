@@ -48,7 +48,7 @@ impl Campaign {
     pub fn run_job(&self, job: &PlannedJob, progress: bool) -> Result<JobRun, RefineError> {
         match &job.task {
             Task::Train { row, round, seed } => self.train(job, row, *round, *seed),
-            _ if job.is_done() => Ok(JobRun::AlreadyDone),
+            _ if self.plan.job_is_done(job) => Ok(JobRun::AlreadyDone),
             Task::Rl2Run => self.rl2_run(progress),
             Task::Misocp => self.misocp(job),
             Task::Optima => {

@@ -38,13 +38,14 @@ pub fn run(
             run_pool(campaign, &jobs, threads, progress)?
         };
     }
-    // The report is cheap and is made again whenever a job ran in this process (its
-    // inputs changed); a campaign found finished changes no file.
+    // The report is cheap and is made again whenever a job ran in this process or any
+    // job's result is newer than it (its inputs changed); a campaign found finished
+    // changes no file.
     let report = plan
         .jobs
         .iter()
         .find(|j| j.task == Task::Report)
-        .filter(|j| ran_any || !j.is_done());
+        .filter(|j| ran_any || !plan.job_is_done(j));
     match report {
         Some(_) => super::collect::report(campaign),
         None => super::read_outcome(plan),

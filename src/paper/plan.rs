@@ -162,6 +162,32 @@ impl PlannedJob {
     }
 }
 
+/// How much newer than the report another job's result must be to make it out of date.
+const REPORT_CLOCK_SLACK: std::time::Duration = std::time::Duration::from_secs(5);
+
+impl Plan {
+    /// `job` is done: its result exists and, for the report, no other job's result is
+    /// missing or newer than it (that job ran in another process, `--job` by hand or a
+    /// Slurm task, or its result was replaced: the tables no longer show it).
+    pub fn job_is_done(&self, job: &PlannedJob) -> bool {
+        job.is_done() && (job.task != Task::Report || !self.report_is_stale(job))
+    }
+
+    fn report_is_stale(&self, report: &PlannedJob) -> bool {
+        let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+        let Some(made) = modified(&report.result) else {
+            return true;
+        };
+        // A fresh clone or a copy writes the files out in no particular order within a
+        // second or two; a job redone takes far longer than that after its report.
+        let made = made + REPORT_CLOCK_SLACK;
+        self.jobs
+            .iter()
+            .filter(|j| j.task != Task::Report)
+            .any(|j| modified(&j.result).is_none_or(|t| t > made))
+    }
+}
+
 /// The rows of Table III for a run of `n` rounds: `(row, round)`, rounds from 1; the
 /// first, the middle and the last round (fewer rows when the run has fewer than three).
 pub fn picked_rounds(n: usize) -> Vec<(&'static str, usize)> {

@@ -335,7 +335,7 @@ pub fn submit(
         let mut waits: Vec<String> = Vec::new();
         for (i, job) in plan.stage_jobs(stage).enumerate() {
             let doomed = job.depends_on.iter().any(|d| sending.contains(&d.as_str()));
-            if job.is_done() {
+            if plan.job_is_done(job) {
                 report.skipped_done += 1;
             } else if live.contains_key(&job.id) && !doomed {
                 report.skipped_queued += 1;

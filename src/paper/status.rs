@@ -147,7 +147,7 @@ pub fn job_states(
     plan.jobs
         .iter()
         .map(|job| {
-            let state = if job.is_done() {
+            let state = if plan.job_is_done(job) {
                 JobState::Done
             } else if let Some(e) = submitted.and_then(|s| queued(plan, s, queue, job)) {
                 match e.state.as_str() {
