@@ -17,7 +17,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use rl2::env::{run_day, AdnEnv, ConstantPolicy, IdlePolicy, RulePolicy, Scenario};
+use rl2::env::{run_day, AdnEnv, ConstantPolicy, IdlePolicy, ObservationSet, RulePolicy, Scenario};
 use rl2::mpc::MpcPolicy;
 use rl2::penalty::{default_design, CompiledDesign};
 use rl2::sac::{self, EpisodeLog, Preset, SacConfig, TrainConfig, CHECKPOINT_FILE};
@@ -27,11 +27,17 @@ use rl2::sac::{self, EpisodeLog, Preset, SacConfig, TrainConfig, CHECKPOINT_FILE
 const DEMO_EVERY: usize = 8;
 
 fn l2_env() -> AdnEnv {
+    l2_env_observing(ObservationSet::default())
+}
+
+/// ieee33 with the default L2 design, observed through `observation`.
+fn l2_env_observing(observation: ObservationSet) -> AdnEnv {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/ieee33");
     let scenario = Arc::new(Scenario::load(&dir).expect("cases/ieee33 loads"));
     let penalty = CompiledDesign::compile(&default_design(), &scenario.limits())
         .expect("the default L2 design compiles");
-    AdnEnv::new(scenario, Arc::new(penalty)).expect("the environment builds")
+    AdnEnv::with_observation(scenario, Arc::new(penalty), observation)
+        .expect("the environment builds")
 }
 
 /// The preset without demonstrations with smaller networks (CI-sized) via `change`.
@@ -170,12 +176,8 @@ fn a_clone_of_mpc_from_a_few_days_beats_the_rule_policy() {
         demo_day_stride: MPC_TEACHER_EVERY,
         ..named.clone()
     };
-    let probe = l2_env();
-    let scenario = probe.scenario_arc();
-    let penalty = CompiledDesign::compile(&default_design(), &scenario.limits()).unwrap();
-    let mut env =
-        AdnEnv::with_observation(Arc::clone(&scenario), Arc::new(penalty), preset.observation)
-            .unwrap();
+    let mut env = l2_env_observing(preset.observation);
+    let scenario = env.scenario_arc();
     let day = scenario.day("2016-02-04").unwrap();
     let (rule, _) = run_day(&mut env, &mut RulePolicy::new(), day).unwrap();
     let how = preset

@@ -46,7 +46,7 @@ pub struct Args {
 }
 
 /// The MPC's settings on the command line (`rl2 simulate --policy mpc:FORECAST`).
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone, PartialEq, clap::Args)]
 pub struct MpcArgs {
     /// Steps in the MPC's model, the current one included (default: to the end of the
     /// day).
@@ -295,5 +295,27 @@ pub(crate) fn print_summary(s: &Scenario, policy: &str, m: &DayMetrics) {
             "  power flow FAILED at step {}: the day ended early",
             m.steps.saturating_sub(1)
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        mpc: MpcArgs,
+    }
+
+    /// `MpcArgs::default()` (the MPC rows' controller, and what `parse_mpc` takes as "no
+    /// MPC flag given") is what clap gives without a flag.
+    #[test]
+    fn the_default_mpc_args_are_the_command_lines() {
+        let parsed = Flags::try_parse_from(["rl2"]).unwrap().mpc;
+        assert_eq!(parsed, MpcArgs::default());
+        let changed = Flags::try_parse_from(["rl2", "--far-model", "balance"]).unwrap();
+        assert_ne!(changed.mpc, MpcArgs::default());
     }
 }
