@@ -9,6 +9,9 @@
 //! - `gemm/skinny_*`: the last-layer shapes of the actor (256×256 · 256×16) and its
 //!   transpose in the backward pass.
 //! - `act_deterministic`: policy inference for one observation (the env loop).
+//! - `cloning/units_*`: ten actor steps of the cloning phase (`bc_pretrain_updates`) on
+//!   batches of 256 demonstrations, at the actor widths the distilled-MPC preset was
+//!   screened with; throughput in actor steps/s.
 //!
 //! Run: `cargo bench --bench sac`. The PyTorch comparison at the same sizes, in the same
 //! sitting: `python3 benches/compare/sac_torch.py 1` and `… 2` (threads).
@@ -126,5 +129,37 @@ fn bench_inference(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench_update, bench_gemm, bench_inference);
+/// The cloning phase's actor steps, by width: what `mpc-clone`'s 40,000 steps cost.
+fn bench_cloning(c: &mut Criterion) {
+    let sizes = ieee33_sizes();
+    let mut g = c.benchmark_group("cloning");
+    g.sample_size(10).measurement_time(Duration::from_secs(8));
+    g.throughput(Throughput::Elements(10));
+    for hidden_units in [256, 384, 512] {
+        let cfg = SacConfig {
+            hidden_units,
+            ..SacConfig::default()
+        };
+        let mut rng = StdRng::seed_from_u64(3);
+        let mut agent = SacAgent::new(sizes.0, sizes.1, &cfg, &mut rng).unwrap();
+        let mut demos = ReplayBuffer::new(10_000, sizes.0, sizes.1);
+        for _ in 0..10_000 {
+            let o: Vec<f32> = (0..sizes.0).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let a: Vec<f32> = (0..sizes.1).map(|_| rng.random_range(-1.0..1.0)).collect();
+            demos.push(&o, &a, 0.0, 0.0, &o, false);
+        }
+        g.bench_function(format!("units_{hidden_units}"), |bench| {
+            bench.iter(|| black_box(agent.clone_demonstrations(&demos, 10, &mut rng, |_| ())))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_update,
+    bench_gemm,
+    bench_inference,
+    bench_cloning
+);
 criterion_main!(benches);
