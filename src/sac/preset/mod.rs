@@ -170,22 +170,33 @@ impl Preset {
     /// kind of day in the observation (`calendar`, which the profile forecast reads).
     /// Train it for one episode (`rl2 train --preset mpc-clone --episodes 1`): that
     /// episode is warm-up, so the agent is the clone itself; SAC on top of a close clone
-    /// did not improve it (`demo13`).
+    /// did not improve it (`demo13`; `demo20`: 500 episodes of SAC after the cloning
+    /// phase with BC weight 10 on three quarters of every batch, ieee33 seed 1, 17.645 /
+    /// 12.2154 k against the clone's 17.617 / 12.2009 k, at 1,405 s on top of the
+    /// teaching). A 3 × 384 clone (`demo20`, ieee69 seeds 4, 5: 12.6644 and 12.6342 k
+    /// against 12.6374 and 12.6443 k at 512 units) is no cheaper way to the fit.
     ///
     /// The teacher models the feeder in its 4 fine steps only; after them, two-hour
     /// blocks of one balance each with the losses a quadratic in the devices' powers
     /// (`FarSteps::Balance`), one round of Clarabel's refinement: its days cost the same
     /// as the network teacher's (0.002–0.006 k less on the mean) at 0.15–0.35 × its solve
     /// time, 408–478 s for ieee33's 335 days and 1,043 s for ieee69's on two cores
-    /// (`demo18`). Teaching and cloning from an empty cache take 774 s on ieee33 (413 s
-    /// of MPC, 360 s of cloning and evaluation), 1.57 × a default 500-episode training
-    /// measured in the same sitting (494 s).
+    /// (`demo18`). Teaching and cloning from an empty cache take 670 s on ieee33 (389 s
+    /// of MPC, 281 s of cloning and evaluation), 1.51 × a default 500-episode training
+    /// timed in turn with it (444 s; `farm-bench --vs`, 2026-12-24, AMD EPYC, AVX2); in
+    /// an earlier sitting 774 s against 494 s, 1.57 ×.
     /// Five seeds through `rl2 reproduce` (results/paper/mpc-clone): ieee33 17.61 ± 0.03 k
     /// on the test day and 12.203 ± 0.002 k over the 30 validation days against MPC
     /// persistence's 17.78 / 12.217 k (every seed below it on both), VVR 0; ieee69 18.19 ±
     /// 0.05 / 12.637 ± 0.005 k against 18.43 / 12.644 k (every seed below it on the test
     /// day, four of five over the validation days, the fifth 0.0002 k above), validation
     /// VVR 5e-5.
+    ///
+    /// With 30,000 cloning steps (`demo20`, five seeds through `rl2 reproduce` with the
+    /// preset file `d20-30k`): 17.60 ± 0.02 / 12.207 ± 0.005 k and 18.17 ± 0.03 / 12.634 ±
+    /// 0.007 k, the same clone (every seed below MPC persistence on ieee33, four of five
+    /// on ieee69's validation days), at 658.7 s from an empty cache against a default
+    /// training's 494.0 s timed in turn with it (1.33 ×; `demo20`).
     ///
     /// With 20,000 cloning steps (661 s on ieee33, 1.33 × a default training in one
     /// sitting): 17.62 ± 0.02 / 12.211 ± 0.005 k and 18.19 ± 0.03 / 12.643 ± 0.005 k, a tie
