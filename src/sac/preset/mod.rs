@@ -164,7 +164,7 @@ impl Preset {
     /// MPC distilled into the actor (**not reinforcement learning, and the optimiser is
     /// the teacher**): MPC with the month's profile forecast run through every training
     /// day (`paper::demonstrations`, cached per scenario), its set-points cloned into a
-    /// 3 × 512 actor for 40,000 steps before the first episode, SAC's own term held three
+    /// 3 × 512 actor for 30,000 steps before the first episode, SAC's own term held three
     /// orders of magnitude below the cloning's (99 % of every batch from the
     /// demonstrations, BC weight 1000 on the deterministic action), the season and the
     /// kind of day in the observation (`calendar`, which the profile forecast reads).
@@ -181,22 +181,20 @@ impl Preset {
     /// (`FarSteps::Balance`), one round of Clarabel's refinement: its days cost the same
     /// as the network teacher's (0.002–0.006 k less on the mean) at 0.15–0.35 × its solve
     /// time, 408–478 s for ieee33's 335 days and 1,043 s for ieee69's on two cores
-    /// (`demo18`). Teaching and cloning from an empty cache take 670 s on ieee33 (389 s
-    /// of MPC, 281 s of cloning and evaluation), 1.51 × a default 500-episode training
-    /// timed in turn with it (444 s; `farm-bench --vs`, 2026-12-24, AMD EPYC, AVX2); in
-    /// an earlier sitting 774 s against 494 s, 1.57 ×.
-    /// Five seeds through `rl2 reproduce` (results/paper/mpc-clone): ieee33 17.61 ± 0.03 k
-    /// on the test day and 12.203 ± 0.002 k over the 30 validation days against MPC
-    /// persistence's 17.78 / 12.217 k (every seed below it on both), VVR 0; ieee69 18.19 ±
-    /// 0.05 / 12.637 ± 0.005 k against 18.43 / 12.644 k (every seed below it on the test
+    /// (`demo18`). Teaching and cloning from an empty cache take 659 s on ieee33 (427 s
+    /// of MPC, 232 s of cloning and evaluation), 1.33 × a default 500-episode training
+    /// timed in turn with it (494 s; `farm-bench --vs`, 2026-12-24, AMD EPYC, AVX2).
+    /// Five seeds through `rl2 reproduce` (results/paper/mpc-clone): ieee33 17.60 ± 0.02 k
+    /// on the test day and 12.207 ± 0.005 k over the 30 validation days against MPC
+    /// persistence's 17.78 / 12.217 k (every seed below it on both), VVR 0; ieee69 18.17 ±
+    /// 0.03 / 12.634 ± 0.007 k against 18.43 / 12.644 k (every seed below it on the test
     /// day, four of five over the validation days, the fifth 0.0002 k above), validation
     /// VVR 5e-5.
     ///
-    /// With 30,000 cloning steps (`demo20`, five seeds through `rl2 reproduce` with the
-    /// preset file `d20-30k`): 17.60 ± 0.02 / 12.207 ± 0.005 k and 18.17 ± 0.03 / 12.634 ±
-    /// 0.007 k, the same clone (every seed below MPC persistence on ieee33, four of five
-    /// on ieee69's validation days), at 658.7 s from an empty cache against a default
-    /// training's 494.0 s timed in turn with it (1.33 ×; `demo20`).
+    /// With 40,000 cloning steps (the preset until 2026-12-24; `demo18`, `demo20`): 17.61
+    /// ± 0.03 / 12.203 ± 0.002 k and 18.19 ± 0.05 / 12.637 ± 0.005 k, the same clone within
+    /// a seed's spread, at 670 s against the default's 444 s timed in turn (1.51 ×; 774 s
+    /// against 494 s, 1.57 ×, in an earlier sitting).
     ///
     /// With 20,000 cloning steps (661 s on ieee33, 1.33 × a default training in one
     /// sitting): 17.62 ± 0.02 / 12.211 ± 0.005 k and 18.19 ± 0.03 / 12.643 ± 0.005 k, a tie
@@ -216,7 +214,7 @@ impl Preset {
                 bc_weight: 1000.0,
                 bc_on_mean: true,
                 action_map: crate::env::ActionMap::SetpointsExact,
-                bc_pretrain_updates: 40_000,
+                bc_pretrain_updates: 30_000,
                 hidden_units: 512,
                 ..base.sac
             },
@@ -473,14 +471,14 @@ mod tests {
         }
     }
 
-    /// The named `mpc-clone` is the preset file the study trained (demo18's
-    /// `d18-balance-40k-ieee69`: demo14's `d14-mpc-clone-wide` with the smaller teacher),
-    /// so its figures are this preset's.
+    /// The named `mpc-clone` is the preset file the study trained (demo20's `d20-30k`:
+    /// demo14's `d14-mpc-clone-wide` with demo18's smaller teacher and 30,000 cloning
+    /// steps), so its figures are this preset's.
     #[test]
     fn the_named_mpc_clone_is_the_studys_file() {
         let file = r#"{"base": "rl2", "name": "mpc-clone", "observation": "calendar",
             "sac": {"demo_fraction": 0.99, "bc_weight": 1000, "bc_on_mean": true,
-                    "action_map": "setpoints_exact", "bc_pretrain_updates": 40000,
+                    "action_map": "setpoints_exact", "bc_pretrain_updates": 30000,
                     "hidden_units": 512},
             "demonstrator": {"mpc_profile": {"fine_steps": 4, "far_block_hours": 2,
                     "kkt_refinement_rounds": 1, "far_model": "balance"}}}"#;
