@@ -296,7 +296,9 @@ impl Preset {
     }
 
     /// A preset file: an overlay on `"base"` (default `rl2`); `origin` names the file in
-    /// errors.
+    /// errors. Fields merge into the base's, but a `demonstrator` of another kind than the
+    /// base's replaces it whole (its fields left out take their defaults, not the base
+    /// demonstrator's).
     pub fn from_overlay_json(text: &str, origin: &str) -> Result<Preset, SacError> {
         let bad = |m: String| SacError::Config(format!("{origin}: {m}"));
         let overlay: serde_json::Value =
@@ -316,6 +318,20 @@ impl Preset {
             ))
         })?;
         let mut merged = serde_json::to_value(&base).map_err(|e| bad(e.to_string()))?;
+        // A demonstrator of another kind replaces the base's whole: the base variant's
+        // fields are not the new one's to merge into (`{"mpc_persistence": …}` over
+        // `mpc-clone`'s `{"mpc_profile": …}` would be a map of two variants).
+        if let Some(new) = fields.get("demonstrator") {
+            let kind = |v: &serde_json::Value| match v {
+                serde_json::Value::Object(m) => m.keys().cloned().collect::<Vec<_>>(),
+                other => vec![other.to_string()],
+            };
+            if merged.get("demonstrator").map(kind) != Some(kind(new)) {
+                if let Some(new) = fields.remove("demonstrator") {
+                    merged["demonstrator"] = new;
+                }
+            }
+        }
         merge(&mut merged, serde_json::Value::Object(fields));
         let preset: Preset = serde_json::from_value(merged).map_err(|e| bad(e.to_string()))?;
         preset.validate().map_err(|e| bad(e.to_string()))?;
@@ -452,6 +468,27 @@ mod tests {
             FarSteps::Balance
         );
         assert_eq!(Demonstrator::Optimum.mpc(), None);
+        // Another kind of demonstrator over `mpc-clone`'s MPC profile replaces it whole.
+        let persistence = Preset::from_overlay_json(
+            r#"{"base": "mpc-clone", "demonstrator": {"mpc_persistence": {"fine_steps": 4}}}"#,
+            "t.json",
+        )
+        .unwrap();
+        assert_eq!(
+            persistence.demonstrator,
+            Demonstrator::MpcPersistence(MpcRun::fine(4))
+        );
+        let optimum =
+            Preset::from_overlay_json(r#"{"base": "mpc-clone", "demonstrator": "optimum"}"#, "o.json")
+                .unwrap();
+        assert_eq!(optimum.demonstrator, Demonstrator::Optimum);
+        let back = Preset::from_overlay_json(
+            r#"{"base": "mpc-clone", "demonstrator": {"mpc_profile": {"fine_steps": 8}}}"#,
+            "b.json",
+        )
+        .unwrap();
+        assert_eq!(back.demonstrator.mpc().unwrap().fine_steps, Some(8));
+        assert_eq!(back.demonstrator.mpc().unwrap().far_block_hours, 2, "merged");
         assert_eq!(p.sac.bc_pretrain_updates, 40000);
         assert_eq!(p.sac.action_map, crate::env::ActionMap::SetpointsExact);
         // The defaults are left out of a written preset, so that older files read the same.
