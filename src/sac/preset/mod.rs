@@ -176,6 +176,13 @@ impl Preset {
     /// teaching). A 3 × 384 clone (`demo20`, ieee69 seeds 4, 5: 12.6644 and 12.6342 k
     /// against 12.6374 and 12.6443 k at 512 units) is no cheaper way to the fit.
     ///
+    /// On a feeder whose days the month's mean does not forecast, teach it with MPC
+    /// persistence instead (a preset file with `"demonstrator": {"mpc_persistence":
+    /// {…}}`): on the SimBench feeder, whose wind the profile misses (its calm test day
+    /// 22.49 k with the profile, 20.76 k with persistence), that clone ties MPC
+    /// persistence on the test day (20.82 ± 0.03 k against 20.83 k) and is 0.13 k a day
+    /// dearer over the validation days (−5.31 against −5.44 k; `demo21`).
+    ///
     /// The teacher models the feeder in its 4 fine steps only; after them, two-hour
     /// blocks of one balance each with the losses a quadratic in the devices' powers
     /// (`FarSteps::Balance`), one round of Clarabel's refinement: its days cost the same
@@ -478,9 +485,11 @@ mod tests {
             persistence.demonstrator,
             Demonstrator::MpcPersistence(MpcRun::fine(4))
         );
-        let optimum =
-            Preset::from_overlay_json(r#"{"base": "mpc-clone", "demonstrator": "optimum"}"#, "o.json")
-                .unwrap();
+        let optimum = Preset::from_overlay_json(
+            r#"{"base": "mpc-clone", "demonstrator": "optimum"}"#,
+            "o.json",
+        )
+        .unwrap();
         assert_eq!(optimum.demonstrator, Demonstrator::Optimum);
         let back = Preset::from_overlay_json(
             r#"{"base": "mpc-clone", "demonstrator": {"mpc_profile": {"fine_steps": 8}}}"#,
@@ -488,7 +497,11 @@ mod tests {
         )
         .unwrap();
         assert_eq!(back.demonstrator.mpc().unwrap().fine_steps, Some(8));
-        assert_eq!(back.demonstrator.mpc().unwrap().far_block_hours, 2, "merged");
+        assert_eq!(
+            back.demonstrator.mpc().unwrap().far_block_hours,
+            2,
+            "merged"
+        );
         assert_eq!(p.sac.bc_pretrain_updates, 40000);
         assert_eq!(p.sac.action_map, crate::env::ActionMap::SetpointsExact);
         // The defaults are left out of a written preset, so that older files read the same.
