@@ -190,7 +190,8 @@ impl Preset {
     /// time, 408–478 s for ieee33's 335 days and 1,043 s for ieee69's on two cores
     /// (`demo18`). Teaching and cloning from an empty cache take 659 s on ieee33 (427 s
     /// of MPC, 232 s of cloning and evaluation), 1.33 × a default 500-episode training
-    /// timed in turn with it (494 s; `farm-bench --vs`, 2026-12-24, AMD EPYC, AVX2).
+    /// timed in turn with it (494 s; `farm-bench --vs`, 2026-12-24, AMD EPYC, AVX2), and
+    /// 783 s against 558 s (493 s of MPC; 1.40 ×) in a later, slower sitting.
     /// Five seeds through `rl2 reproduce` (results/paper/mpc-clone): ieee33 17.60 ± 0.02 k
     /// on the test day and 12.207 ± 0.005 k over the 30 validation days against MPC
     /// persistence's 17.78 / 12.217 k (every seed below it on both), VVR 0; ieee69 18.17 ±
