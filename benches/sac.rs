@@ -129,7 +129,7 @@ fn bench_inference(c: &mut Criterion) {
     }
 }
 
-/// The cloning phase's actor steps, by width: what `mpc-clone`'s 40,000 steps cost.
+/// The cloning phase's actor steps, by width: what `mpc-clone`'s 30,000 steps cost.
 fn bench_cloning(c: &mut Criterion) {
     let sizes = ieee33_sizes();
     let mut g = c.benchmark_group("cloning");
