@@ -114,6 +114,20 @@ fn reports_from_a_copy(feeder: &str) {
         mpc["test"]["metrics"]["cost_k"].as_f64()
     );
     assert!(table3.iter().any(|r| r["design"] == "Fin."));
+    // And beside `rule`, keyed by the forecast and shaped as `rule` is.
+    for (key, forecast) in [
+        ("mpc_persistence", "persistence"),
+        ("mpc_profile", "profile"),
+    ] {
+        let summary = read(&format!("mpc/{forecast}/summary.json"));
+        assert_eq!(results[key], summary["test"]["metrics"], "{key}");
+        let fields = |v: &serde_json::Value| {
+            let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+            k.sort();
+            k
+        };
+        assert_eq!(fields(&results[key]), fields(&results["rule"]), "{key}");
+    }
     for name in ["Fin.", "MPC (persistence)", "MPC (profile)", "rule policy"] {
         let r = row(name);
         assert!(

@@ -169,6 +169,12 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
     ));
     write_figures(cfg, &sys, &designs, &rounds, &limits, &references, &per_day)?;
 
+    let mpc_test = |policy: &str| {
+        mpc.iter()
+            .find(|run| run.policy == policy)
+            .map(|run| run.test.metrics.clone())
+    };
+    let (mpc_persistence, mpc_profile) = (mpc_test("mpc:persistence"), mpc_test("mpc:profile"));
     let outcome = ReproduceOutcome {
         rl2_version: crate::VERSION.to_string(),
         scenario: scenario.name.clone(),
@@ -184,6 +190,8 @@ pub fn report(campaign: &Campaign) -> Result<ReproduceOutcome, RefineError> {
         misocp,
         idle,
         rule,
+        mpc_persistence,
+        mpc_profile,
         optima,
         mpc,
         against_optimum: against,

@@ -83,6 +83,15 @@ pub struct ReproduceOutcome {
     pub misocp: Option<serde_json::Value>,
     pub idle: DayMetrics,
     pub rule: DayMetrics,
+    /// MPC with the persistence forecast on the test day, shaped as `idle` and `rule`
+    /// are: the operator's bar, where a reader looks for the fixed policies (the same
+    /// day as `mpc[policy = "mpc:persistence"].test.metrics`; absent when the campaign
+    /// ran no such MPC).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mpc_persistence: Option<DayMetrics>,
+    /// MPC with the month's profile forecast on the test day, as `mpc_persistence`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mpc_profile: Option<DayMetrics>,
     /// The validation days' optima (absent without the comparators).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub optima: Option<comparators::OptimaSummary>,
