@@ -785,3 +785,65 @@ fn the_shield_flag_on_simulate_train_and_test() {
     ]));
     assert!(unshielded.get("shield").is_none());
 }
+
+/// Two warm-up episodes of seed `seed` into `dir`, with the preset `preset`.
+fn train_seed(dir: &Path, seed: &str, preset: &str) {
+    ok(&[
+        "train",
+        "--case",
+        CASE,
+        "--episodes",
+        "2",
+        "--seed",
+        seed,
+        "--out",
+        s(dir),
+        "--quiet",
+        "--preset",
+        preset,
+    ]);
+}
+
+fn test_json(policies: &[&Path]) -> serde_json::Value {
+    let mut args = vec!["test", "--case", CASE, "--json"];
+    for p in policies {
+        args.extend(["--policy", s(p)]);
+    }
+    serde_json::from_str(ok(&args).trim()).unwrap()
+}
+
+#[test]
+fn several_policies_act_as_one_ensemble() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    train_seed(&a, "3", "rl2-no-demos");
+    train_seed(&b, "4", "rl2-no-demos");
+    let (ta, tb) = (test_json(&[&a]), test_json(&[&b]));
+    assert_ne!(ta["cost_k"], tb["cost_k"], "two seeds, two policies");
+    // An agent with itself averages to itself, to the last digit.
+    let twice = test_json(&[&a, &a]);
+    assert_eq!(twice["cost_k"], ta["cost_k"]);
+    assert_eq!(twice["validation"], ta["validation"]);
+    // Two agents: a third policy, named as an ensemble of both.
+    let both = test_json(&[&a, &b]);
+    assert_ne!(both["cost_k"], ta["cost_k"]);
+    assert_ne!(both["cost_k"], tb["cost_k"]);
+    let name = both["policy"].as_str().unwrap();
+    assert!(name.starts_with("sac-ensemble:"), "{name}");
+    let members = both["ensemble"].as_array().expect("the members are listed");
+    assert_eq!(members.len(), 2);
+    assert!(members[1].as_str().unwrap().contains("/b/"), "{members:?}");
+    assert!(ta.get("ensemble").is_none());
+
+    // An agent of another observation set cannot join: the member is named.
+    let preset = tmp.path().join("calendar.json");
+    std::fs::write(
+        &preset,
+        r#"{"base": "rl2-no-demos", "observation": "calendar"}"#,
+    )
+    .unwrap();
+    let c = tmp.path().join("c");
+    train_seed(&c, "5", s(&preset));
+    let err = fails(&["test", "--case", CASE, "--policy", s(&a), "--policy", s(&c)]);
+    assert!(err.contains("ensemble member 2 takes"), "{err}");
+}

@@ -18,7 +18,7 @@ use super::CliError;
 use super::{fail, flat};
 use crate::env::{split_by_price_window, NoPenalty, Scenario, Shield, ShieldConfig, Yardsticks};
 use crate::penalty::PenaltyDesign;
-use crate::sac::{self, SacAgent, CHECKPOINT_FILE};
+use crate::sac::{self, AgentEnsemble, SacAgent, CHECKPOINT_FILE};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -26,9 +26,11 @@ pub struct Args {
     #[arg(long)]
     pub case: PathBuf,
     /// The agent: a checkpoint or agent file, or a `rl2 train --out` directory (its
-    /// checkpoint.rl2).
-    #[arg(long, value_name = "CHECKPOINT|DIR")]
-    pub policy: PathBuf,
+    /// checkpoint.rl2). Given more than once, the agents act as one, each step's action
+    /// the mean of their deterministic actions (an ensemble, e.g. a campaign's seeds of
+    /// one preset); the penalty design is the first one's.
+    #[arg(long, value_name = "CHECKPOINT|DIR", required = true)]
+    pub policy: Vec<PathBuf>,
     /// Day to run, YYYY-MM-DD (default: the scenario's test day).
     #[arg(long)]
     pub day: Option<String>,
@@ -111,9 +113,18 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         Some(d) => scenario.day(d)?,
         None => scenario.test_day(),
     };
-    let checkpoint = checkpoint_path(&args.policy)?;
-    let agent = SacAgent::load(&checkpoint).map_err(flat)?;
-    let (design, source) = design_for(args.penalty.as_deref(), &checkpoint)?;
+    let checkpoints = args
+        .policy
+        .iter()
+        .map(|p| checkpoint_path(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    let members = checkpoints
+        .iter()
+        .map(|c| SacAgent::load(c).map_err(flat))
+        .collect::<Result<Vec<_>, _>>()?;
+    let agent = AgentEnsemble::new(members).map_err(flat)?;
+    let checkpoint = &checkpoints[0];
+    let (design, source) = design_for(args.penalty.as_deref(), checkpoint)?;
     let penalty = verified_penalty(&design, &source, &scenario)?;
     let mut env = sac::adn::env_for_agent(Arc::clone(&scenario), Arc::new(penalty), &agent)
         .map_err(|e| fail(format!("{}: {e}", checkpoint.display())))?;
@@ -152,9 +163,18 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let (validation, validation_shield) =
         sac::adn::validation_days(&agent, &mut env, shield.as_mut()).map_err(flat)?;
     let yardsticks = Yardsticks::compute(Arc::clone(&scenario), day)?;
+    let names: Vec<String> = checkpoints
+        .iter()
+        .map(|c| c.display().to_string())
+        .collect();
     let policy = format!(
-        "sac:{}{}",
-        checkpoint.display(),
+        "{}:{}{}",
+        if names.len() > 1 {
+            "sac-ensemble"
+        } else {
+            "sac"
+        },
+        names.join(","),
         if args.shield { "+shield" } else { "" }
     );
     if args.json {
@@ -166,6 +186,9 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             obj.insert("branch_penalty".into(), t.branch_penalty.into());
             obj.insert("penalty".into(), source.into());
             obj.insert("checkpoint".into(), checkpoint.display().to_string().into());
+            if names.len() > 1 {
+                obj.insert("ensemble".into(), names.clone().into());
+            }
             obj.insert("validation".into(), serde_json::to_value(&validation)?);
             obj.insert("yardsticks".into(), serde_json::to_value(&yardsticks)?);
             if shield.is_some() {

@@ -9,7 +9,7 @@ use crate::env::{
     TraceRow,
 };
 
-use super::super::{SacAgent, SacError};
+use super::super::{DeterministicActor, SacError};
 use super::copy_obs;
 
 /// A test day under the deterministic policy: the physical metrics and the day's sums of
@@ -33,7 +33,10 @@ pub struct DayTest {
 }
 
 /// `Ok` when `agent` acts on `env`'s observations and actions.
-pub fn check_agent(agent: &SacAgent, env: &AdnEnv) -> Result<(), SacError> {
+pub fn check_agent<A: DeterministicActor + ?Sized>(
+    agent: &A,
+    env: &AdnEnv,
+) -> Result<(), SacError> {
     let want = (env.observation_dim(), env.action_dim());
     if (agent.obs_dim(), agent.action_dim()) == want {
         Ok(())
@@ -51,14 +54,14 @@ pub fn check_agent(agent: &SacAgent, env: &AdnEnv) -> Result<(), SacError> {
 
 /// Runs the deterministic policy (tanh of the mean) through `day`: the day's metrics and
 /// reward sums (an episode that ends early on a power-flow failure counts as such).
-pub fn test_day_detail(
-    agent: &SacAgent,
+pub fn test_day_detail<A: DeterministicActor + ?Sized>(
+    agent: &A,
     env: &mut AdnEnv,
     day: Day,
     shield: Option<&mut Shield>,
 ) -> Result<DayTest, SacError> {
     check_agent(agent, env)?;
-    let map = agent.config.action_map;
+    let map = agent.action_map();
     Ok(run_deterministic(
         env,
         day,
@@ -137,11 +140,15 @@ pub(super) fn run_deterministic(
 /// # Panics
 /// If the agent was built for other observation or action sizes than `env`'s (use
 /// [`check_agent`] or [`test_day_detail`] on agents read from files).
-pub fn test_day(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> DayMetrics {
+pub fn test_day<A: DeterministicActor + ?Sized>(
+    agent: &A,
+    env: &mut AdnEnv,
+    day: Day,
+) -> DayMetrics {
     if let Err(e) = check_agent(agent, env) {
         panic!("test_day: {e}");
     }
-    let map = agent.config.action_map;
+    let map = agent.action_map();
     run_deterministic(env, day, map, false, None, &mut |o, a| {
         agent.act_deterministic(o, a)
     })
@@ -150,8 +157,8 @@ pub fn test_day(agent: &SacAgent, env: &mut AdnEnv, day: Day) -> DayMetrics {
 
 /// The deterministic policy on every validation day of `env`'s scenario (behind
 /// `shield` if given): the days' summary, and with a shield what it did over them.
-pub fn validation_days(
-    agent: &SacAgent,
+pub fn validation_days<A: DeterministicActor + ?Sized>(
+    agent: &A,
     env: &mut AdnEnv,
     mut shield: Option<&mut Shield>,
 ) -> Result<(DaysSummary, Option<ShieldSummary>), SacError> {
@@ -159,7 +166,7 @@ pub fn validation_days(
     let days = env.scenario().validation_days().to_vec();
     let mut total: Option<ShieldSummary> = shield.is_some().then(ShieldSummary::default);
     let mut metrics = Vec::with_capacity(days.len());
-    let map = agent.config.action_map;
+    let map = agent.action_map();
     for d in days {
         let t = run_deterministic(env, d, map, false, shield.as_deref_mut(), &mut |o, a| {
             agent.act_deterministic(o, a)

@@ -21,7 +21,7 @@ use crate::env::{
 
 use super::reward_shaping::storage_potential_k;
 use super::{
-    Environment, Preset, ReplayBuffer, RewardShaping, SacAgent, SacError, StepOutcome, TrainConfig,
+    Environment, Preset, ReplayBuffer, RewardShaping, SacError, StepOutcome, TrainConfig,
     TrainOutcome,
 };
 
@@ -259,10 +259,10 @@ impl Environment for AdnTask<'_> {
 
 /// The environment an agent acts on: the scenario with the observation set whose length
 /// is the agent's (the sets differ in length), so checkpoints of either set load.
-pub fn env_for_agent(
+pub fn env_for_agent<A: super::DeterministicActor + ?Sized>(
     scenario: Arc<Scenario>,
     penalty: Arc<dyn SafetyPenalty>,
-    agent: &SacAgent,
+    agent: &A,
 ) -> Result<AdnEnv, SacError> {
     let set = ObservationSet::ALL
         .into_iter()
