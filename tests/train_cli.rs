@@ -72,6 +72,11 @@ fn train_fails(out: &Path, penalty: &Path) -> String {
 
 /// Two warm-up episodes (no update: fast) into `dir`.
 fn train_two(dir: &Path, extra: &[&str]) -> String {
+    train_two_of_seed(dir, "3", extra)
+}
+
+/// Two warm-up episodes of seed `seed` into `dir`.
+fn train_two_of_seed(dir: &Path, seed: &str, extra: &[&str]) -> String {
     let mut args = vec![
         "train",
         "--case",
@@ -79,7 +84,7 @@ fn train_two(dir: &Path, extra: &[&str]) -> String {
         "--episodes",
         "2",
         "--seed",
-        "3",
+        seed,
         "--out",
         s(dir),
         "--quiet",
@@ -788,20 +793,7 @@ fn the_shield_flag_on_simulate_train_and_test() {
 
 /// Two warm-up episodes of seed `seed` into `dir`, with the preset `preset`.
 fn train_seed(dir: &Path, seed: &str, preset: &str) {
-    ok(&[
-        "train",
-        "--case",
-        CASE,
-        "--episodes",
-        "2",
-        "--seed",
-        seed,
-        "--out",
-        s(dir),
-        "--quiet",
-        "--preset",
-        preset,
-    ]);
+    train_two_of_seed(dir, seed, &["--preset", preset]);
 }
 
 fn test_json(policies: &[&Path]) -> serde_json::Value {

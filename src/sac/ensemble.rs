@@ -111,13 +111,18 @@ mod tests {
         SacAgent::new(obs, 3, config, &mut StdRng::seed_from_u64(seed)).unwrap()
     }
 
-    #[test]
-    fn the_ensembles_action_is_the_mean_of_its_members() {
-        let config = SacConfig {
+    /// A network small enough to build in microseconds.
+    fn small() -> SacConfig {
+        SacConfig {
             hidden_units: 16,
             hidden_layers: 2,
             ..SacConfig::default()
-        };
+        }
+    }
+
+    #[test]
+    fn the_ensembles_action_is_the_mean_of_its_members() {
+        let config = small();
         let (a, b) = (agent(1, 5, &config), agent(2, 5, &config));
         let obs = [0.3f32, -0.2, 0.9, 0.0, -1.0];
         let (mut xa, mut xb, mut xe) = ([0f32; 3], [0f32; 3], [0f32; 3]);
@@ -140,11 +145,7 @@ mod tests {
 
     #[test]
     fn members_of_other_tasks_are_refused() {
-        let config = SacConfig {
-            hidden_units: 8,
-            hidden_layers: 1,
-            ..SacConfig::default()
-        };
+        let config = small();
         let e = AgentEnsemble::new(vec![agent(1, 5, &config), agent(2, 6, &config)]);
         let msg = e.err().expect("sizes differ").to_string();
         assert!(msg.contains("member 2 takes 6 observations"), "{msg}");

@@ -197,7 +197,9 @@ impl Preset {
     /// persistence's 17.78 / 12.217 k (every seed below it on both), VVR 0; ieee69 18.17 ±
     /// 0.03 / 12.634 ± 0.007 k against 18.43 / 12.644 k (every seed below it on the test
     /// day, four of five over the validation days, the fifth 0.0002 k above), validation
-    /// VVR 5e-5.
+    /// VVR 5e-5. The five seeds acting as one (`rl2 test` with five `--policy`, each
+    /// step's action the mean of theirs; `demo22`): 17.59 / 12.195 k and 18.18 / 12.620 k,
+    /// below every seed over the validation days, 0.02 k a day below MPC persistence.
     ///
     /// With 40,000 cloning steps (the preset until 2026-12-24; `demo18`, `demo20`): 17.61
     /// ± 0.03 / 12.203 ± 0.002 k and 18.19 ± 0.05 / 12.637 ± 0.005 k, the same clone within
