@@ -67,10 +67,6 @@ impl AgentEnsemble {
         }
         Ok(AgentEnsemble { members })
     }
-
-    pub fn members(&self) -> &[SacAgent] {
-        &self.members
-    }
 }
 
 impl DeterministicActor for AgentEnsemble {
@@ -84,10 +80,18 @@ impl DeterministicActor for AgentEnsemble {
         self.members[0].config.action_map
     }
     fn act_deterministic(&self, obs: &[f32], out: &mut [f32]) {
-        out.fill(0.0);
+        let (first, rest) = self
+            .members
+            .split_first()
+            .expect("new() refuses no members");
+        first.act_deterministic(obs, out);
+        if rest.is_empty() {
+            // One agent (every plain `rl2 test`): its own action, nothing allocated.
+            return;
+        }
         // A handful of actions per step: the scratch row is not worth keeping.
         let mut one = vec![0f32; out.len()];
-        for agent in &self.members {
+        for agent in rest {
             agent.act_deterministic(obs, &mut one);
             for (o, x) in out.iter_mut().zip(&one) {
                 *o += x;
